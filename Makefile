@@ -1,0 +1,27 @@
+# Person-following telepresence robot: the make targets a newcomer needs.
+SHELL := /bin/bash
+ENV   := source scripts/env.sh &&
+
+.PHONY: help setup demo test lint firmware bench report graph clean
+help:        ## list the targets
+	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/' | column -t -s $$'\t'
+
+setup:       ## install everything on a fresh Debian 12 (idempotent, quick when current)
+	@bash scripts/setup.sh
+
+demo: setup  ## replay the bundled bag through the real nodes; prints per-frame commands, writes results/demo/
+	@$(ENV) python scripts/demo.py
+
+test: setup  ## lint, then the whole test suite (unit, ROS, firmware)
+	@$(ENV) ruff check . && ruff format --check --quiet . 2>/dev/null || { echo "ruff: see above"; exit 1; }
+	@$(ENV) python -m pytest
+
+lint: setup  ## ruff only
+	@$(ENV) ruff check . && ruff format --check .
+
+firmware:    ## build the Mega firmware and the simulator (make -C arduino)
+	@$(MAKE) -s -C arduino all
+
+clean:       ## remove build outputs (keeps .venv)
+	rm -rf catkin_ws/build catkin_ws/devel results
+	-$(MAKE) -s -C arduino clean

@@ -1,0 +1,13 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>person_following</name>
+  <version>0.1.0</version>
+  <description>Person detection (YOLO via OpenCV DNN), monocular distance, tracking and the following controller; publishes /cmd_vel.</description>
+  <maintainer email="robot@example.com">person-following robot team</maintainer>
+  <license>MIT</license>
+  <buildtool_depend>catkin</buildtool_depend>
+  <exec_depend>rospy</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+</package>

@@ -1,0 +1,110 @@
+"""Monocular distance from a person's bounding-box width (paper section 2.3).
+
+Eq. 4, focal length from a reference image:   f = a * d / h
+    a: the person's box width in the reference image (px)
+    d: the known distance of the reference image (m)
+    h: the person's real width (m)
+Eq. 5, distance of a detection:              d* = w * f / Bx
+    w: the person's real width (m), Bx: the box width (px)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+# The paper's reference measurement (section 2.3).
+PAPER_REFERENCE_DISTANCE_M = 1.143
+PAPER_PERSON_WIDTH_M = 0.406
+
+
+class CalibrationError(ValueError):
+    """A calibration input or file is unusable."""
+
+
+def _positive(name: str, value: float) -> float:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise CalibrationError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def focal_length_px(box_width_px: float, distance_m: float, person_width_m: float) -> float:
+    """Eq. 4: f = a * d / h, in pixels."""
+    return (
+        _positive("box_width_px", box_width_px)
+        * _positive("distance_m", distance_m)
+        / _positive("person_width_m", person_width_m)
+    )
+
+
+def distance_m(box_width_px: float, focal_length_px: float, person_width_m: float) -> float:
+    """Eq. 5: d* = w * f / Bx, in metres."""
+    return (
+        _positive("person_width_m", person_width_m)
+        * _positive("focal_length_px", focal_length_px)
+        / _positive("box_width_px", box_width_px)
+    )
+
+
+def lateral_offset_m(
+    center_x_px: float, image_width_px: int, focal_length_px: float, range_m: float
+) -> float:
+    """Pinhole lateral offset of a point at ``range_m``; left of the optical axis is positive."""
+    return (image_width_px / 2.0 - center_x_px) * range_m / focal_length_px
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """What the node needs to turn box widths into metres."""
+
+    focal_length_px: float
+    person_width_m: float = PAPER_PERSON_WIDTH_M
+    reference_distance_m: float = PAPER_REFERENCE_DISTANCE_M
+    image_width_px: int = 640
+    image_height_px: int = 480
+
+    def __post_init__(self) -> None:
+        _positive("focal_length_px", self.focal_length_px)
+        _positive("person_width_m", self.person_width_m)
+        _positive("reference_distance_m", self.reference_distance_m)
+
+    def distance_m(self, box_width_px: float) -> float:
+        return distance_m(box_width_px, self.focal_length_px, self.person_width_m)
+
+    def save(self, path: Path, box_widths_px: Sequence[float] = ()) -> None:
+        data = {
+            "focal_length_px": round(self.focal_length_px, 3),
+            "person_width_m": self.person_width_m,
+            "reference_distance_m": self.reference_distance_m,
+            "image_width_px": self.image_width_px,
+            "image_height_px": self.image_height_px,
+        }
+        if box_widths_px:
+            data["reference_box_widths_px"] = [round(float(w), 1) for w in box_widths_px]
+        header = (
+            "# Written by `rosrun person_following calibrate`: f = a*d/h (paper Eq. 4)\n"
+            "# with a = median reference box width (px), d = reference distance,\n"
+            "# h = the person's real width. Read by people_and_distance _calibration:=\n"
+        )
+        Path(path).write_text(header + yaml.safe_dump(data, sort_keys=False))
+
+    @classmethod
+    def load(cls, path: Path) -> Calibration:
+        try:
+            data = yaml.safe_load(Path(path).read_text())
+        except (OSError, yaml.YAMLError) as exc:
+            raise CalibrationError(f"cannot read calibration {path}: {exc}") from None
+        if not isinstance(data, dict) or "focal_length_px" not in data:
+            raise CalibrationError(f"calibration {path} has no focal_length_px")
+        keys = (
+            "focal_length_px",
+            "person_width_m",
+            "reference_distance_m",
+            "image_width_px",
+            "image_height_px",
+        )
+        return cls(**{k: data[k] for k in keys if k in data})

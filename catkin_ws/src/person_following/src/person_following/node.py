@@ -1,0 +1,222 @@
+"""The people_and_distance node: the only module of this package that imports rospy.
+
+Frames come from a camera/video (``_camera:=0``) or a topic; the callback or
+capture thread keeps only the newest frame, and the main loop processes it,
+so a slow frame never queues old ones behind it (the dropped ones are counted).
+Every processed frame yields exactly one Twist on /cmd_vel; no frame within
+``~stale_timeout_s`` yields a zero Twist, never a repeat of the last command.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import rospy
+from geometry_msgs.msg import PointStamped, Twist
+from sensor_msgs.msg import CompressedImage, Image
+
+from . import params
+from .annotate import annotate
+from .control import STOP, Command, RegionController
+from .detector import DetectorError, PersonDetector
+from .frames import FrameError, decode_compressed, decode_raw
+from .pipeline import FrameResult, Pipeline
+from .source import CameraSource, SourceError
+
+NODE_NAME = "people_and_distance"
+
+
+class LatestFrame:
+    """A one-slot mailbox: put() replaces what was there and counts it as dropped."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._item: tuple[object, rospy.Time] | None = None
+        self.dropped = 0
+
+    def put(self, item: object, stamp: rospy.Time) -> None:
+        with self._cond:
+            if self._item is not None:
+                self.dropped += 1
+            self._item = (item, stamp)
+            self._cond.notify()
+
+    def take(self, timeout_s: float) -> tuple[object, rospy.Time] | None:
+        with self._cond:
+            if self._item is None:
+                self._cond.wait(timeout_s)
+            item, self._item = self._item, None
+            return item
+
+
+def twist(cmd: Command) -> Twist:
+    msg = Twist()
+    msg.linear.x = cmd.linear_mps
+    msg.angular.z = cmd.angular_rps
+    return msg
+
+
+class PeopleAndDistance:
+    def __init__(self, p: dict) -> None:
+        self.p = p
+        self.calibration = params.calibration(p)
+        self.detector = PersonDetector(params.detector_config(p))
+        self.regions = params.region_config(p, self.calibration.image_width_px)
+        self.pipeline = Pipeline(self.detector, self.calibration, RegionController(self.regions))
+        self.cmd_pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
+        self.target_pub = rospy.Publisher("~target", PointStamped, queue_size=1)
+        self.annotated_pub = rospy.Publisher("~annotated", Image, queue_size=1)
+        self.mailbox = LatestFrame()
+        self.frames = 0
+        self.bad_frames = 0
+        self._last_label = ""
+        self._camera: CameraSource | None = None
+        if p["camera"]:
+            self._camera = CameraSource(
+                p["camera"],
+                p["camera_width_px"],
+                p["camera_height_px"],
+                on_frame=lambda f: self.mailbox.put(f, rospy.Time.now()),
+                log=rospy.logwarn,
+            )
+            self._camera.start()
+            source = f"camera {p['camera']!r}"
+        else:
+            topic = p["image_topic"]
+            compressed = topic.rstrip("/").endswith("/compressed")
+            rospy.Subscriber(
+                topic,
+                CompressedImage if compressed else Image,
+                lambda m: self.mailbox.put(m, m.header.stamp),
+                queue_size=1,
+                buff_size=1 << 24,
+            )
+            source = f"topic {topic} ({'CompressedImage' if compressed else 'Image'})"
+        rospy.loginfo(
+            "people_and_distance: %s, %s, f=%.1f px, person width %.3f m, regions %.0f/%.0f px",
+            source,
+            self.detector.backend,
+            self.calibration.focal_length_px,
+            self.calibration.person_width_m,
+            self.regions.left_bound_px,
+            self.regions.right_bound_px,
+        )
+
+    # --- the loop -----------------------------------------------------------------
+    def spin(self) -> None:
+        stale_s = self.p["stale_timeout_s"]
+        while not rospy.is_shutdown():
+            item = self.mailbox.take(stale_s)
+            if item is None:
+                self.publish_stop(f"no frame for {stale_s:.2f} s")
+                continue
+            self.handle(*item)
+
+    def handle(self, raw: object, stamp: rospy.Time) -> None:
+        try:
+            frame = self.decode(raw)
+            result = self.pipeline.process(frame)
+        except (FrameError, DetectorError) as exc:
+            self.bad_frames += 1
+            self.publish_stop(f"bad frame ({exc})")
+            return
+        self.frames += 1
+        self.cmd_pub.publish(twist(result.command))
+        if result.target is not None:
+            point = PointStamped()
+            point.header.stamp = stamp
+            point.header.frame_id = "base_link"
+            point.point.x = result.target.distance_m
+            point.point.y = result.target.lateral_m
+            self.target_pub.publish(point)
+        if self.p["annotate"] and self.annotated_pub.get_num_connections() > 0:
+            self.publish_annotated(frame, result, stamp)
+        self.log_change(result)
+
+    def decode(self, raw: object):  # noqa: ANN201 - numpy array
+        if isinstance(raw, CompressedImage):
+            return decode_compressed(bytes(raw.data))
+        if isinstance(raw, Image):
+            return decode_raw(raw.encoding, raw.width, raw.height, raw.step, bytes(raw.data))
+        return raw  # a BGR frame from the camera thread
+
+    def publish_stop(self, why: str) -> None:
+        self.cmd_pub.publish(twist(STOP))
+        rospy.logwarn_throttle(5.0, f"people_and_distance: stopping: {why}")
+        self._last_label = "stop"
+
+    def publish_annotated(self, frame, result: FrameResult, stamp: rospy.Time) -> None:  # noqa: ANN001
+        img = annotate(
+            frame,
+            result,
+            self.regions,
+            f"frames {self.frames} dropped {self.mailbox.dropped} bad {self.bad_frames}",
+        )
+        msg = Image(
+            height=img.shape[0],
+            width=img.shape[1],
+            encoding="bgr8",
+            is_bigendian=0,
+            step=img.shape[1] * 3,
+            data=img.tobytes(),
+        )
+        msg.header.stamp = stamp
+        msg.header.frame_id = "camera"
+        self.annotated_pub.publish(msg)
+
+    def log_change(self, result: FrameResult) -> None:
+        label = result.command.label
+        if label != self._last_label:
+            who = (
+                f"person at {result.target.distance_m:.2f} m, {result.target.region}"
+                if result.target
+                else "no person"
+            )
+            rospy.loginfo("people_and_distance: %s -> %s", who, label)
+            self._last_label = label
+
+    def shutdown(self) -> None:
+        if self._camera is not None:
+            self._camera.stop()
+        self.cmd_pub.publish(twist(STOP))
+        time.sleep(0.1)  # let the zero Twist leave before the publisher closes
+        rospy.loginfo(
+            "people_and_distance: stopped (%d frames, %d dropped, %d bad)",
+            self.frames,
+            self.mailbox.dropped,
+            self.bad_frames,
+        )
+
+
+def read_params() -> dict:
+    """Private parameters over the config/ defaults, checked; ParamError names a bad one."""
+    names = params.defaults()
+    prefix = rospy.get_name() + "/"
+    given = {
+        n[len(prefix) :]: rospy.get_param(n)
+        for n in rospy.get_param_names()
+        if n.startswith(prefix)
+    }
+    p = params.resolve({k: v for k, v in given.items() if k in names or "/" not in k})
+    params.validate(p)
+    return p
+
+
+def main() -> int:
+    rospy.init_node(NODE_NAME)
+    try:
+        p = read_params()
+        node = PeopleAndDistance(p)
+    except (params.ParamError, DetectorError, SourceError) as exc:
+        rospy.logfatal("people_and_distance: %s", exc)
+        # A stopped robot is the safe answer to a bad set-up.
+        rospy.Publisher("/cmd_vel", Twist, queue_size=1, latch=True).publish(twist(STOP))
+        time.sleep(0.3)
+        return 2
+    rospy.loginfo(
+        "people_and_distance: parameters %s", ", ".join(f"{k}={v!r}" for k, v in sorted(p.items()))
+    )
+    rospy.on_shutdown(node.shutdown)
+    node.spin()
+    return 0

@@ -1,0 +1,229 @@
+"""people_and_distance under a real roscore, started by rosrun, fed frames on a topic."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import rospy
+from conftest import wait_for
+from geometry_msgs.msg import PointStamped, Twist
+from sensor_msgs.msg import CompressedImage, Image
+
+pytestmark = pytest.mark.ros
+PERSON = cv2.imread("/usr/share/darknet/data/person.jpg")  # 640x424, woman at x 180..278
+
+
+def frame_with_person_at(center_x: int) -> np.ndarray:
+    """640x480 frame with the photo's woman shifted so her box centre is near ``center_x``."""
+    frame = np.zeros((480, 640, 3), np.uint8)
+    frame[28:452] = np.roll(PERSON, center_x - 229, axis=1)
+    return frame
+
+
+class Recorder:
+    """Collects messages of one topic in the test process."""
+
+    def __init__(self, topic: str, cls: type) -> None:
+        self.msgs: list = []
+        self.lock = threading.Lock()
+        self.sub = rospy.Subscriber(topic, cls, self._cb, queue_size=100)
+
+    def _cb(self, msg) -> None:
+        with self.lock:
+            self.msgs.append(msg)
+
+    def take(self) -> list:
+        with self.lock:
+            out, self.msgs = self.msgs, []
+        return out
+
+    def close(self) -> None:
+        self.sub.unregister()
+
+
+@pytest.fixture
+def node(ros):
+    """A running people_and_distance on /camera/image_raw, and recorders of its outputs."""
+    cmd = Recorder("/cmd_vel", Twist)
+    target = Recorder("/people_and_distance/target", PointStamped)
+    raw = rospy.Publisher("/camera/image_raw", Image, queue_size=10)
+    proc = ros.rosrun(
+        "people_and_distance",
+        "person_following",
+        "people_and_distance",
+        "_image_topic:=/camera/image_raw",
+        "_stale_timeout_s:=5.0",
+    )
+    wait_for(lambda: raw.get_num_connections() > 0 and cmd.sub.get_num_connections() > 0, 30)
+    yield proc, raw, cmd, target
+    raw.unregister()
+    cmd.close()
+    target.close()
+
+
+def image_msg(frame: np.ndarray, stamp: rospy.Time, encoding: str = "bgr8") -> Image:
+    msg = Image(
+        height=frame.shape[0],
+        width=frame.shape[1],
+        encoding=encoding,
+        step=frame.shape[1] * 3,
+        data=frame.tobytes(),
+    )
+    msg.header.stamp = stamp
+    return msg
+
+
+def send_and_answer(raw, cmd, msg) -> Twist:
+    """Publish one frame and return the one Twist that answers it."""
+    cmd.take()
+    raw.publish(msg)
+    return wait_for(lambda: cmd.take() or None, 15)[0]
+
+
+@pytest.mark.parametrize(("center_x", "label"), [(320, "forward"), (80, "left"), (560, "right")])
+def test_region_commands_and_target(node, center_x, label):
+    proc, raw, cmd, target = node
+    stamp = rospy.Time(1000, 5)
+    answer = send_and_answer(raw, cmd, image_msg(frame_with_person_at(center_x), stamp))
+    want = {"forward": (0.3, 0.0), "left": (0.0, 0.5), "right": (0.0, -0.5)}[label]
+    assert (answer.linear.x, answer.angular.z) == pytest.approx(want)
+    point = wait_for(lambda: target.take() or None, 5)[-1]
+    assert point.header.stamp == stamp
+    # f=600 px, w=0.406 m, her box is ~98 px wide: about 2.5 m away.
+    assert 2.0 < point.point.x < 3.0
+    assert (point.point.y > 0.3) == (label == "left") and (point.point.y < -0.3) == (
+        label == "right"
+    )
+
+
+def test_shutdown_publishes_a_zero_twist(node, ros):
+    proc, raw, cmd, target = node
+    assert (
+        send_and_answer(raw, cmd, image_msg(frame_with_person_at(320), rospy.Time.now())).linear.x
+        > 0
+    )
+    ros.stop(proc)
+    last = wait_for(lambda: cmd.take() or None, 5)[-1]
+    assert (last.linear.x, last.angular.z) == (0.0, 0.0)
+
+
+def test_no_person_gives_zero_twist_and_no_target(node):
+    proc, raw, cmd, target = node
+    send_and_answer(raw, cmd, image_msg(frame_with_person_at(320), rospy.Time.now()))
+    target.take()
+    answer = send_and_answer(
+        raw, cmd, image_msg(np.zeros((480, 640, 3), np.uint8), rospy.Time.now())
+    )
+    assert (answer.linear.x, answer.angular.z) == (0.0, 0.0)
+    time.sleep(0.3)
+    assert target.take() == []
+
+
+def test_bad_frames_give_zero_twist_and_the_node_survives(node, ros):
+    proc, raw, cmd, target = node
+    good = image_msg(frame_with_person_at(320), rospy.Time.now())
+    bad = [
+        image_msg(frame_with_person_at(320), rospy.Time.now(), encoding="yuv422"),
+        Image(height=480, width=640, encoding="bgr8", step=1920, data=b"\0" * 1000),
+        Image(height=0, width=0, encoding="bgr8", step=0, data=b""),
+    ]
+    for msg in bad:
+        answer = send_and_answer(raw, cmd, msg)
+        assert (answer.linear.x, answer.angular.z) == (0.0, 0.0)
+    assert send_and_answer(raw, cmd, good).linear.x > 0  # still alive and following
+    assert proc.poll() is None
+    assert "bad frame (unsupported image encoding 'yuv422'" in ros.log("people_and_distance")
+
+
+def test_compressed_topic_and_truncated_jpeg(ros):
+    cmd = Recorder("/cmd_vel", Twist)
+    pub = rospy.Publisher("/cam/compressed", CompressedImage, queue_size=10)
+    ros.rosrun(
+        "people_and_distance",
+        "person_following",
+        "people_and_distance",
+        "_image_topic:=/cam/compressed",
+        "_stale_timeout_s:=5.0",
+    )
+    try:
+        wait_for(lambda: pub.get_num_connections() > 0, 30)
+        jpeg = cv2.imencode(".jpg", frame_with_person_at(560))[1].tobytes()
+        ok = send_and_answer(pub, cmd, CompressedImage(format="jpeg", data=jpeg))
+        assert ok.angular.z < 0
+        broken = send_and_answer(pub, cmd, CompressedImage(format="jpeg", data=jpeg[:300]))
+        assert (broken.linear.x, broken.angular.z) == (0.0, 0.0)
+    finally:
+        pub.unregister()
+        cmd.close()
+
+
+def test_stale_camera_gives_zero_twist_not_the_last_command(ros):
+    cmd = Recorder("/cmd_vel", Twist)
+    raw = rospy.Publisher("/camera/image_raw", Image, queue_size=10)
+    ros.rosrun(
+        "people_and_distance",
+        "person_following",
+        "people_and_distance",
+        "_image_topic:=/camera/image_raw",
+        "_stale_timeout_s:=0.3",
+    )
+    try:
+        wait_for(lambda: raw.get_num_connections() > 0, 30)
+        answer = wait_for(
+            lambda: (
+                [m for m in cmd.take() if m.linear.x > 0]
+                or raw.publish(image_msg(frame_with_person_at(320), rospy.Time.now()))
+            ),
+            20,
+            period_s=0.2,
+        )
+        assert answer
+        time.sleep(1.0)  # no frames: the node must send zeros, never repeat forward
+        later = cmd.take()
+        assert later and all(m.linear.x == 0 and m.angular.z == 0 for m in later[-2:])
+    finally:
+        raw.unregister()
+        cmd.close()
+
+
+@pytest.mark.parametrize(
+    ("arg", "name"),
+    [
+        ("_confidence:=nan", "confidence"),
+        ("_input_size_px:=300", "input_size_px"),
+        ("_model:=/nonexistent.weights", "model file not found"),
+        ("_camra:=0", "~camra"),
+    ],
+)
+def test_bad_parameter_stops_the_node_with_its_name(ros, arg, name):
+    cmd = Recorder("/cmd_vel", Twist)
+    try:
+        proc = ros.rosrun("bad_param", "person_following", "people_and_distance", arg)
+        assert proc.wait(30) != 0
+        log = ros.log("bad_param")
+        assert name in log and "Traceback" not in log
+    finally:
+        cmd.close()
+
+
+def test_missing_camera_keeps_the_robot_stopped(ros, tmp_path: Path):
+    cmd = Recorder("/cmd_vel", Twist)
+    try:
+        proc = ros.rosrun(
+            "nocam",
+            "person_following",
+            "people_and_distance",
+            "_camera:=/dev/video99",
+            "_stale_timeout_s:=0.2",
+        )
+        msgs = wait_for(lambda: len(cmd.msgs) >= 3 and cmd.take(), 30)
+        assert all(m.linear.x == 0 and m.angular.z == 0 for m in msgs)
+        assert proc.poll() is None
+        wait_for(lambda: "not available" in ros.log("nocam"), 10)
+    finally:
+        cmd.close()

@@ -1,0 +1,42 @@
+"""Parameter resolution and validation of people_and_distance, without a master."""
+
+import pytest
+from person_following import params
+
+
+def test_defaults_resolve_and_validate():
+    p = params.resolve({})
+    params.validate(p)
+    assert p["confidence"] == 0.4 and p["nms"] == 0.3 and p["input_size_px"] == 416
+    assert params.region_config(p, 640).right_bound_px == 440  # width - 200, as the paper
+
+
+def test_command_line_strings_and_ints_are_coerced():
+    p = params.resolve({"camera": 0, "annotate": "false", "confidence": "0.5"})
+    assert p["camera"] == "0" and p["annotate"] is False and p["confidence"] == 0.5
+
+
+@pytest.mark.parametrize(
+    ("overrides", "name"),
+    [
+        ({"confidence": float("nan")}, "confidence"),
+        ({"confidence": "high"}, "confidence"),
+        ({"input_size_px": 415.5}, "input_size_px"),
+        ({"stale_timeout_s": 0}, "stale_timeout_s"),
+        ({"linear_speed_mps": -0.3}, "linear_speed_mps"),
+        ({"focal_length_px": -1}, "focal_length_px"),
+        ({"calibration": "/nonexistent.yaml"}, "calibration"),
+        ({"fcal_length": 3}, "fcal_length"),
+    ],
+)
+def test_bad_values_are_named(overrides, name):
+    with pytest.raises(params.ParamError, match=name):
+        p = params.resolve(overrides)
+        params.validate(p)
+        params.calibration(p)
+        params.region_config(p, 640)
+
+
+def test_overrides_beat_the_calibration_file():
+    cal = params.calibration(params.resolve({"focal_length_px": 700.0}))
+    assert cal.focal_length_px == 700.0
