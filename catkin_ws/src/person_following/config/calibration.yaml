@@ -1,5 +1,14 @@
-focal_length_px: 600.0
-person_width_m: 0.406
+# Written by `rosrun person_following calibrate`: f = a*d/h (paper Eq. 4)
+# with a = median reference box width (px), d = reference distance,
+# h = the person's real width. Read by people_and_distance _calibration:=
+focal_length_px: 445.866
+person_width_m: 0.5486
 reference_distance_m: 1.143
 image_width_px: 640
 image_height_px: 480
+reference_box_widths_px:
+- 201.0
+- 218.0
+- 203.0
+- 214.0
+- 218.0

@@ -13,7 +13,7 @@ import threading
 import time
 
 import rospy
-from geometry_msgs.msg import PointStamped, Twist
+from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from sensor_msgs.msg import CompressedImage, Image
 
 from . import params
@@ -66,6 +66,9 @@ class PeopleAndDistance:
         self.pipeline = Pipeline(self.detector, self.calibration, RegionController(self.regions))
         self.cmd_pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
         self.target_pub = rospy.Publisher("~target", PointStamped, queue_size=1)
+        # The same command stamped with its frame's stamp, so a replay pairs each
+        # answer with its frame (and latency is measurable); /cmd_vel stays a plain Twist.
+        self.cmd_stamped_pub = rospy.Publisher("~cmd_stamped", TwistStamped, queue_size=10)
         self.annotated_pub = rospy.Publisher("~annotated", Image, queue_size=1)
         self.mailbox = LatestFrame()
         self.frames = 0
@@ -119,10 +122,10 @@ class PeopleAndDistance:
             result = self.pipeline.process(frame)
         except (FrameError, DetectorError) as exc:
             self.bad_frames += 1
-            self.publish_stop(f"bad frame ({exc})")
+            self.publish_stop(f"bad frame ({exc})", stamp)
             return
         self.frames += 1
-        self.cmd_pub.publish(twist(result.command))
+        self.publish_command(result.command, stamp)
         if result.target is not None:
             point = PointStamped()
             point.header.stamp = stamp
@@ -141,8 +144,16 @@ class PeopleAndDistance:
             return decode_raw(raw.encoding, raw.width, raw.height, raw.step, bytes(raw.data))
         return raw  # a BGR frame from the camera thread
 
-    def publish_stop(self, why: str) -> None:
-        self.cmd_pub.publish(twist(STOP))
+    def publish_command(self, cmd: Command, stamp: rospy.Time | None) -> None:
+        self.cmd_pub.publish(twist(cmd))
+        if stamp is not None:
+            msg = TwistStamped(twist=twist(cmd))
+            msg.header.stamp = stamp
+            msg.header.frame_id = "base_link"
+            self.cmd_stamped_pub.publish(msg)
+
+    def publish_stop(self, why: str, stamp: rospy.Time | None = None) -> None:
+        self.publish_command(STOP, stamp)
         rospy.logwarn_throttle(5.0, f"people_and_distance: stopping: {why}")
         self._last_label = "stop"
 

@@ -1,0 +1,382 @@
+"""Regenerate every camera bag, the calibration frames and people.yaml, deterministically.
+
+    python bags/make_bags.py            # all of them
+    python bags/make_bags.py walk demo  # only these bags (people.yaml is always rewritten)
+
+Real: the people (cut out of photos, see people/SOURCES.md) and the background photo.
+Synthetic: where they stand and how they move, composited by person_following.scene's
+pinhole camera. Each bag has /camera/image_raw/compressed (sensor_msgs/CompressedImage,
+JPEG) at 15 Hz and, right after each image, /ground_truth (std_msgs/String, JSON).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+from person_following.detector import PersonDetector
+from person_following.distance import PAPER_REFERENCE_DISTANCE_M
+from person_following.scene import Camera, Cutout, Person, SceneRenderer, truths_to_dicts
+from rosbags.rosbag1 import Writer
+from rosbags.typesys import Stores, get_typestore
+
+HERE = Path(__file__).resolve().parent
+PEOPLE_DIR = HERE / "people"
+CALIBRATION_DIR = HERE / "calibration"
+BACKGROUND = HERE / "backgrounds" / "street.jpg"
+
+# The camera. f = 450 px (70.8 deg horizontal FOV, a wide-angle webcam) and a 1.4 m lens
+# height (a telepresence screen at face level) were chosen because with f = 600 px at
+# 0.9 m YOLOv3-tiny missed these people nearer than ~1.5 m (only their legs and torso were
+# in view); see bags/README.md.
+CAMERA = Camera(focal_length_px=450.0, width_px=640, height_px=480, height_m=1.4)
+FPS = 15.0
+JPEG_QUALITY = 76
+BACKGROUND_BLUR_SIGMA_PX = 1.6  # webcam softness; also keeps the bags small
+BRIGHTNESS_JITTER = 0.03  # +-3 % gain per frame (auto-exposure flicker)
+NOISE_SIGMA = 0.0  # grey levels of sensor noise (0: noise bloats the JPEGs past the size budget)
+SEED = 20240
+T0_NS = 1_700_000_000 * 10**9  # fixed bag start, so regenerated bags are byte-identical
+IMAGE_TOPIC = "/camera/image_raw/compressed"
+TRUTH_TOPIC = "/ground_truth"
+FRAME_ID = "camera"
+
+# Real heights are assumptions (the photos carry no scale); SOURCES.md says why.
+HEIGHTS_M = {"woman_blue": 1.65, "man_grey": 1.78, "woman_red": 1.65}
+TARGET = "woman_blue"
+CALIBRATION_LATERALS_M = (-0.20, -0.08, 0.05, 0.15, 0.25)
+
+Frame = list[Person]
+
+
+@dataclass
+class Cast:
+    """The people, loaded once."""
+
+    cutouts: dict[str, Cutout]
+
+    def person(
+        self, name: str, lateral_m: float, distance_m: float, pid: int, target: bool = False
+    ) -> Person:
+        return Person(self.cutouts[name], lateral_m, distance_m, pid, target)
+
+
+def ease(t: float) -> float:
+    """Smooth 0..1 ramp (zero speed at both ends) for t in 0..1, clamped."""
+    t = min(1.0, max(0.0, t))
+    return 0.5 - 0.5 * math.cos(math.pi * t)
+
+
+def path(t_s: float, keys: list[tuple[float, float, float]]) -> tuple[float, float]:
+    """(lateral m, distance m) at t_s along keyframes (t_s, lateral_m, distance_m)."""
+    if t_s <= keys[0][0]:
+        return keys[0][1], keys[0][2]
+    for (t0, y0, d0), (t1, y1, d1) in zip(keys, keys[1:], strict=False):
+        if t_s <= t1:
+            a = ease((t_s - t0) / (t1 - t0))
+            return y0 + a * (y1 - y0), d0 + a * (d1 - d0)
+    return keys[-1][1], keys[-1][2]
+
+
+def sway(t_s: float, amplitude_m: float = 0.015, period_s: float = 1.1) -> float:
+    """A standing person's small side-to-side sway, metres."""
+    return amplitude_m * math.sin(2.0 * math.pi * t_s / period_s)
+
+
+def frames_at(duration_s: float) -> list[float]:
+    return [i / FPS for i in range(round(duration_s * FPS))]
+
+
+# --- the bags -------------------------------------------------------------------------
+
+
+def distance_sweep(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    frames = []
+    for k in range(13):
+        distance = round(0.9 + 0.2 * k, 3)
+        for _ in range(5):
+            lateral = float(rng.uniform(-0.02, 0.02))
+            frames.append([cast.person(TARGET, lateral, distance, 1, True)])
+    return frames
+
+
+def regions(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    frames = []
+    for lateral in (0.7, 0.0, -0.7):  # left, middle, right at 2 m
+        frames += [[cast.person(TARGET, lateral + sway(i / FPS), 2.0, 1, True)] for i in range(6)]
+    frames += [[cast.person(TARGET, sway(i / FPS), 0.8, 1, True)] for i in range(5)]
+    frames += [[cast.person(TARGET, sway(i / FPS), 6.0, 1, True)] for i in range(5)]
+    frames += [[] for _ in range(5)]
+    return frames
+
+
+WALK_KEYS = [
+    (0.0, 0.0, 1.5),
+    (0.5, 0.0, 1.5),
+    (3.7, 0.05, 3.5),
+    (4.2, 0.05, 3.5),
+    (7.4, 0.0, 1.5),
+    (7.8, 0.0, 1.5),
+    (9.2, 0.6, 1.5),
+    (9.6, 0.6, 1.5),
+    (11.2, -0.6, 1.5),
+    (12.0, -0.6, 1.5),
+]
+
+
+def walk(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    return [
+        [cast.person(TARGET, path(t, WALK_KEYS)[0] + sway(t), path(t, WALK_KEYS)[1], 1, True)]
+        for t in frames_at(12.0)
+    ]
+
+
+def demo(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    """5 s of the walk: coming back from ~3 m, the step left, and most of the step right."""
+    return walk(cast, rng)[round(5.5 * FPS) : round(10.5 * FPS)]
+
+
+def crossing(front: bool) -> Callable[[Cast, np.random.Generator], list[Frame]]:
+    def build(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+        target_d, other_d = (2.5, 1.6) if front else (2.0, 4.0)
+        other = "woman_red" if front else "man_grey"
+        keys = [
+            (0.0, 2.2, other_d),
+            (0.8, 2.2, other_d),
+            (5.5, -2.2, other_d),
+            (7.0, -2.2, other_d),
+        ]
+        frames = []
+        for t in frames_at(7.0):
+            y, d = path(t, keys)
+            frames.append(
+                [cast.person(TARGET, sway(t), target_d, 1, True), cast.person(other, y, d, 2)]
+            )
+        return frames
+
+    return build
+
+
+def occlusion(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    # The distractor walks in at 1.5 m, stands square in front of the target (3 m) for
+    # ~1.2 s (fully hidden ~1 s), then walks out the other side.
+    keys = [
+        (0.0, 1.4, 1.5),
+        (0.6, 1.4, 1.5),
+        (2.4, 0.0, 1.5),
+        (3.6, 0.0, 1.5),
+        (5.4, -1.4, 1.5),
+        (7.0, -1.4, 1.5),
+    ]
+    frames = []
+    for t in frames_at(7.0):
+        y, d = path(t, keys)
+        frames.append([cast.person(TARGET, 0.0, 3.0, 1, True), cast.person("woman_red", y, d, 2)])
+    return frames
+
+
+def reenter(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    # The target walks out past the left edge, stays out ~1.5 s, and comes back; a
+    # distractor stands on the right all along.
+    keys = [
+        (0.0, 0.1, 2.5),
+        (0.8, 0.1, 2.5),
+        (2.6, 2.6, 2.5),
+        (4.4, 2.6, 2.5),
+        (6.2, 0.1, 2.5),
+        (7.0, 0.1, 2.5),
+    ]
+    frames = []
+    for t in frames_at(7.0):
+        y, d = path(t, keys)
+        frames.append(
+            [cast.person(TARGET, y, d, 1, True), cast.person("man_grey", -0.9 + sway(t), 3.0, 2)]
+        )
+    return frames
+
+
+def distractor_middle(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    # The target stands in the left region at 2 m; a distractor stands in the middle,
+    # within following range, and shifts a little.
+    keys = [(0.0, 0.0, 1.8), (2.5, 0.0, 1.8), (3.5, 0.1, 1.9), (6.0, 0.1, 1.9)]
+    frames = []
+    for t in frames_at(6.0):
+        y, d = path(t, keys)
+        frames.append(
+            [
+                cast.person(TARGET, 0.85 + sway(t), 2.0, 1, True),
+                cast.person("woman_red", y + sway(t + 0.4), d, 2),
+            ]
+        )
+    return frames
+
+
+BAGS: dict[str, Callable[[Cast, np.random.Generator], list[Frame]]] = {
+    "distance_sweep": distance_sweep,
+    "regions": regions,
+    "walk": walk,
+    "demo": demo,
+    "crossing_front": crossing(front=True),
+    "crossing_behind": crossing(front=False),
+    "occlusion": occlusion,
+    "reenter": reenter,
+    "distractor_middle": distractor_middle,
+}
+
+
+# --- writing ----------------------------------------------------------------------------
+
+
+def load_renderer() -> SceneRenderer:
+    background = cv2.imread(str(BACKGROUND), cv2.IMREAD_COLOR)
+    if background is None:
+        raise SystemExit(f"cannot read {BACKGROUND}")
+    background = cv2.GaussianBlur(background, (0, 0), BACKGROUND_BLUR_SIGMA_PX)
+    return SceneRenderer(
+        background, CAMERA, noise_sigma=NOISE_SIGMA, brightness_jitter=BRIGHTNESS_JITTER, seed=SEED
+    )
+
+
+def encode_jpeg(frame_bgr: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".jpg", frame_bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    if not ok:
+        raise SystemExit("JPEG encoding failed")
+    return buf.tobytes()
+
+
+def write_bag(
+    path_out: Path, frames: list[Frame], renderer: SceneRenderer, frame_seed_base: int
+) -> None:
+    store = get_typestore(Stores.ROS1_NOETIC)
+    image_t = store.types["sensor_msgs/msg/CompressedImage"]
+    header_t = store.types["std_msgs/msg/Header"]
+    time_t = store.types["builtin_interfaces/msg/Time"]
+    string_t = store.types["std_msgs/msg/String"]
+    path_out.unlink(missing_ok=True)
+    with Writer(path_out) as writer:
+        image_conn = writer.add_connection(IMAGE_TOPIC, image_t.__msgtype__, typestore=store)
+        truth_conn = writer.add_connection(TRUTH_TOPIC, string_t.__msgtype__, typestore=store)
+        for i, people in enumerate(frames):
+            stamp_ns = T0_NS + round(i * 1e9 / FPS)
+            frame, truths = renderer.render(people, frame_seed=frame_seed_base + i)
+            header = header_t(
+                seq=i,
+                stamp=time_t(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9),
+                frame_id=FRAME_ID,
+            )
+            msg = image_t(
+                header=header, format="jpeg", data=np.frombuffer(encode_jpeg(frame), np.uint8)
+            )
+            writer.write(image_conn, stamp_ns, store.serialize_ros1(msg, image_t.__msgtype__))
+            truth = {"stamp_ns": stamp_ns, "frame": i, "people": truths_to_dicts(truths)}
+            text = string_t(data=json.dumps(truth, separators=(",", ":")))
+            writer.write(truth_conn, stamp_ns, store.serialize_ros1(text, string_t.__msgtype__))
+
+
+def calibrate_people(renderer: SceneRenderer, cast: Cast, detector: PersonDetector) -> dict:
+    """people.yaml content: each person's width_m from YOLO at the reference distance.
+
+    width_m = Bx * d_ref / f: the real width that YOLO's box width stands for, from one
+    clean frame of the person centred at 1.143 m (the paper's reference distance).
+    """
+    entries = {}
+    for name, cutout in cast.cutouts.items():
+        frame, truths = renderer.render([Person(cutout, 0.0, PAPER_REFERENCE_DISTANCE_M)])
+        dets = detector.detect(cv2.imdecode(np.frombuffer(encode_jpeg(frame), np.uint8), 1))
+        entry = {"file": f"{name}.png", "height_m": cutout.height_m}
+        if dets:
+            box_w = dets[0].box_tlwh[2]
+            entry["width_m"] = round(box_w * PAPER_REFERENCE_DISTANCE_M / CAMERA.focal_length_px, 4)
+            entry["reference_box_width_px"] = box_w
+            entry["reference_score"] = round(dets[0].score, 3)
+        else:
+            entry["width_m"] = None
+            print(f"  WARNING: YOLO misses {name} at {PAPER_REFERENCE_DISTANCE_M} m")
+        entry["silhouette_width_m"] = round(
+            truths[0].box_full_tlwh[2] * PAPER_REFERENCE_DISTANCE_M / CAMERA.focal_length_px, 4
+        )
+        entries[name] = entry
+        print(
+            f"  {name}: width_m={entry['width_m']} (YOLO), silhouette "
+            f"{entry['silhouette_width_m']} m, height {cutout.height_m} m"
+        )
+    return {
+        "camera": {
+            "focal_length_px": CAMERA.focal_length_px,
+            "width_px": CAMERA.width_px,
+            "height_px": CAMERA.height_px,
+            "height_m": CAMERA.height_m,
+        },
+        "reference_distance_m": PAPER_REFERENCE_DISTANCE_M,
+        "target": TARGET,
+        "people": entries,
+    }
+
+
+def write_calibration_frames(renderer: SceneRenderer, cast: Cast) -> None:
+    CALIBRATION_DIR.mkdir(exist_ok=True)
+    for old in CALIBRATION_DIR.glob("*.jpg"):
+        old.unlink()
+    for k, lateral in enumerate(CALIBRATION_LATERALS_M):
+        frame, _ = renderer.render(
+            [cast.person(TARGET, lateral, PAPER_REFERENCE_DISTANCE_M, 1, True)], frame_seed=900 + k
+        )
+        out = CALIBRATION_DIR / f"{TARGET}_1143mm_{k}.jpg"
+        out.write_bytes(encode_jpeg(frame))
+    print(f"  {len(CALIBRATION_LATERALS_M)} reference frames in {CALIBRATION_DIR}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("bags", nargs="*", help=f"default: all of {', '.join(BAGS)}")
+    args = parser.parse_args()
+    unknown = sorted(set(args.bags) - set(BAGS))
+    if unknown:
+        parser.error(f"unknown bag {unknown[0]!r}; known: {', '.join(BAGS)}")
+    renderer = load_renderer()
+    cast = Cast(
+        {
+            name: Cutout.load(PEOPLE_DIR / f"{name}.png", h, name=name)
+            for name, h in HEIGHTS_M.items()
+        }
+    )
+    print("people.yaml (YOLO width at the reference distance):")
+    people = calibrate_people(renderer, cast, PersonDetector())
+    header = (
+        "# Written by bags/make_bags.py. width_m = YOLO box width (px) at the reference\n"
+        "# distance * reference_distance_m / focal_length_px: the person's real width\n"
+        "# for the paper's Eq. 4/5. height_m is assumed (see SOURCES.md).\n"
+    )
+    (PEOPLE_DIR / "people.yaml").write_text(header + yaml.safe_dump(people, sort_keys=False))
+    cast = Cast(
+        {
+            name: Cutout.load(
+                PEOPLE_DIR / f"{name}.png", h, people["people"][name]["width_m"] or 0.0, name
+            )
+            for name, h in HEIGHTS_M.items()
+        }
+    )
+    print("calibration frames:")
+    write_calibration_frames(renderer, cast)
+    for k, (name, build) in enumerate(BAGS.items()):
+        if args.bags and name not in args.bags:
+            continue
+        frames = build(cast, np.random.default_rng((SEED, k)))
+        out = HERE / f"{name}.bag"
+        write_bag(out, frames, renderer, frame_seed_base=10_000 * (k + 1))
+        print(
+            f"{name}.bag: {len(frames)} frames, {len(frames) / FPS:.1f} s, "
+            f"{out.stat().st_size / 1e6:.2f} MB"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
