@@ -1,0 +1,27 @@
+# Defaults of the navbot node's private parameters (rosrun navbot navbot _name:=value).
+# Every parameter is documented here once; the node reads this file for its defaults,
+# validates every value and stops with a message naming the first bad one.
+
+# Serial device of the Arduino Mega (a pty path such as /tmp/ttyMEGA for mega_sim).
+port: /dev/ttyACM0
+# Serial speed, bits/s; must match the firmware (rosserial's default is 57600).
+baud: 57600
+# |linear| components of /cmd_vel are clamped to this before relaying, m/s
+# (the firmware clamps to MAX_LINEAR_MPS in arduino/navbot/config.h as well).
+max_linear_mps: 0.6
+# |angular| components of /cmd_vel are clamped to this before relaying, rad/s
+# (firmware: MAX_ANGULAR_RADPS).
+max_angular_rps: 2.0
+# No frame from a synced device for this long means sync is lost: topics are requested
+# again, s. A quiet device sends only time requests (ros_lib every 2.5 s, our firmware
+# every 5 s, though it also publishes speed at 20 Hz), so keep it above that period.
+sync_timeout_s: 6.0
+# While the port is missing or failing, the node retries opening it this often, s.
+reconnect_period_s: 1.0
+# frame_id of /odom (the fixed odometry frame).
+odom_frame: odom
+# child_frame_id of /odom (the robot body frame).
+base_frame: base_link
+# Distance between the two drive wheels' contact points, m (2 x the firmware's
+# wheel offset from the centre; a unit test checks it against arduino/navbot/config.h).
+track_width_m: 0.215

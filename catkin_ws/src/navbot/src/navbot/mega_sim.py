@@ -1,0 +1,101 @@
+"""Launch the simulated Arduino Mega (simavr harness) running the real navbot firmware.
+
+``rosrun navbot mega_sim --link /tmp/navbot_mega [--fast]`` finds the harness and the firmware
+that ``make -C arduino`` built, and replaces itself with the harness (``os.execv``), so
+SIGINT/SIGTERM reach the simulator directly and it removes its pty symlink on exit. It builds
+nothing, and it is not a ROS node (no rospy): the navbot host node talks to the pty as if it
+were the robot's USB serial port.
+
+Lookup order for each file: the command-line option, then the environment variable, then
+``<repo>/arduino/build/``:
+
+- ``--sim`` / ``NAVBOT_MEGA_SIM``: the harness, ``arduino/build/mega_sim``
+- ``--elf`` / ``NAVBOT_MEGA_ELF``: the firmware, ``arduino/build/navbot.elf``
+
+The harness prints ``READY <pty>`` and then JSON status lines on stdout; see
+``arduino/sim/mega_sim.c``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+SIM_ENV = "NAVBOT_MEGA_SIM"
+ELF_ENV = "NAVBOT_MEGA_ELF"
+
+
+def repo_root() -> Path:
+    """The repository holding this package (``catkin_ws/src/navbot/src/navbot/`` -> repo)."""
+    return Path(__file__).resolve().parents[5]
+
+
+def default_build_dir() -> Path:
+    """Where ``make -C arduino`` puts the firmware and the harness."""
+    return repo_root() / "arduino" / "build"
+
+
+def build_command(
+    sim: Path, elf: Path, link: str | None, fast: bool, status_hz: float | None
+) -> list[str]:
+    """The harness argv: ``[sim, --elf, elf, (--link PATH), (--fast), (--status-hz N)]``."""
+    argv = [str(sim), "--elf", str(elf)]
+    if link:
+        argv += ["--link", link]
+    if fast:
+        argv.append("--fast")
+    if status_hz is not None:
+        argv += ["--status-hz", f"{status_hz:g}"]
+    return argv
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mega_sim", description="Run the navbot Mega firmware in simavr behind a pty."
+    )
+    parser.add_argument("--link", help="symlink to create for the pty (removed on exit)")
+    parser.add_argument("--fast", action="store_true", help="do not throttle to real time")
+    parser.add_argument("--status-hz", type=float, help="JSON status lines per sim second")
+    parser.add_argument("--elf", type=Path, help=f"firmware ELF (env {ELF_ENV})")
+    parser.add_argument("--sim", type=Path, help=f"simavr harness binary (env {SIM_ENV})")
+    return parser
+
+
+def _resolve(option: Path | None, env: str, default: Path) -> Path:
+    if option is not None:
+        return option
+    if os.environ.get(env):
+        return Path(os.environ[env])
+    return default
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` (default ``sys.argv[1:]``) and exec the harness; 1 if it is missing."""
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    # roslaunch appends remappings such as __name:=mega_sim; they mean nothing here.
+    args = _parser().parse_args([a for a in args_in if ":=" not in a])
+    build = default_build_dir()
+    sim = _resolve(args.sim, SIM_ENV, build / "mega_sim")
+    elf = _resolve(args.elf, ELF_ENV, build / "navbot.elf")
+    missing = [str(p) for p in (sim, elf) if not p.is_file()]
+    if missing:
+        print(
+            f"mega_sim: {', '.join(missing)} not found; build it with: "
+            f"make -C {repo_root() / 'arduino'}",
+            file=sys.stderr,
+        )
+        return 1
+    if args.status_hz is not None and args.status_hz < 0:
+        print(f"mega_sim: --status-hz must be >= 0, got {args.status_hz:g}", file=sys.stderr)
+        return 2
+    command = build_command(sim, elf, args.link, args.fast, args.status_hz)
+    sys.stdout.flush()
+    os.execv(command[0], command)
+    return 0  # not reached: execv replaces this process
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,434 @@
+"""The navbot node: ROS wiring around the ROS-free rosserial host (the only rospy module).
+
+``rosrun navbot navbot _port:=/dev/ttyACM0 _baud:=57600``
+
+* Every device publication is republished on a ROS topic of the same name (``speed`` ->
+  ``/speed``) with the installed message class; every device subscriber other than
+  ``cmd_vel`` is fed from the ROS topic of its name.
+* ``/cmd_vel`` (geometry_msgs/Twist) is checked (NaN/inf -> zero, logged once per burst),
+  clamped to the limits and relayed to the device's ``cmd_vel`` subscriber.
+* ``/odom`` (nav_msgs/Odometry) is integrated from the device's ``speed`` publication
+  (geometry_msgs/Vector3Stamped: x left, y right wheel m/s, stamped by the device).
+* The serial port is reopened every ``reconnect_period_s`` while it is missing or failing.
+  On shutdown a zero Twist and then the tx-stop frame are sent.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import genpy
+import rospy
+import serial
+import yaml
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry as OdometryMsg
+from roslib.message import get_message_class
+
+from navbot import odometry
+from navbot.host import MAX_ENDPOINTS, Endpoint, RosserialHost
+from navbot.protocol import (
+    LOG_ERROR,
+    LOG_FATAL,
+    LOG_INFO,
+    LOG_WARN,
+    MAX_PAYLOAD_BYTES,
+    RosserialError,
+)
+
+CMD_VEL_TOPIC = "cmd_vel"
+"""ROS topic and device subscriber carrying velocity commands."""
+SPEED_TOPIC = "speed"
+"""Device publication with the measured wheel speeds that /odom integrates."""
+ODOM_TOPIC = "odom"
+SPEED_MSG_TYPE = "geometry_msgs/Vector3Stamped"
+
+SERIAL_READ_TIMEOUT_S = 0.02
+"""Longest a spin blocks on the port: bounds the /cmd_vel relay latency."""
+SERIAL_WRITE_TIMEOUT_S = 1.0
+"""A device that stops reading for this long is treated as lost."""
+ERROR_REPORT_PERIOD_S = 1.0
+"""Framing error counts are summarised in at most one log line this often."""
+ODOM_MAX_DT_S = 0.5
+"""Longest gap between speed samples that is still integrated (longer: a reconnect)."""
+PUBLISHER_QUEUE_SIZE = 10
+SHUTDOWN_GRACE_S = 2 * SERIAL_WRITE_TIMEOUT_S + 1.0
+"""Longest wait at shutdown for the serial loop (two bounded writes plus a read)."""
+
+CONFIG_FILE = Path(__file__).resolve().parents[2] / "config" / "navbot.yaml"
+
+
+class ConfigError(ValueError):
+    """A private parameter has a bad value; the message names it."""
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """The node's private parameters; defaults and documentation in config/navbot.yaml."""
+
+    port: str
+    baud: int
+    max_linear_mps: float
+    max_angular_rps: float
+    sync_timeout_s: float
+    reconnect_period_s: float
+    odom_frame: str
+    base_frame: str
+    track_width_m: float
+
+
+def load_defaults(path: Path = CONFIG_FILE) -> dict[str, Any]:
+    """The parameter defaults from the package's YAML file."""
+    with open(path, encoding="utf-8") as stream:
+        return yaml.safe_load(stream)
+
+
+def _positive_number(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"~{name} must be a number, got {value!r}")
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(f"~{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def _name(name: str, value: Any) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise ConfigError(f"~{name} must be a non-empty string, got {value!r}")
+    return value
+
+
+def validate(raw: dict[str, Any]) -> NodeConfig:
+    """Check every parameter in ``raw`` (name -> value); raises ConfigError naming a bad one."""
+    baud = raw["baud"]
+    if isinstance(baud, bool) or not isinstance(baud, int) or baud <= 0:
+        raise ConfigError(f"~baud must be a positive integer (bits/s), got {baud!r}")
+    return NodeConfig(
+        port=_name("port", raw["port"]),
+        baud=baud,
+        max_linear_mps=_positive_number("max_linear_mps", raw["max_linear_mps"]),
+        max_angular_rps=_positive_number("max_angular_rps", raw["max_angular_rps"]),
+        sync_timeout_s=_positive_number("sync_timeout_s", raw["sync_timeout_s"]),
+        reconnect_period_s=_positive_number("reconnect_period_s", raw["reconnect_period_s"]),
+        odom_frame=_name("odom_frame", raw["odom_frame"]),
+        base_frame=_name("base_frame", raw["base_frame"]),
+        track_width_m=_positive_number("track_width_m", raw["track_width_m"]),
+    )
+
+
+def read_config() -> NodeConfig:
+    """All private parameters, read in this one place, defaults from navbot.yaml."""
+    defaults = load_defaults()
+    names = [f.name for f in fields(NodeConfig)]
+    missing = [name for name in names if name not in defaults]
+    if missing:
+        raise ConfigError(f"{CONFIG_FILE} lacks defaults for {', '.join(missing)}")
+    return validate({name: rospy.get_param("~" + name, defaults[name]) for name in names})
+
+
+def is_finite_twist(msg: Twist) -> bool:
+    """True when all six components are finite numbers."""
+    vectors = (msg.linear, msg.angular)
+    return all(math.isfinite(getattr(v, axis)) for v in vectors for axis in "xyz")
+
+
+def clamp_twist(msg: Twist, max_linear_mps: float, max_angular_rps: float) -> Twist:
+    """A copy of ``msg`` with every linear component within +-max_linear_mps (m/s) and every
+    angular one within +-max_angular_rps (rad/s)."""
+    out = Twist()
+    for axis in "xyz":
+        lin = getattr(msg.linear, axis)
+        ang = getattr(msg.angular, axis)
+        setattr(out.linear, axis, min(max(lin, -max_linear_mps), max_linear_mps))
+        setattr(out.angular, axis, min(max(ang, -max_angular_rps), max_angular_rps))
+    return out
+
+
+def _param_response(value: Any) -> tuple[tuple, tuple, tuple] | None:
+    """A ROS parameter as rosserial's RequestParamResponse arrays, or None if unsupported."""
+    items = value if isinstance(value, list) else [value]
+    if items and all(isinstance(v, bool | int) for v in items):
+        return tuple(int(v) for v in items), (), ()
+    if items and all(isinstance(v, int | float) and not isinstance(v, bool) for v in items):
+        return (), tuple(float(v) for v in items), ()
+    if items and all(isinstance(v, str) for v in items):
+        return (), (), tuple(items)
+    return None
+
+
+class NavbotBridge:
+    """Owns the serial port, the host session and the ROS endpoints."""
+
+    def __init__(self, config: NodeConfig) -> None:
+        self.config = config
+        self._lock = threading.Lock()
+        # Newest command per device subscriber topic; the serial loop sends and clears them.
+        self._pending: dict[str, Any] = {}
+        self._nan_burst = False
+        self._cmd_vel_announced = False
+        self._stop = threading.Event()
+        self._publishers: dict[str, rospy.Publisher] = {}
+        self._relays: dict[str, rospy.Subscriber] = {}
+        self._odometry = odometry.Odometry(config.track_width_m, ODOM_MAX_DT_S)
+        self._last_speed_s: float | None = None
+        self._last_stamp_s: float | None = None
+        self._odom_pub = rospy.Publisher(ODOM_TOPIC, OdometryMsg, queue_size=PUBLISHER_QUEUE_SIZE)
+        self._cmd_sub = rospy.Subscriber(CMD_VEL_TOPIC, Twist, self._on_cmd_vel, queue_size=1)
+
+    # --- ROS callbacks: keep only the newest message ---
+
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        if not is_finite_twist(msg):
+            if not self._nan_burst:
+                rospy.logwarn("navbot: /cmd_vel with NaN or inf refused; sending zero instead")
+            self._nan_burst = True
+            command = Twist()
+        else:
+            self._nan_burst = False
+            command = clamp_twist(msg, self.config.max_linear_mps, self.config.max_angular_rps)
+        with self._lock:
+            self._pending[CMD_VEL_TOPIC] = command
+
+    def _relay(self, topic_name: str) -> Any:
+        def callback(msg: Any) -> None:
+            with self._lock:
+                self._pending[topic_name] = msg
+
+        return callback
+
+    # --- host callbacks (serial thread) ---
+
+    def _on_endpoint(self, endpoint: Endpoint) -> None:
+        try:
+            self._wire_endpoint(endpoint)
+        except (ValueError, rospy.ROSException) as exc:
+            # A device may announce a name ROS refuses ("my topic"); skip it, keep the rest.
+            rospy.logwarn("navbot: cannot wire device topic %r: %s", endpoint.name, exc)
+
+    def _wire_endpoint(self, endpoint: Endpoint) -> None:
+        name = endpoint.name
+        if endpoint.is_publisher:
+            known = self._publishers.get(name)
+            if known is not None and known.data_class is endpoint.msg_class:
+                return
+            if known is None and len(self._publishers) >= MAX_ENDPOINTS:
+                return
+            if known is not None:
+                known.unregister()
+            self._publishers[name] = rospy.Publisher(
+                name, endpoint.msg_class, queue_size=PUBLISHER_QUEUE_SIZE
+            )
+            rospy.loginfo("navbot: device publishes %s [%s]", name, endpoint.info.message_type)
+            return
+        if rospy.resolve_name(name) == rospy.resolve_name(CMD_VEL_TOPIC):
+            if not self._cmd_vel_announced:
+                rospy.loginfo("navbot: device subscribes %s [%s]", name, endpoint.info.message_type)
+                self._cmd_vel_announced = True
+            return
+        known_sub = self._relays.get(name)
+        if known_sub is not None and known_sub.data_class is endpoint.msg_class:
+            return
+        if known_sub is None and len(self._relays) >= MAX_ENDPOINTS:
+            return
+        if known_sub is not None:
+            known_sub.unregister()
+        self._relays[name] = rospy.Subscriber(
+            name, endpoint.msg_class, self._relay(name), queue_size=1
+        )
+        rospy.loginfo("navbot: device subscribes %s [%s]", name, endpoint.info.message_type)
+
+    def _on_publication(self, endpoint: Endpoint, msg: Any) -> None:
+        try:
+            publisher = self._publishers.get(endpoint.name)
+            if publisher is not None:
+                publisher.publish(msg)
+            if endpoint.name == SPEED_TOPIC and endpoint.info.message_type == SPEED_MSG_TYPE:
+                self._integrate_speed(msg)
+        except rospy.ROSException:
+            # Topics close while ROS shuts down; the serial loop still has to stop the board.
+            if not rospy.is_shutdown():
+                raise
+
+    def _integrate_speed(self, msg: Any) -> None:
+        # Each sample holds until the next one. The device's own stamps give the interval
+        # without serial and scheduling jitter; the arrival interval is the fallback (an
+        # unstamped device). z is the device's control period, not the publish period.
+        now_s = time.monotonic()
+        stamp_s = msg.header.stamp.to_sec()
+        if stamp_s > 0.0 and self._last_stamp_s is not None and stamp_s > self._last_stamp_s:
+            dt_s = stamp_s - self._last_stamp_s
+        elif self._last_speed_s is not None:
+            dt_s = now_s - self._last_speed_s
+        else:
+            dt_s = 0.0
+        self._last_speed_s = now_s
+        self._last_stamp_s = stamp_s if stamp_s > 0.0 else None
+        pose = self._odometry.update(msg.vector.x, msg.vector.y, dt_s)
+        odom = OdometryMsg()
+        odom.header.stamp = rospy.Time.now()
+        odom.header.frame_id = self.config.odom_frame
+        odom.child_frame_id = self.config.base_frame
+        odom.pose.pose.position.x = pose.x_m
+        odom.pose.pose.position.y = pose.y_m
+        odom.pose.pose.orientation.z = math.sin(pose.yaw_rad / 2.0)
+        odom.pose.pose.orientation.w = math.cos(pose.yaw_rad / 2.0)
+        odom.twist.twist.linear.x = pose.v_mps
+        odom.twist.twist.angular.z = pose.w_rps
+        self._odom_pub.publish(odom)
+
+    def _on_device_log(self, level: int, text: str) -> None:
+        if level >= LOG_ERROR:
+            (rospy.logfatal if level >= LOG_FATAL else rospy.logerr)("navbot device: %s", text)
+        elif level == LOG_WARN:
+            rospy.logwarn("navbot device: %s", text)
+        elif level == LOG_INFO:
+            rospy.loginfo("navbot device: %s", text)
+        else:
+            rospy.logdebug("navbot device: %s", text)
+
+    def _param_lookup(self, name: str) -> tuple[tuple, tuple, tuple] | None:
+        try:
+            return _param_response(rospy.get_param(name))
+        except KeyError:
+            return None
+
+    # --- the serial loop ---
+
+    def _open(self) -> serial.Serial:
+        return serial.Serial(
+            self.config.port,
+            self.config.baud,
+            timeout=SERIAL_READ_TIMEOUT_S,
+            write_timeout=SERIAL_WRITE_TIMEOUT_S,
+            exclusive=True,
+        )
+
+    def _make_host(self, port: serial.Serial) -> RosserialHost:
+        return RosserialHost(
+            stream=port,
+            lookup=get_message_class,
+            on_publication=self._on_publication,
+            on_endpoint=self._on_endpoint,
+            on_fault=lambda text: rospy.logwarn("navbot: %s", text),
+            on_device_log=self._on_device_log,
+            param_lookup=self._param_lookup,
+            decode_errors=(genpy.DeserializationError, ValueError, IndexError),
+            wall_time_s=rospy.get_time,
+            sync_timeout_s=self.config.sync_timeout_s,
+            max_payload=MAX_PAYLOAD_BYTES,
+        )
+
+    def _send_pending(self, host: RosserialHost) -> None:
+        with self._lock:
+            pending, self._pending = self._pending, {}
+        for topic_name, msg in pending.items():
+            host.publish(topic_name, msg)
+
+    def _session(self, host: RosserialHost) -> None:
+        """Run one connection until shutdown; RosserialError propagates (link lost)."""
+        with self._lock:
+            self._pending.clear()  # commands from before the link are stale
+        host.start()
+        next_report_s = time.monotonic() + ERROR_REPORT_PERIOD_S
+        announced = False
+        while not self.stopping():
+            host.spin_once()
+            if host.synced and not announced:
+                announced = True
+                rospy.loginfo("navbot: device on %s answered the handshake", self.config.port)
+            self._send_pending(host)
+            if time.monotonic() >= next_report_s:
+                next_report_s = time.monotonic() + ERROR_REPORT_PERIOD_S
+                report = host.error_report()
+                if report:
+                    rospy.logwarn("navbot: %s", report)
+        # Shutdown: stop the motors first, then tell the device the host is leaving.
+        host.publish(CMD_VEL_TOPIC, Twist())
+        host.close()
+
+    def _sleep(self, duration_s: float) -> None:
+        self._stop.wait(duration_s)
+
+    def request_stop(self) -> None:
+        """Ask the serial loop to stop the board, send tx-stop and return (thread-safe)."""
+        self._stop.set()
+
+    def stopping(self) -> bool:
+        """True once a stop was requested or ROS is shutting down."""
+        return self._stop.is_set() or rospy.is_shutdown()
+
+    def run(self) -> None:
+        """Connect, serve, reconnect on failure, until ROS shuts down."""
+        cfg = self.config
+        outage_logged = False
+        while not self.stopping():
+            try:
+                port = self._open()
+            except (OSError, ValueError) as exc:  # pyserial's SerialException is an OSError
+                if not outage_logged:
+                    rospy.logwarn(
+                        "navbot: cannot open %s (%s); retrying every %g s",
+                        cfg.port,
+                        exc,
+                        cfg.reconnect_period_s,
+                    )
+                    outage_logged = True
+                self._sleep(cfg.reconnect_period_s)
+                continue
+            (rospy.logdebug if outage_logged else rospy.loginfo)(
+                "navbot: opened %s at %d baud", cfg.port, cfg.baud
+            )
+            host = self._make_host(port)
+            try:
+                self._session(host)
+            except RosserialError as exc:
+                # One line per outage: a port that opens and fails at once while the board
+                # is away would otherwise log every reconnect_period_s.
+                log = rospy.logwarn if host.frames_in or not outage_logged else rospy.logdebug
+                log(
+                    "navbot: serial link to %s lost (%s); reconnecting every %g s",
+                    cfg.port,
+                    exc,
+                    cfg.reconnect_period_s,
+                )
+                outage_logged = True
+            else:
+                outage_logged = False
+            finally:
+                port.close()
+            if not self.stopping():
+                self._sleep(cfg.reconnect_period_s)
+
+
+def main() -> int:
+    """Entry point of ``rosrun navbot navbot``; returns the process exit code."""
+    rospy.init_node("navbot")
+    try:
+        config = read_config()
+    except (ConfigError, OSError, yaml.YAMLError) as exc:
+        rospy.logfatal("navbot: bad parameter: %s", exc)
+        return 1
+    rospy.loginfo("navbot: parameters %s", config)
+    bridge = NavbotBridge(config)
+    worker = threading.Thread(target=bridge.run, name="navbot_serial", daemon=True)
+
+    def on_shutdown() -> None:
+        # Runs first in rospy's shutdown, while topics still work: stop the board before
+        # anything is torn down, and hold shutdown until the zero Twist and tx-stop are out.
+        bridge.request_stop()
+        worker.join(SHUTDOWN_GRACE_S)
+
+    # The serial loop runs on its own thread so that the SIGINT handler (rospy's shutdown,
+    # on the main thread) never interrupts it inside a publish() that holds a topic lock.
+    worker.start()
+    rospy.on_shutdown(on_shutdown)
+    while worker.is_alive():
+        worker.join(0.1)
+    if not bridge.stopping():
+        rospy.logfatal("navbot: serial loop ended unexpectedly")
+        return 1
+    return 0

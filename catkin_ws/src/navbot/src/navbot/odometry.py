@@ -1,0 +1,81 @@
+"""Differential-drive dead reckoning from measured wheel speeds. Pure: no ROS, no clock."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Pose2D:
+    """Planar pose and body velocity in the odometry frame."""
+
+    x_m: float = 0.0
+    y_m: float = 0.0
+    yaw_rad: float = 0.0
+    """Heading, wrapped to (-pi, pi]."""
+    v_mps: float = 0.0
+    """Forward speed of the wheel-axle midpoint."""
+    w_rps: float = 0.0
+    """Yaw rate, counter-clockwise positive."""
+
+
+def body_velocity(left_mps: float, right_mps: float, track_width_m: float) -> tuple[float, float]:
+    """(forward speed m/s, yaw rate rad/s) of a differential drive from its wheel speeds."""
+    return (left_mps + right_mps) / 2.0, (right_mps - left_mps) / track_width_m
+
+
+def wrap_angle(angle_rad: float) -> float:
+    """``angle_rad`` wrapped to (-pi, pi]."""
+    wrapped = math.remainder(angle_rad, math.tau)
+    return math.pi if wrapped == -math.pi else wrapped
+
+
+def integrate(
+    pose: Pose2D, left_mps: float, right_mps: float, dt_s: float, track_width_m: float
+) -> Pose2D:
+    """Advance ``pose`` by ``dt_s`` seconds of constant wheel speeds (exact arc, not Euler).
+
+    Wheel speeds are m/s at the wheel rim, positive forward; ``track_width_m`` is the distance
+    between the two wheel contact points. A non-positive ``dt_s`` only updates the velocities.
+    """
+    v, w = body_velocity(left_mps, right_mps, track_width_m)
+    if dt_s <= 0.0:
+        return Pose2D(pose.x_m, pose.y_m, pose.yaw_rad, v, w)
+    dyaw = w * dt_s
+    if abs(dyaw) < 1e-9:
+        # Straight segment: the arc formula below divides by w.
+        dx = v * dt_s * math.cos(pose.yaw_rad)
+        dy = v * dt_s * math.sin(pose.yaw_rad)
+    else:
+        radius_m = v / w
+        dx = radius_m * (math.sin(pose.yaw_rad + dyaw) - math.sin(pose.yaw_rad))
+        dy = -radius_m * (math.cos(pose.yaw_rad + dyaw) - math.cos(pose.yaw_rad))
+    return Pose2D(pose.x_m + dx, pose.y_m + dy, wrap_angle(pose.yaw_rad + dyaw), v, w)
+
+
+class Odometry:
+    """Running pose from a stream of wheel-speed samples.
+
+    ``max_dt_s`` bounds one step: a sample after a longer gap (a reconnect, a stall) only
+    updates the velocities, since nothing is known about the motion during the gap.
+    """
+
+    def __init__(self, track_width_m: float, max_dt_s: float = 0.5) -> None:
+        if not (math.isfinite(track_width_m) and track_width_m > 0.0):
+            raise ValueError(f"track_width_m must be a positive number, got {track_width_m}")
+        self.track_width_m = track_width_m
+        self.max_dt_s = max_dt_s
+        self.pose = Pose2D()
+
+    def update(self, left_mps: float, right_mps: float, dt_s: float) -> Pose2D:
+        """Add one sample (wheel speeds m/s held for ``dt_s`` s); returns the new pose."""
+        if not (math.isfinite(left_mps) and math.isfinite(right_mps) and math.isfinite(dt_s)):
+            return self.pose
+        step_s = dt_s if 0.0 < dt_s <= self.max_dt_s else 0.0
+        self.pose = integrate(self.pose, left_mps, right_mps, step_s, self.track_width_m)
+        return self.pose
+
+    def reset(self) -> None:
+        """Back to the origin, at rest."""
+        self.pose = Pose2D()

@@ -1,0 +1,396 @@
+"""navbot end to end: the real firmware in mega_sim, the real navbot node, a real roscore.
+
+mega_sim prints ``READY <pty>`` and then one JSON status line per 50 ms with the *true*
+simulated wheel state, which is what these tests judge the robot by (not the node's own
+reports, which are checked against it).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import signal
+import statistics
+import subprocess
+import threading
+import time
+from collections import deque
+from pathlib import Path
+
+import pytest
+import serial
+from conftest import RosEnv, wait_for
+from navbot import protocol
+
+pytestmark = pytest.mark.ros
+
+TRACK_M = 0.215
+LINEAR_MPS = 0.3
+ANGULAR_RPS = 0.5
+LEFT_MPS = LINEAR_MPS - ANGULAR_RPS * TRACK_M / 2
+RIGHT_MPS = LINEAR_MPS + ANGULAR_RPS * TRACK_M / 2
+STEADY_TOL = 0.05
+STOP_WITHIN_S = 0.6
+STATUS_PERIOD_S = 0.05
+CMD_RATE_HZ = 10.0
+
+
+class MegaSim:
+    """A rosrun'd mega_sim whose stdout is read here (READY line, then JSON status lines)."""
+
+    def __init__(self, ros: RosEnv, name: str, link: Path) -> None:
+        self.link = link
+        self.status: deque[tuple[float, dict]] = deque(maxlen=4000)
+        self.ready = threading.Event()
+        self.pty = ""
+        self.lines: deque[str] = deque(maxlen=200)
+        self.proc = subprocess.Popen(
+            ["rosrun", "navbot", "mega_sim", "--link", str(link)],
+            env=ros.env,
+            stdout=subprocess.PIPE,
+            stderr=open(ros.tmp / f"{name}.log", "wb"),  # noqa: SIM115 - closed at exit
+            start_new_session=True,
+        )
+        # Registered like RosEnv.spawn's processes, so the fixture stops it after the test.
+        ros.procs.append((name, self.proc))
+        threading.Thread(target=self._read, daemon=True).start()
+        if not self.ready.wait(20.0):
+            raise AssertionError(f"mega_sim gave no READY line: {list(self.lines)}")
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for raw in self.proc.stdout:
+            line = raw.decode(errors="replace").strip()
+            self.lines.append(line)
+            if line.startswith("READY"):
+                self.pty = line.split(maxsplit=1)[1]
+                self.ready.set()
+            elif line.startswith("{"):
+                try:
+                    self.status.append((time.monotonic(), json.loads(line)))
+                except json.JSONDecodeError:
+                    continue
+
+    def since(self, t0: float) -> list[dict]:
+        return [s for t, s in list(self.status) if t >= t0]
+
+    def latest(self) -> dict | None:
+        return self.status[-1][1] if self.status else None
+
+    def kill(self, ros: RosEnv) -> None:
+        """Pull the plug: the pty and the --link path vanish, as /dev/ttyACM0 does.
+
+        SIGTERM rather than SIGKILL: a SIGKILLed sim leaves its symlink pointing at a pty
+        number that another process (another test) may get next.
+        """
+        os.killpg(self.proc.pid, signal.SIGTERM)
+        self.proc.wait(5)
+        ros.procs = [(n, p) for n, p in ros.procs if p is not self.proc]
+
+
+class CmdVel:
+    """Publishes a Twist on /cmd_vel at 10 Hz while ``command`` is set."""
+
+    def __init__(self) -> None:
+        import rospy
+        from geometry_msgs.msg import Twist
+
+        self._twist_cls = Twist
+        self.pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
+        self.command: tuple[float, float] | None = None
+        self.last_sent = 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(1.0 / CMD_RATE_HZ):
+            command = self.command
+            if command is not None:
+                msg = self._twist_cls()
+                msg.linear.x, msg.angular.z = command
+                self.pub.publish(msg)
+                self.last_sent = time.monotonic()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.pub.unregister()
+
+
+class Recorder:
+    """Keeps (arrival time, msg) of a topic, bounded."""
+
+    def __init__(self, topic: str, cls: type) -> None:
+        import rospy
+
+        self.msgs: deque[tuple[float, object]] = deque(maxlen=2000)
+        self.sub = rospy.Subscriber(topic, cls, lambda m: self.msgs.append((time.monotonic(), m)))
+
+    def since(self, t0: float) -> list:
+        return [m for t, m in list(self.msgs) if t >= t0]
+
+
+def wheel(status: dict, side: str) -> float:
+    return float(status[side]["speed_mps"])
+
+
+def within(value: float, target: float, tol: float = STEADY_TOL) -> bool:
+    return abs(value - target) <= tol * abs(target)
+
+
+def assert_steady(sim: MegaSim, speed: Recorder, odom: Recorder, window_s: float = 1.0) -> None:
+    """Over ``window_s``: true wheel speeds, /speed and /odom all match the command.
+
+    Judged by the median and by the share of samples within 5 % (at least 80 %), so one
+    scheduler hiccup on a loaded 2-core machine does not fail the run, while a wrong speed,
+    a wrong side or a stalled loop still does.
+    """
+    t0 = time.monotonic()
+    time.sleep(window_s)
+    samples = sim.since(t0)
+    assert len(samples) >= 0.6 * window_s / 0.05, "mega_sim status stopped flowing"
+    for side, target in (("left", LEFT_MPS), ("right", RIGHT_MPS)):
+        values = [wheel(s, side) for s in samples]
+        share = sum(within(v, target) for v in values) / len(values)
+        median = statistics.median(values)
+        print(
+            f"steady state {side}: median {median:.4f} m/s (want {target:.4f}, error "
+            f"{abs(median - target) / target:.1%}), {share:.0%} of samples within 5 %"
+        )
+        assert within(median, target) and share >= 0.8, (side, values)
+    reported = speed.since(t0)
+    assert len(reported) >= 10, "navbot republished too little on /speed"
+    assert within(statistics.median(m.vector.x for m in reported), LEFT_MPS)
+    assert within(statistics.median(m.vector.y for m in reported), RIGHT_MPS)
+    odoms = odom.since(t0)
+    assert len(odoms) >= 10, "navbot published too little on /odom"
+    assert within(statistics.median(m.twist.twist.linear.x for m in odoms), LINEAR_MPS)
+    assert within(statistics.median(m.twist.twist.angular.z for m in odoms), ANGULAR_RPS)
+
+
+def _first(sim: MegaSim, since_s: float, pred, timeout_s: float) -> float:
+    """Seconds from ``since_s`` to the first status sample satisfying ``pred``."""
+
+    def found() -> float | None:
+        for t, s in list(sim.status):
+            if t >= since_s and pred(s):
+                return t - since_s
+        return None
+
+    return wait_for(found, timeout_s)
+
+
+def wait_undriven(sim: MegaSim, since_s: float, timeout_s: float = 3.0) -> float:
+    """Seconds from ``since_s`` until the firmware drives neither motor (pwm 0 on both)."""
+    return _first(
+        sim, since_s, lambda s: s["left"]["pwm"] == 0 and s["right"]["pwm"] == 0, timeout_s
+    )
+
+
+def wait_stopped(sim: MegaSim, since_s: float, timeout_s: float = 3.0) -> float:
+    """Seconds from ``since_s`` until both wheels are undriven and at rest (< 0.01 m/s)."""
+
+    def at_rest(s: dict) -> bool:
+        return all(s[w]["pwm"] == 0 and abs(wheel(s, w)) < 0.01 for w in ("left", "right"))
+
+    return _first(sim, since_s, at_rest, timeout_s)
+
+
+def moving(sim: MegaSim, since_s: float) -> bool:
+    return any(
+        s["left"]["pwm"] > 0 and wheel(s, "left") > 0.5 * LEFT_MPS for s in sim.since(since_s)
+    )
+
+
+@pytest.fixture
+def rig(ros: RosEnv):
+    from geometry_msgs.msg import Vector3Stamped
+    from nav_msgs.msg import Odometry
+
+    link = ros.tmp / "ttyMEGA"
+    sim = MegaSim(ros, "mega_sim", link)
+    navbot = ros.rosrun("navbot", "navbot", "navbot", f"_port:={link}")
+    cmd = CmdVel()
+    speed = Recorder("/speed", Vector3Stamped)
+    odom = Recorder("/odom", Odometry)
+    try:
+        wait_for(lambda: speed.msgs, 20.0)  # handshake and time sync done, speed flowing
+        yield ros, sim, navbot, cmd, speed, odom
+        # Clean shutdown is part of the contract: SIGINT -> zero Twist, tx-stop, exit 0.
+        if navbot.poll() is None:
+            os.killpg(navbot.pid, signal.SIGINT)
+            assert navbot.wait(10.0) == 0, ros.log("navbot")[-4000:]
+    finally:
+        cmd.close()
+        speed.sub.unregister()
+        odom.sub.unregister()
+
+
+def test_drive_stop_and_nan(rig) -> None:
+    ros, sim, navbot, cmd, speed, odom = rig
+    # 1. Drive: the true wheel speeds reach the command, and /speed and /odom say so.
+    cmd.command = (LINEAR_MPS, ANGULAR_RPS)
+    start = time.monotonic()
+    wait_for(lambda: moving(sim, start), 5.0)
+    time.sleep(1.5)  # settle
+    assert_steady(sim, speed, odom)
+    odom_before = odom.msgs[-1][1].pose.pose.position
+
+    # 2. Stop publishing: the firmware's watchdog stops the wheels.
+    cmd.command = None
+    time.sleep(0.15)
+    last_cmd_s = cmd.last_sent
+    undriven_s = wait_undriven(sim, last_cmd_s)
+    rest_s = wait_stopped(sim, last_cmd_s)
+    first = next(s for t, s in list(sim.status) if t >= last_cmd_s + undriven_s - 1e-9)
+    watchdog_sim_s = first["t_s"] - first["last_rx_t_s"]
+    print(
+        f"after the last /cmd_vel: motors undriven in {undriven_s * 1000:.0f} ms wall "
+        f"(first status line showing it; {watchdog_sim_s * 1000:.0f} ms sim time after the "
+        f"board's last received byte), wheels at rest in {rest_s * 1000:.0f} ms"
+    )
+    # 500 ms firmware watchdog + relay + one 50 ms status period of sampling.
+    assert undriven_s <= STOP_WITHIN_S + STATUS_PERIOD_S
+    assert watchdog_sim_s <= STOP_WITHIN_S
+    # Coasting down from ~0.35 m/s afterwards is the motor's own time constant.
+    assert rest_s <= STOP_WITHIN_S + 0.6
+    assert math.hypot(odom_before.x, odom_before.y) > 0.3  # odometry integrated the drive
+
+    # 3. NaN: refused by the node, which sends zero instead, long before the watchdog.
+    cmd.command = (LINEAR_MPS, ANGULAR_RPS)
+    start = time.monotonic()
+    wait_for(lambda: moving(sim, start), 5.0)
+    time.sleep(0.5)
+    cmd.command = (math.nan, 0.0)
+    nan_s = time.monotonic()
+    nan_stop_s = wait_undriven(sim, nan_s)
+    print(f"NaN twist: motors undriven after {nan_stop_s * 1000:.0f} ms")
+    # Well before the 500 ms watchdog: the node relayed a zero Twist instead.
+    assert nan_stop_s < 0.35
+    time.sleep(1.0)  # NaN keeps coming at 10 Hz: the wheels stay stopped
+    later = sim.since(time.monotonic() - 0.8)
+    assert later and all(s["left"]["pwm"] == 0 and s["right"]["pwm"] == 0 for s in later)
+    log = (ros.tmp / "navbot.log").read_text(errors="replace")
+    assert log.count("NaN or inf refused") == 1, "one log line per NaN burst"
+
+    # 4. Shutdown while driving (and while /cmd_vel keeps coming): zero Twist, tx-stop.
+    cmd.command = (LINEAR_MPS, ANGULAR_RPS)
+    start = time.monotonic()
+    wait_for(lambda: moving(sim, start), 5.0)
+    time.sleep(0.3)
+    rx_before = sim.latest()["rx_bytes"]
+    sigint_s = time.monotonic()
+    os.killpg(navbot.pid, signal.SIGINT)
+    assert navbot.wait(10.0) == 0
+    shutdown_stop_s = wait_undriven(sim, sigint_s)
+    print(f"navbot shutdown: motors undriven {shutdown_stop_s * 1000:.0f} ms after SIGINT")
+    assert shutdown_stop_s < 0.35  # the zero Twist, not the 500 ms watchdog
+    time.sleep(0.2)
+    # At least a zero Twist frame (8 + 48 bytes) and the 8-byte tx-stop reached the board.
+    assert sim.latest()["rx_bytes"] - rx_before >= 64
+    cmd.command = None
+
+
+def test_reconnects_after_the_board_goes_away(rig) -> None:
+    ros, sim, navbot, cmd, speed, odom = rig
+    link = sim.link
+    sim.kill(ros)
+    cmd.command = (LINEAR_MPS, ANGULAR_RPS)  # commands while the board is gone go nowhere
+    wait_for(lambda: "lost" in (ros.tmp / "navbot.log").read_text(errors="replace"), 5.0)
+    time.sleep(1.5)
+    assert navbot.poll() is None, "navbot must survive the port disappearing"
+    sim2 = MegaSim(ros, "mega_sim_2", link)
+    back = time.monotonic()
+    wait_for(lambda: moving(sim2, back), 10.0)
+    reconnect_s = time.monotonic() - back
+    print(f"reconnected and driving {reconnect_s:.2f} s after mega_sim restarted")
+    time.sleep(1.5)
+    assert_steady(sim2, speed, odom)
+    cmd.command = None
+    log = (ros.tmp / "navbot.log").read_text(errors="replace")
+    assert "Traceback" not in log
+
+
+def broken_copy(good: bytes, rng: random.Random) -> bytes:
+    """``good`` damaged one way or another, followed by a little noise."""
+    broken = bytearray(good)
+    kind = rng.randrange(4)
+    if kind == 0:  # one payload byte changed: the checksum no longer matches
+        broken[rng.randrange(7, len(broken) - 1)] ^= rng.randrange(1, 256)
+    elif kind == 1:  # wrong checksum
+        broken[-1] ^= rng.randrange(1, 256)
+    elif kind == 2:  # wrong length checksum
+        broken[4] ^= rng.randrange(1, 256)
+    else:  # truncated
+        del broken[rng.randrange(2, len(broken) - 1) :]
+    return bytes(broken) + bytes(rng.randrange(256) for _ in range(rng.randrange(0, 40)))
+
+
+def test_corrupted_frames_never_move_a_wheel(ros: RosEnv) -> None:
+    """A second board with no navbot: the test is its host and writes garbage to it."""
+    from geometry_msgs.msg import Twist
+
+    sim = MegaSim(ros, "mega_sim_alone", ros.tmp / "ttyALONE")
+    port = serial.Serial(sim.pty, 57600, timeout=0.05)
+    rng = random.Random(1234)
+
+    def twist_frame(linear: float, angular: float) -> bytes:
+        import io
+
+        msg = Twist()
+        msg.linear.x, msg.angular.z = linear, angular
+        buff = io.BytesIO()
+        msg.serialize(buff)
+        return protocol.encode_frame(101, buff.getvalue())  # config.h TOPIC_ID_CMD_VEL
+
+    try:
+        # Handshake, so that the firmware listens to cmd_vel at all (else this is vacuous).
+        port.write(protocol.REQUEST_TOPICS_FRAME)
+        parser = protocol.FrameParser()
+        frames = wait_for(lambda: parser.feed(port.read(256)), 5.0)
+        assert any(f.topic_id == protocol.TOPIC_TIME for f in frames)
+        good = twist_frame(LINEAR_MPS, ANGULAR_RPS)
+
+        # Positive control: a good frame does move the wheel.
+        start = time.monotonic()
+        port.write(good)
+        wait_for(lambda: any(s["left"]["pwm"] > 0 for s in sim.since(start)), 3.0)
+        wait_undriven(sim, time.monotonic(), 3.0)  # the watchdog
+
+        # Garbage: random bytes and broken copies of the good frame, sent over 2 s. The
+        # whole stream is checked with the shared acceptance rule (the vectors file's, which
+        # the firmware's parser follows too) to hold no frame, and to let a good frame after
+        # it through, so a chance-valid frame can never make this test flaky.
+        while True:
+            chunks = [broken_copy(good, rng) for _ in range(150)]
+            garbage = b"".join(chunks)
+            if not protocol.FrameParser().feed(garbage) and protocol.FrameParser().feed(
+                garbage + good
+            ) == [protocol.Frame(101, good[7:-1])]:
+                break
+        start = time.monotonic()
+        for chunk in chunks:
+            port.write(chunk)
+            port.read(port.in_waiting)  # keep the board's output drained
+            time.sleep(2.0 / len(chunks))
+        time.sleep(0.3)
+        during = sim.since(start)
+        assert len(during) >= 30
+        assert all(s["left"]["pwm"] == 0 and s["right"]["pwm"] == 0 for s in during)
+
+        # The parser recovered: a good frame still moves the wheel.
+        start = time.monotonic()
+        port.write(good)
+        wait_for(lambda: any(s["left"]["pwm"] > 0 for s in sim.since(start)), 3.0)
+    finally:
+        port.close()
+
+
+def test_bad_parameter_stops_the_node_with_its_name(ros: RosEnv) -> None:
+    proc = ros.rosrun("navbot_bad", "navbot", "navbot", "_max_linear_mps:=-1", "__name:=navbot")
+    assert proc.wait(20) == 1
+    log = ros.log("navbot_bad")
+    assert "~max_linear_mps" in log and "FATAL" in log and "Traceback" not in log
