@@ -7,22 +7,19 @@ reports, which are checked against it).
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import random
 import signal
 import statistics
-import subprocess
 import threading
 import time
-from collections import deque
-from pathlib import Path
 
 import pytest
 import serial
 from conftest import RosEnv, wait_for
 from navbot import protocol
+from rostools import MegaSim, Recorder
 
 pytestmark = pytest.mark.ros
 
@@ -35,59 +32,6 @@ STEADY_TOL = 0.05
 STOP_WITHIN_S = 0.6
 STATUS_PERIOD_S = 0.05
 CMD_RATE_HZ = 10.0
-
-
-class MegaSim:
-    """A rosrun'd mega_sim whose stdout is read here (READY line, then JSON status lines)."""
-
-    def __init__(self, ros: RosEnv, name: str, link: Path) -> None:
-        self.link = link
-        self.status: deque[tuple[float, dict]] = deque(maxlen=4000)
-        self.ready = threading.Event()
-        self.pty = ""
-        self.lines: deque[str] = deque(maxlen=200)
-        self.proc = subprocess.Popen(
-            ["rosrun", "navbot", "mega_sim", "--link", str(link)],
-            env=ros.env,
-            stdout=subprocess.PIPE,
-            stderr=open(ros.tmp / f"{name}.log", "wb"),  # noqa: SIM115 - closed at exit
-            start_new_session=True,
-        )
-        # Registered like RosEnv.spawn's processes, so the fixture stops it after the test.
-        ros.procs.append((name, self.proc))
-        threading.Thread(target=self._read, daemon=True).start()
-        if not self.ready.wait(20.0):
-            raise AssertionError(f"mega_sim gave no READY line: {list(self.lines)}")
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for raw in self.proc.stdout:
-            line = raw.decode(errors="replace").strip()
-            self.lines.append(line)
-            if line.startswith("READY"):
-                self.pty = line.split(maxsplit=1)[1]
-                self.ready.set()
-            elif line.startswith("{"):
-                try:
-                    self.status.append((time.monotonic(), json.loads(line)))
-                except json.JSONDecodeError:
-                    continue
-
-    def since(self, t0: float) -> list[dict]:
-        return [s for t, s in list(self.status) if t >= t0]
-
-    def latest(self) -> dict | None:
-        return self.status[-1][1] if self.status else None
-
-    def kill(self, ros: RosEnv) -> None:
-        """Pull the plug: the pty and the --link path vanish, as /dev/ttyACM0 does.
-
-        SIGTERM rather than SIGKILL: a SIGKILLed sim leaves its symlink pointing at a pty
-        number that another process (another test) may get next.
-        """
-        os.killpg(self.proc.pid, signal.SIGTERM)
-        self.proc.wait(5)
-        ros.procs = [(n, p) for n, p in ros.procs if p is not self.proc]
 
 
 class CmdVel:
@@ -118,19 +62,6 @@ class CmdVel:
         self._stop.set()
         self._thread.join()
         self.pub.unregister()
-
-
-class Recorder:
-    """Keeps (arrival time, msg) of a topic, bounded."""
-
-    def __init__(self, topic: str, cls: type) -> None:
-        import rospy
-
-        self.msgs: deque[tuple[float, object]] = deque(maxlen=2000)
-        self.sub = rospy.Subscriber(topic, cls, lambda m: self.msgs.append((time.monotonic(), m)))
-
-    def since(self, t0: float) -> list:
-        return [m for t, m in list(self.msgs) if t >= t0]
 
 
 def wheel(status: dict, side: str) -> float:
