@@ -16,11 +16,21 @@ test: setup  ## lint, then the whole test suite (unit, ROS, firmware)
 	@$(ENV) ruff check . && ruff format --check --quiet . 2>/dev/null || { echo "ruff: see above"; exit 1; }
 	@$(ENV) python -m pytest
 
+report: setup ## the paper's experiments from the bags: Table 2, Fig. 7-10, tracking; results/report/
+	@$(ENV) python scripts/report.py
+
 lint: setup  ## ruff only
 	@$(ENV) ruff check . && ruff format --check .
 
 firmware:    ## build the Mega firmware and the simulator (make -C arduino)
 	@$(MAKE) -s -C arduino all
+
+bench: setup ## time the node's per-frame work against the paper's pipeline (BENCH_FRAMES=bags/walk.bag)
+	@$(ENV) rosrun person_following bench --compare $${BENCH_FRAMES:-bags/walk.bag}
+
+.PHONY: follow-sim
+follow-sim: setup ## closed loop: every scenario x both controllers through the real chain (~8 min), writes results/follow_sim/
+	@$(ENV) python scripts/follow_sim_report.py
 
 clean:       ## remove build outputs (keeps .venv)
 	rm -rf catkin_ws/build catkin_ws/devel results

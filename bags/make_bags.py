@@ -203,16 +203,25 @@ def reenter(cast: Cast, rng: np.random.Generator) -> list[Frame]:
 
 
 def distractor_middle(cast: Cast, rng: np.random.Generator) -> list[Frame]:
-    # The target stands in the left region at 2 m; a distractor stands in the middle,
-    # within following range, and shifts a little.
-    keys = [(0.0, 0.0, 1.8), (2.5, 0.0, 1.8), (3.5, 0.1, 1.9), (6.0, 0.1, 1.9)]
+    # The robot locks on the target standing in the middle at 2 m; she then steps into
+    # the left region, and a distractor walks in from the right and stays in the middle
+    # region within following range: the spot auto-lock would pick if it started now.
+    target_keys = [(0.0, 0.0, 2.0), (2.0, 0.0, 2.0), (3.0, 0.85, 2.0), (8.0, 0.85, 2.0)]
+    other_keys = [
+        (0.0, -2.5, 1.8),
+        (2.5, -2.5, 1.8),
+        (4.0, 0.0, 1.8),
+        (5.5, 0.1, 1.9),
+        (8.0, 0.1, 1.9),
+    ]
     frames = []
-    for t in frames_at(6.0):
-        y, d = path(t, keys)
+    for t in frames_at(8.0):
+        ty, td = path(t, target_keys)
+        oy, od = path(t, other_keys)
         frames.append(
             [
-                cast.person(TARGET, 0.85 + sway(t), 2.0, 1, True),
-                cast.person("woman_red", y + sway(t + 0.4), d, 2),
+                cast.person(TARGET, ty + sway(t), td, 1, True),
+                cast.person("woman_red", oy + sway(t + 0.4), od, 2),
             ]
         )
     return frames

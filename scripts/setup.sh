@@ -40,6 +40,10 @@ else
   say "venv: requirements current"
 fi
 PYTHONPATH=catkin_ws/src/person_following/src .venv/bin/python -m person_following.detector
+# 2b. ONNX exports of the checked weights for the onnxruntime backends (fp32 and int8),
+#     derived here, never downloaded; cached under .venv/share keyed by the weights' and
+#     cfg's sha256, so this is a quick no-op when current.
+PYTHONPATH=catkin_ws/src/person_following/src .venv/bin/python -m person_following.onnx_backend
 
 # 3. catkin workspace, built with the venv's python (Debian's + our pins), never pyenv's:
 #    the relays rosrun finds in devel/lib carry this interpreter in their shebang.

@@ -11,6 +11,7 @@ import time
 from collections import deque
 from pathlib import Path
 
+from person_following.bagio import read_frames
 from person_following.rosproc import RosEnv
 
 
@@ -53,6 +54,10 @@ class MegaSim:
     def since(self, t0: float) -> list[dict]:
         return [s for t, s in list(self.status) if t >= t0]
 
+    def status_between(self, t0: float, t1: float) -> list[tuple[float, dict]]:
+        """(arrival time, status) with t0 <= arrival <= t1 (time.monotonic())."""
+        return [(t, s) for t, s in list(self.status) if t0 <= t <= t1]
+
     def latest(self) -> dict | None:
         return self.status[-1][1] if self.status else None
 
@@ -94,3 +99,8 @@ class Recorder:
 
     def close(self) -> None:
         self.sub.unregister()
+
+
+def truth_by_stamp(bag: Path) -> dict[int, dict]:
+    """A bag's /ground_truth JSON per camera frame, keyed by the frame's stamp (ns)."""
+    return {f.stamp_ns: f.truth for f in read_frames(bag) if f.truth}

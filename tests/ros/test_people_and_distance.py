@@ -1,8 +1,14 @@
-"""people_and_distance under a real roscore, started by rosrun, fed frames on a topic."""
+"""people_and_distance under a real roscore, started by rosrun, fed frames on a topic.
+
+The node follows the person it locked on, so these tests first show it the person in
+the middle (with ``_lock_time_s:=0`` a track locks as soon as it is confirmed, on its
+second frame), then walk her to where the test needs her. ``_controller:=region``
+gives the paper's exact Table 1 commands; the proportional mode is tested with bags
+in test_target_bags.py.
+"""
 
 from __future__ import annotations
 
-import threading
 import time
 from pathlib import Path
 
@@ -12,10 +18,13 @@ import pytest
 import rospy
 from conftest import wait_for
 from geometry_msgs.msg import PointStamped, Twist
+from rostools import Recorder
 from sensor_msgs.msg import CompressedImage, Image
 
 pytestmark = pytest.mark.ros
 PERSON = cv2.imread("/usr/share/darknet/data/person.jpg")  # 640x424, woman at x 180..278
+LOCK_ARGS = ("_controller:=region", "_lock_time_s:=0")
+WALK_STEP_PX = 30  # per frame: a brisk walk the tracker must keep up with
 
 
 def frame_with_person_at(center_x: int) -> np.ndarray:
@@ -23,27 +32,6 @@ def frame_with_person_at(center_x: int) -> np.ndarray:
     frame = np.zeros((480, 640, 3), np.uint8)
     frame[28:452] = np.roll(PERSON, center_x - 229, axis=1)
     return frame
-
-
-class Recorder:
-    """Collects messages of one topic in the test process."""
-
-    def __init__(self, topic: str, cls: type) -> None:
-        self.msgs: list = []
-        self.lock = threading.Lock()
-        self.sub = rospy.Subscriber(topic, cls, self._cb, queue_size=100)
-
-    def _cb(self, msg) -> None:
-        with self.lock:
-            self.msgs.append(msg)
-
-    def take(self) -> list:
-        with self.lock:
-            out, self.msgs = self.msgs, []
-        return out
-
-    def close(self) -> None:
-        self.sub.unregister()
 
 
 @pytest.fixture
@@ -58,6 +46,7 @@ def node(ros):
         "people_and_distance",
         "_image_topic:=/camera/image_raw",
         "_stale_timeout_s:=5.0",
+        *LOCK_ARGS,
     )
     wait_for(lambda: raw.get_num_connections() > 0 and cmd.sub.get_num_connections() > 0, 30)
     yield proc, raw, cmd, target
@@ -85,10 +74,25 @@ def send_and_answer(raw, cmd, msg) -> Twist:
     return wait_for(lambda: cmd.take() or None, 15)[0]
 
 
+def lock_and_walk(pub, cmd, to_x: int, make_msg=None) -> Twist:
+    """Show the person in the middle until the node locks on her (it drives forward),
+    walk her to ``to_x`` and return the answer to the last frame."""
+    make_msg = make_msg or (lambda x: image_msg(frame_with_person_at(x), rospy.Time.now()))
+    answers = [send_and_answer(pub, cmd, make_msg(320)) for _ in range(3)]
+    assert answers[-1].linear.x > 0, "the node did not lock on the person in the middle"
+    step = WALK_STEP_PX if to_x > 320 else -WALK_STEP_PX
+    answer = answers[-1]
+    for x in [*range(320 + step, to_x, step), to_x]:
+        answer = send_and_answer(pub, cmd, make_msg(x))
+    return answer
+
+
 @pytest.mark.parametrize(("center_x", "label"), [(320, "forward"), (80, "left"), (560, "right")])
 def test_region_commands_and_target(node, center_x, label):
     proc, raw, cmd, target = node
     stamp = rospy.Time(1000, 5)
+    lock_and_walk(raw, cmd, center_x)
+    target.take()
     answer = send_and_answer(raw, cmd, image_msg(frame_with_person_at(center_x), stamp))
     want = {"forward": (0.3, 0.0), "left": (0.0, 0.5), "right": (0.0, -0.5)}[label]
     assert (answer.linear.x, answer.angular.z) == pytest.approx(want)
@@ -103,10 +107,7 @@ def test_region_commands_and_target(node, center_x, label):
 
 def test_shutdown_publishes_a_zero_twist(node, ros):
     proc, raw, cmd, target = node
-    assert (
-        send_and_answer(raw, cmd, image_msg(frame_with_person_at(320), rospy.Time.now())).linear.x
-        > 0
-    )
+    assert lock_and_walk(raw, cmd, 320).linear.x > 0
     ros.stop(proc)
     last = wait_for(lambda: cmd.take() or None, 5)[-1]
     assert (last.linear.x, last.angular.z) == (0.0, 0.0)
@@ -114,7 +115,7 @@ def test_shutdown_publishes_a_zero_twist(node, ros):
 
 def test_no_person_gives_zero_twist_and_no_target(node):
     proc, raw, cmd, target = node
-    send_and_answer(raw, cmd, image_msg(frame_with_person_at(320), rospy.Time.now()))
+    lock_and_walk(raw, cmd, 320)
     target.take()
     answer = send_and_answer(
         raw, cmd, image_msg(np.zeros((480, 640, 3), np.uint8), rospy.Time.now())
@@ -126,6 +127,7 @@ def test_no_person_gives_zero_twist_and_no_target(node):
 
 def test_bad_frames_give_zero_twist_and_the_node_survives(node, ros):
     proc, raw, cmd, target = node
+    lock_and_walk(raw, cmd, 320)
     good = image_msg(frame_with_person_at(320), rospy.Time.now())
     bad = [
         image_msg(frame_with_person_at(320), rospy.Time.now(), encoding="yuv422"),
@@ -149,12 +151,18 @@ def test_compressed_topic_and_truncated_jpeg(ros):
         "people_and_distance",
         "_image_topic:=/cam/compressed",
         "_stale_timeout_s:=5.0",
+        *LOCK_ARGS,
     )
     try:
         wait_for(lambda: pub.get_num_connections() > 0, 30)
-        jpeg = cv2.imencode(".jpg", frame_with_person_at(560))[1].tobytes()
-        ok = send_and_answer(pub, cmd, CompressedImage(format="jpeg", data=jpeg))
+
+        def jpeg_at(x: int) -> CompressedImage:
+            data = cv2.imencode(".jpg", frame_with_person_at(x))[1].tobytes()
+            return CompressedImage(format="jpeg", data=data)
+
+        ok = lock_and_walk(pub, cmd, 560, jpeg_at)
         assert ok.angular.z < 0
+        jpeg = jpeg_at(560).data
         broken = send_and_answer(pub, cmd, CompressedImage(format="jpeg", data=jpeg[:300]))
         assert (broken.linear.x, broken.angular.z) == (0.0, 0.0)
     finally:
@@ -198,6 +206,8 @@ def test_stale_camera_gives_zero_twist_not_the_last_command(ros):
         ("_input_size_px:=300", "input_size_px"),
         ("_model:=/nonexistent.weights", "model file not found"),
         ("_camra:=0", "~camra"),
+        ("_controller:=pid", "controller"),
+        ("_max_linear_accel_mps2:=-1", "max_linear_accel_mps2"),
     ],
 )
 def test_bad_parameter_stops_the_node_with_its_name(ros, arg, name):

@@ -14,22 +14,70 @@ stale_timeout_s: 0.5        # no new frame for this long -> publish a zero Twist
 model: ""                   # "" = the bundled YOLOv3-tiny; or a darknet .weights (the paper's yolov4-tiny) or .onnx
 model_config: ""            # darknet .cfg of `model`; "" = model path with .cfg
 input_size_px: 416          # network input (multiple of 32)
-confidence: 0.4
+confidence: 0.4             # a detection >= this is "high": it may start a track
+track_low_confidence: 0.2   # the detector runs at this threshold; [this, confidence) may only continue a track (ByteTrack)
 nms: 0.3
-threads: 2                  # OpenCV threads; 0 = OpenCV's choice
+threads: 2                  # inference threads (OpenCV or onnxruntime); 0 = the library's choice
+backend: onnxruntime        # opencv = cv2.dnn (the paper's, the reference); onnxruntime = the same
+                            # network exported to ONNX by this project (~2.5x faster, same boxes);
+                            # onnxruntime-int8 = that export int8-quantized (faster, boxes differ a little)
+letterbox: false            # onnxruntime only: true = keep the aspect (640x480 -> 416x320 at 416,
+                            # faster, boxes shift a few px); false = stretch to square as cv2.dnn does
 
 # --- distance: d* = w*f/Bx (paper Eq. 5) ---
 calibration: ""             # calibration YAML written by `calibrate`; "" = config/calibration.yaml
 focal_length_px: 0.0        # > 0 overrides the calibration file's value
 person_width_m: 0.0         # > 0 overrides the calibration file's person width
 
-# --- region controller (paper Table 1) ---
+# --- controller ---
+controller: proportional    # proportional (smooth, keeps follow_distance_m) | region (the paper's Table 1)
+
+# --- region controller (paper Table 1); its regions also define "middle" for auto-lock ---
 left_bound_px: 200          # box centre left of this: turn left
 right_bound_px: -200        # box centre right of this: turn right; negative = image width minus this
 backward_below_m: 1.0       # middle region, d* <= this: back up
 forward_up_to_m: 5.0        # middle region, d* <= this: go forward; beyond: stop
 linear_speed_mps: 0.3       # the paper's code sends 2.0; 0.3 m/s is a safe indoor speed
 angular_speed_rps: 0.5      # the paper's code sends 4.0
+
+# --- proportional controller ---
+follow_distance_m: 1.5      # distance kept from the target
+distance_deadband_m: 0.1    # no linear speed within this of follow_distance_m
+max_follow_distance_m: 5.0  # beyond this do not drive forward (the paper stops beyond 5 m)
+linear_gain_per_s: 0.6      # m/s per m of distance error
+angular_gain_per_s: 1.5     # rad/s per rad of bearing (bearing = atan(offset px / focal px))
+turn_in_place_rad: 0.5      # forward speed fades to 0 as |bearing| reaches this: turn first
+max_linear_mps: 0.5
+max_reverse_mps: 0.2
+max_angular_rps: 0.8
+max_linear_accel_mps2: 0.5  # limits speeding up only: stopping and braking are immediate
+max_angular_accel_rps2: 2.0
+feedforward_gain: 1.0       # share of the target's own speed (~target_speed_window_s) driven at, so
+                            # the robot keeps pace without lagging by speed/gain; 0 = none. Never
+                            # backward, at most max_linear_mps
+feedforward_fade_m: 0.3     # the feed-forward fades to 0 as the target comes this much nearer than
+                            # follow_distance_m (a sudden stop in front of the robot)
+moving_speed_mps: 0.1       # the target walks faster than this: moving_deadband_m replaces
+moving_deadband_m: 0.02     # distance_deadband_m (a deadband behind a walker is a steady lag)
+
+# --- tracking and the target ---
+target_policy: lock         # lock = follow one chosen person (auto-lock below, or ~select); nearest = the
+                            # paper's: the widest box of each frame, no identity (needs controller: region)
+track_lost_frames: 30       # frames an unseen track is kept (predicted) before it is forgotten
+lock_time_s: 1.0            # auto-lock on a person in the middle region, in range, for this long
+lock_min_distance_m: 0.5    # auto-lock range
+lock_max_distance_m: 4.0
+occluded_timeout_s: 1.0     # target unseen (stopped, "occluded") this long -> "searching"
+search_time_s: 3.0          # "searching" this long -> "lost" (stays stopped)
+search_turn_rps: 0.3        # while searching, turn toward the side it left by (0 = do not turn)
+accept_similarity: 0.55     # appearance (0..1) the target's own track must keep, else refused
+reacquire_similarity: 0.75  # appearance another track needs to be taken as the target
+distance_time_constant_s: 0.3  # low-pass of the target's distance
+target_speed_window_s: 0.5  # the target's speed along the camera axis: least-squares slope of her
+                            # distance plus the robot's travel over this many seconds of frames
+robot_speed_topic: /odom    # nav_msgs/Odometry whose twist.linear.x is the robot's measured forward
+                            # speed (navbot's); "" or no message within stale_timeout_s = the last
+                            # commanded speed
 
 # --- output ---
 annotate: true              # draw ~annotated (only while it has subscribers)

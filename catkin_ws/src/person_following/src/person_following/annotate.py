@@ -1,4 +1,5 @@
-"""Annotated frames as the paper's Figure 2: boxes, score, distance, region lines, state."""
+"""Annotated frames as the paper's Figure 2: boxes, score, distance, region lines, state;
+plus each track's id, and the target's id and state (locked / occluded / searching / lost)."""
 
 from __future__ import annotations
 
@@ -28,12 +29,18 @@ def annotate(
         cv2.rectangle(out, (x, y), (x + w, y + bh), colour, 2)
         ident = f"#{person.track_id} " if person.track_id >= 0 else ""
         label = f"{ident}person {person.detection.score:.2f} {person.distance_m:.2f} m"
+        if person is result.target:
+            label = f"TARGET {label}"
         cv2.putText(out, label, (x, max(y - 6, 12)), _FONT, 0.5, colour, 1, cv2.LINE_AA)
     cmd = result.command
     status = (
         f"{result.state}: {cmd.label} v={cmd.linear_mps:+.2f} m/s w={cmd.angular_rps:+.2f} rad/s"
     )
-    for text, row in ((status, 22), (note, 44)):
+    target = ""
+    if result.target_state:
+        ident = f"#{result.target_id}" if result.target_id >= 0 else "none"
+        target = f"target {ident} {result.target_state}"
+    for text, row in ((status, 22), (target, 44), (note, 66)):
         if text:
             cv2.putText(out, text, (8, row), _FONT, 0.55, (0, 0, 0), 3, cv2.LINE_AA)
             cv2.putText(out, text, (8, row), _FONT, 0.55, (255, 255, 255), 1, cv2.LINE_AA)

@@ -5,26 +5,40 @@ capture thread keeps only the newest frame, and the main loop processes it,
 so a slow frame never queues old ones behind it (the dropped ones are counted).
 Every processed frame yields exactly one Twist on /cmd_vel; no frame within
 ``~stale_timeout_s`` yields a zero Twist, never a repeat of the last command.
+
+The target: ``~select`` (std_msgs/Int32, a track id) and ``~release``
+(std_msgs/Empty) are queued by their callbacks and applied by the main loop
+before the next frame, so the pipeline is only ever touched by one thread.
+``~robot_speed_topic`` (nav_msgs/Odometry, navbot's /odom) gives the robot's measured
+forward speed, from which the pipeline tells the target's own speed from the robot's.
+``~target_state`` (std_msgs/String, JSON {"id", "state", "stamp_ns"}) is
+published for every processed frame; ``~people`` (JSON) lists the tracks in
+view with their ids, for an operator to pick one to ``~select``.
 """
 
 from __future__ import annotations
 
+import json
 import threading
 import time
+from collections import deque
 
 import rospy
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
 from sensor_msgs.msg import CompressedImage, Image
+from std_msgs.msg import Empty, Int32, String
 
 from . import params
 from .annotate import annotate
-from .control import STOP, Command, RegionController
+from .control import STOP, Command
 from .detector import DetectorError, PersonDetector
 from .frames import FrameError, decode_compressed, decode_raw
-from .pipeline import FrameResult, Pipeline
+from .pipeline import FrameResult
 from .source import CameraSource, SourceError
 
 NODE_NAME = "people_and_distance"
+MAX_PENDING_REQUESTS = 8  # operator requests between two frames; older ones are dropped
 
 
 class LatestFrame:
@@ -63,9 +77,16 @@ class PeopleAndDistance:
         self.calibration = params.calibration(p)
         self.detector = PersonDetector(params.detector_config(p))
         self.regions = params.region_config(p, self.calibration.image_width_px)
-        self.pipeline = Pipeline(self.detector, self.calibration, RegionController(self.regions))
+        self.pipeline = params.pipeline(p, self.detector, self.calibration)
         self.cmd_pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
         self.target_pub = rospy.Publisher("~target", PointStamped, queue_size=1)
+        self.state_pub = rospy.Publisher("~target_state", String, queue_size=10)
+        self.people_pub = rospy.Publisher("~people", String, queue_size=1)
+        self._requests: deque[tuple[str, int]] = deque(maxlen=MAX_PENDING_REQUESTS)
+        self._requests_lock = threading.Lock()
+        self._last_state = ("", -1)
+        rospy.Subscriber("~select", Int32, lambda m: self._request("select", m.data), queue_size=4)
+        rospy.Subscriber("~release", Empty, lambda _: self._request("release", -1), queue_size=4)
         # The same command stamped with its frame's stamp, so a replay pairs each
         # answer with its frame (and latency is measurable); /cmd_vel stays a plain Twist.
         self.cmd_stamped_pub = rospy.Publisher("~cmd_stamped", TwistStamped, queue_size=10)
@@ -74,6 +95,10 @@ class PeopleAndDistance:
         self.frames = 0
         self.bad_frames = 0
         self._last_label = ""
+        # (forward m/s, monotonic s when it came); one slot, written by the callback only.
+        self._robot_speed: tuple[float, float] | None = None
+        if p["robot_speed_topic"]:
+            rospy.Subscriber(p["robot_speed_topic"], Odometry, self._on_odometry, queue_size=1)
         self._camera: CameraSource | None = None
         if p["camera"]:
             self._camera = CameraSource(
@@ -97,9 +122,11 @@ class PeopleAndDistance:
             )
             source = f"topic {topic} ({'CompressedImage' if compressed else 'Image'})"
         rospy.loginfo(
-            "people_and_distance: %s, %s, f=%.1f px, person width %.3f m, regions %.0f/%.0f px",
+            "people_and_distance: %s, %s, %s controller, f=%.1f px, person width %.3f m, "
+            "regions %.0f/%.0f px",
             source,
             self.detector.backend,
+            p["controller"],
             self.calibration.focal_length_px,
             self.calibration.person_width_m,
             self.regions.left_bound_px,
@@ -116,16 +143,48 @@ class PeopleAndDistance:
                 continue
             self.handle(*item)
 
+    def _request(self, kind: str, track_id: int) -> None:
+        with self._requests_lock:
+            self._requests.append((kind, track_id))
+
+    def apply_requests(self) -> None:
+        """Operator requests, in the order they came, between two frames."""
+        with self._requests_lock:
+            pending = list(self._requests)
+            self._requests.clear()
+        for kind, track_id in pending:
+            if kind == "select":
+                rospy.loginfo("people_and_distance: select track %d requested", track_id)
+                self.pipeline.select(track_id)
+            else:
+                rospy.loginfo("people_and_distance: target released")
+                self.pipeline.release()
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        self._robot_speed = (msg.twist.twist.linear.x, time.monotonic())
+
+    def robot_speed_mps(self) -> float | None:
+        """The newest measured forward speed (m/s); None if none came within stale_timeout_s
+        (the pipeline then takes the last commanded speed)."""
+        last = self._robot_speed
+        if last is None or time.monotonic() - last[1] > self.p["stale_timeout_s"]:
+            return None
+        return last[0]
+
     def handle(self, raw: object, stamp: rospy.Time) -> None:
+        self.apply_requests()
         try:
             frame = self.decode(raw)
-            result = self.pipeline.process(frame)
+            result = self.pipeline.process(
+                frame, stamp.to_sec(), robot_speed_mps=self.robot_speed_mps()
+            )
         except (FrameError, DetectorError) as exc:
             self.bad_frames += 1
             self.publish_stop(f"bad frame ({exc})", stamp)
             return
         self.frames += 1
         self.publish_command(result.command, stamp)
+        self.publish_target_state(result, stamp)
         if result.target is not None:
             point = PointStamped()
             point.header.stamp = stamp
@@ -151,6 +210,21 @@ class PeopleAndDistance:
             msg.header.stamp = stamp
             msg.header.frame_id = "base_link"
             self.cmd_stamped_pub.publish(msg)
+
+    def publish_target_state(self, result: FrameResult, stamp: rospy.Time) -> None:
+        stamp_ns = stamp.to_nsec()
+        state = {"id": result.target_id, "state": result.target_state, "stamp_ns": stamp_ns}
+        self.state_pub.publish(String(data=json.dumps(state)))
+        if self.people_pub.get_num_connections() > 0:
+            people = [p.as_json() for p in result.people]
+            self.people_pub.publish(
+                String(data=json.dumps({"stamp_ns": stamp_ns, "people": people}))
+            )
+        if (result.target_state, result.target_id) != self._last_state:
+            rospy.loginfo(
+                "people_and_distance: target %d %s", result.target_id, result.target_state
+            )
+            self._last_state = (result.target_state, result.target_id)
 
     def publish_stop(self, why: str, stamp: rospy.Time | None = None) -> None:
         self.publish_command(STOP, stamp)

@@ -11,9 +11,40 @@ from typing import Any
 
 import yaml
 
-from .control import ControlError, RegionConfig
-from .detector import DetectorConfig, DetectorError
+from .control import (
+    ControlError,
+    ProportionalConfig,
+    ProportionalController,
+    RegionConfig,
+    RegionController,
+    SearchConfig,
+)
+from .detector import DetectorConfig, DetectorError, PersonDetector
 from .distance import Calibration, CalibrationError
+from .follow import DistanceFilterConfig
+from .pipeline import Pipeline, TrackingConfig
+from .target import TargetConfig
+from .tracker import TrackerConfig, TrackingError
+
+CONTROLLERS = ("proportional", "region")
+TARGET_POLICIES = ("lock", "nearest")
+# Config fields whose parameter has another name, so an error names the parameter.
+_PARAM_OF_FIELD = {
+    "time_constant_s": "distance_time_constant_s",
+    "speed_window_s": "target_speed_window_s",
+    "turn_rps": "search_turn_rps",
+    "turn_time_s": "search_time_s",
+    "lost_max_frames": "track_lost_frames",
+}
+
+
+def _named(exc: Exception) -> ParamError:
+    text = str(exc)
+    for field_name, param in _PARAM_OF_FIELD.items():
+        if text.startswith(field_name):
+            text = param + text[len(field_name) :]
+    return ParamError(f"parameter ~{text}")
+
 
 PACKAGE_DIR = Path(__file__).resolve().parents[2]
 CONFIG_DIR = PACKAGE_DIR / "config"
@@ -66,13 +97,20 @@ def resolve(overrides: dict[str, Any]) -> dict[str, Any]:
 
 
 def detector_config(p: dict[str, Any]) -> DetectorConfig:
+    # The detector runs at the low threshold: low-score boxes may continue a track.
     return DetectorConfig(
         model=p["model"],
         config=p["model_config"],
         input_size_px=p["input_size_px"],
-        confidence=p["confidence"],
+        confidence=(
+            min(p["track_low_confidence"], p["confidence"])
+            if p["target_policy"] == "lock"
+            else p["confidence"]
+        ),
         nms=p["nms"],
         threads=p["threads"],
+        backend=p["backend"],
+        extra={"letterbox": p["letterbox"]},
     )
 
 
@@ -111,6 +149,77 @@ def region_config(p: dict[str, Any], image_width_px: int) -> RegionConfig:
         raise ParamError(f"parameter ~{exc}") from None
 
 
+def proportional_config(p: dict[str, Any], calibration: Calibration) -> ProportionalConfig:
+    try:
+        return ProportionalConfig(
+            image_width_px=calibration.image_width_px,
+            focal_length_px=calibration.focal_length_px,
+            **{
+                name: p[name]
+                for name in (
+                    "follow_distance_m",
+                    "distance_deadband_m",
+                    "max_follow_distance_m",
+                    "linear_gain_per_s",
+                    "angular_gain_per_s",
+                    "turn_in_place_rad",
+                    "max_linear_mps",
+                    "max_reverse_mps",
+                    "max_angular_rps",
+                    "max_linear_accel_mps2",
+                    "max_angular_accel_rps2",
+                    "feedforward_gain",
+                    "feedforward_fade_m",
+                    "moving_speed_mps",
+                    "moving_deadband_m",
+                )
+            },
+        )
+    except ControlError as exc:
+        raise ParamError(f"parameter ~{exc}") from None
+
+
+def tracking_config(p: dict[str, Any]) -> TrackingConfig:
+    try:
+        return TrackingConfig(
+            tracker=TrackerConfig(
+                high_score=p["confidence"],
+                low_score=min(p["track_low_confidence"], p["confidence"]),
+                # A new track needs a little more than "high": ByteTrack's det_thresh.
+                new_track_score=min(1.0, p["confidence"] + 0.1),
+                lost_max_frames=p["track_lost_frames"],
+            ),
+            target=TargetConfig(
+                lock_time_s=p["lock_time_s"],
+                occluded_timeout_s=p["occluded_timeout_s"],
+                search_time_s=p["search_time_s"],
+                accept_similarity=p["accept_similarity"],
+                reacquire_similarity=p["reacquire_similarity"],
+            ),
+            distance=DistanceFilterConfig(
+                time_constant_s=p["distance_time_constant_s"],
+                speed_window_s=p["target_speed_window_s"],
+            ),
+            search=SearchConfig(turn_rps=p["search_turn_rps"], turn_time_s=p["search_time_s"]),
+            lock_min_distance_m=p["lock_min_distance_m"],
+            lock_max_distance_m=p["lock_max_distance_m"],
+        )
+    except (TrackingError, ControlError) as exc:
+        raise _named(exc) from None
+
+
+def pipeline(p: dict[str, Any], detector: PersonDetector, calibration: Calibration) -> Pipeline:
+    """The node's Pipeline: tracking on, the controller ~controller names."""
+    regions = RegionController(region_config(p, calibration.image_width_px))
+    if p["controller"] == "region":
+        controller = regions
+    else:
+        controller = ProportionalController(proportional_config(p, calibration))
+    # "nearest" is the paper's policy: the widest box of each frame, no identity kept.
+    tracking = tracking_config(p) if p["target_policy"] == "lock" else None
+    return Pipeline(detector, calibration, controller, tracking, regions=regions)
+
+
 def validate(p: dict[str, Any]) -> None:
     """Checks the constructors do not make, each naming its parameter."""
     if p["stale_timeout_s"] <= 0:
@@ -120,6 +229,29 @@ def validate(p: dict[str, Any]) -> None:
             raise ParamError(
                 f"parameter ~{name} must be >= 0 (0 = from calibration), got {p[name]}"
             )
+    if p["controller"] not in CONTROLLERS:
+        raise ParamError(
+            f"parameter ~controller must be one of {', '.join(CONTROLLERS)}, "
+            f"got {p['controller']!r}"
+        )
+    if p["target_policy"] not in TARGET_POLICIES:
+        raise ParamError(
+            f"parameter ~target_policy must be one of {', '.join(TARGET_POLICIES)}, "
+            f"got {p['target_policy']!r}"
+        )
+    if p["target_policy"] == "nearest" and p["controller"] != "region":
+        raise ParamError(
+            "parameter ~target_policy:=nearest (the paper's) needs ~controller:=region"
+        )
+    if not 0.0 <= p["track_low_confidence"] <= p["confidence"]:
+        raise ParamError(
+            "parameter ~track_low_confidence must be in [0, ~confidence], "
+            f"got {p['track_low_confidence']}"
+        )
+    if not 0.0 < p["lock_min_distance_m"] <= p["lock_max_distance_m"]:
+        raise ParamError(
+            "parameters ~lock_min_distance_m/~lock_max_distance_m: need 0 < min <= max"
+        )
     if p["camera_width_px"] <= 0 or p["camera_height_px"] <= 0:
         raise ParamError("parameters ~camera_width_px/~camera_height_px must be > 0")
     try:
@@ -128,3 +260,5 @@ def validate(p: dict[str, Any]) -> None:
         validate_detector(detector_config(p))
     except DetectorError as exc:
         raise ParamError(f"parameter ~{exc}") from None
+    tracking_config(p)
+    proportional_config(p, Calibration(focal_length_px=600.0))

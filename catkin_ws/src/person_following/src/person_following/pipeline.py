@@ -1,20 +1,36 @@
 """The per-frame work of people_and_distance, without ROS.
 
-frame (BGR) -> detect people -> distance and region of each -> pick the person
-to follow -> controller command. The node, the CLIs and the benchmark all run
-this one class, so what is measured and tested is what drives the robot.
+frame (BGR) -> detect people -> track them (ids across frames) -> decide which
+track is the target -> its filtered distance -> controller command. The node,
+the CLIs, the evaluation and the benchmark all run this one class, so what is
+measured and tested is what drives the robot.
+
+Without a TrackingConfig (the `estimate` CLI: single images, no history) the
+person followed is the paper's choice, the widest box.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .control import STOP, Command, RegionController
+from .control import (
+    MIDDLE,
+    STOP,
+    Command,
+    ProportionalController,
+    RegionController,
+    SearchConfig,
+    search_command,
+)
 from .detector import Detection, PersonDetector
 from .distance import Calibration, lateral_offset_m
+from .follow import DistanceFilter, DistanceFilterConfig
+from .target import IDLE, LOCKED, SEARCHING, TargetConfig, TargetSelector, TargetStatus
+from .tracker import Track, Tracker, TrackerConfig
 
 
 @dataclass(frozen=True)
@@ -34,6 +50,8 @@ class Person:
             "distance_m": round(self.distance_m, 3),
             "region": self.region,
         }
+        if self.track_id >= 0:
+            out["track_id"] = self.track_id
         if command is not None:
             out["command"] = command.label
         return out
@@ -41,48 +59,151 @@ class Person:
 
 @dataclass
 class FrameResult:
-    """What one frame produced. ``target`` is the person followed, if any."""
+    """What one frame produced. ``target`` is the person followed in this frame, if seen.
+
+    state: "following" while the target is seen and commanded toward; otherwise the
+        target state (idle / occluded / searching / lost), or "no_person" when idle with
+        nobody in view.
+    target_id: the track id of the target (-1 if none; kept while it is unseen).
+    target_state: idle | locked | occluded | searching | lost ("" without tracking).
+    stage_ms: milliseconds per stage: detect, track, control.
+    """
 
     people: list[Person]
     target: Person | None
     command: Command
-    state: str  # following | no_person | ...
+    state: str
     stage_ms: dict[str, float] = field(default_factory=dict)
+    target_id: int = -1
+    target_state: str = ""
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """Everything between the detector and the controller."""
+
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    target: TargetConfig = field(default_factory=TargetConfig)
+    distance: DistanceFilterConfig = field(default_factory=DistanceFilterConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
+    lock_min_distance_m: float = 0.5  # auto-lock only on someone in this range ...
+    lock_max_distance_m: float = 4.0  # ... standing in the middle region
 
 
 class Pipeline:
-    """Detect, measure, choose, command: one call per frame."""
+    """Detect, track, choose, measure, command: one call per frame."""
 
     def __init__(
-        self, detector: PersonDetector, calibration: Calibration, controller: RegionController
+        self,
+        detector: PersonDetector,
+        calibration: Calibration,
+        controller,  # noqa: ANN001 - RegionController or ProportionalController
+        tracking: TrackingConfig | None = None,
+        regions: RegionController | None = None,
     ) -> None:
         self.detector = detector
         self.calibration = calibration
         self.controller = controller
+        # The paper's regions decide "middle" for auto-lock and annotation, whatever drives.
+        self.regions = regions or (
+            controller if isinstance(controller, RegionController) else RegionController()
+        )
+        self.tracking = tracking
+        if tracking is not None:
+            self.tracker = Tracker(tracking.tracker)
+            self.selector = TargetSelector(tracking.target)
+            self.distance = DistanceFilter(calibration, tracking.distance)
+        self._last_stamp_s = math.nan
+        self._filtered_id = -1
+        self._last_linear_mps = 0.0
 
+    # --- operator requests (call between frames, from the thread calling process) ---
+    def select(self, track_id: int) -> None:
+        """Follow track ``track_id`` from the next frame on, if it is in view then."""
+        if self.tracking is not None:
+            self.selector.select(track_id)
+
+    def release(self) -> None:
+        """Drop the target; the robot stops and auto-lock starts over."""
+        if self.tracking is not None:
+            self.selector.release()
+            self.distance.reset()
+            self._filtered_id = -1
+
+    # --- per frame -------------------------------------------------------------
     def measure(self, detection: Detection, image_width_px: int) -> Person:
         """Distance (Eq. 5), lateral offset and region of one detection."""
         _, _, w, _ = detection.box_tlwh
-        dist = self.calibration.distance_m(max(w, 1))
+        return self._person(detection, self.calibration.distance_m(max(w, 1)), image_width_px)
+
+    def _person(
+        self, detection: Detection, distance_m: float, image_width_px: int, track_id: int = -1
+    ) -> Person:
         return Person(
             detection=detection,
-            distance_m=dist,
+            distance_m=distance_m,
             lateral_m=lateral_offset_m(
-                detection.center_x, image_width_px, self.calibration.focal_length_px, dist
+                detection.center_x, image_width_px, self.calibration.focal_length_px, distance_m
             ),
-            region=self.controller.region(detection.center_x),
+            region=self.regions.region(detection.center_x),
+            track_id=track_id,
         )
 
     def choose(self, people: list[Person]) -> Person | None:
-        """The person to follow: the nearest, i.e. the widest box."""
+        """The paper's person to follow (no tracking): the nearest, i.e. the widest box."""
         return max(people, key=lambda p: p.detection.box_tlwh[2], default=None)
 
-    def process(self, frame_bgr: np.ndarray) -> FrameResult:
-        """Run the whole per-frame chain; raises DetectorError on an unusable frame."""
+    def process(
+        self,
+        frame_bgr: np.ndarray,
+        stamp_s: float | None = None,
+        *,
+        robot_speed_mps: float | None = None,
+    ) -> FrameResult:
+        """Run the whole per-frame chain; raises DetectorError on an unusable frame.
+
+        stamp_s: the frame's time in seconds (camera stamp); None = now (monotonic clock).
+        Timings, locks and acceleration limits run on these stamps, so a bag replayed
+        offline behaves as it did live.
+        robot_speed_mps: the robot's measured forward speed (m/s), for the target's speed;
+        None (or not finite) = the last commanded one.
+        """
+        if stamp_s is None:
+            stamp_s = time.monotonic()
+        if robot_speed_mps is None or not math.isfinite(robot_speed_mps):
+            robot_speed_mps = self._last_linear_mps
         t0 = time.perf_counter()
         detections = self.detector.detect(frame_bgr)
         t1 = time.perf_counter()
-        people = [self.measure(d, frame_bgr.shape[1]) for d in detections]
+        if self.tracking is None:
+            return self._process_untracked(detections, frame_bgr.shape[1], t0, t1)
+        tracks = self.tracker.update(detections, frame_bgr)
+        status = self._choose_target(tracks, frame_bgr.shape[1], stamp_s)
+        t2 = time.perf_counter()
+        people, target = self._people(tracks, status, frame_bgr.shape, stamp_s, robot_speed_mps)
+        command = self._command(target, status, stamp_s)
+        self._last_linear_mps = command.linear_mps
+        t3 = time.perf_counter()
+        if target is not None:
+            state = "following"
+        elif status.state == IDLE and not people:
+            state = "no_person"
+        else:
+            state = status.state
+        return FrameResult(
+            people,
+            target,
+            command,
+            state,
+            {"detect": (t1 - t0) * 1e3, "track": (t2 - t1) * 1e3, "control": (t3 - t2) * 1e3},
+            target_id=status.target_id,
+            target_state=status.state,
+        )
+
+    def _process_untracked(
+        self, detections: list[Detection], width_px: int, t0: float, t1: float
+    ) -> FrameResult:
+        people = [self.measure(d, width_px) for d in detections]
         target = self.choose(people)
         if target is None:
             command, state = STOP, "no_person"
@@ -93,5 +214,70 @@ class Pipeline:
         # The followed person first, as `estimate` prints them.
         people.sort(key=lambda p: p is not target)
         return FrameResult(
-            people, target, command, state, {"detect": (t1 - t0) * 1e3, "control": (t2 - t1) * 1e3}
+            people,
+            target,
+            command,
+            state,
+            {"detect": (t1 - t0) * 1e3, "track": 0.0, "control": (t2 - t1) * 1e3},
         )
+
+    def _choose_target(self, tracks: list[Track], width_px: int, stamp_s: float) -> TargetStatus:
+        eligible = {}
+        low, high = self.tracking.lock_min_distance_m, self.tracking.lock_max_distance_m
+        for t in tracks:
+            if not (t.visible and t.confirmed):
+                continue
+            x, _, w, _ = t.detection.box_tlwh
+            center = x + w / 2.0
+            d = self.calibration.distance_m(max(w, 1))
+            if self.regions.region(center) == MIDDLE and low <= d <= high:
+                eligible[t.track_id] = abs(center - width_px / 2.0)
+        return self.selector.update(tracks, eligible, stamp_s, width_px, self.tracker.relabel)
+
+    def _people(
+        self,
+        tracks: list[Track],
+        status: TargetStatus,
+        shape: tuple,
+        stamp_s: float,
+        robot_speed_mps: float,
+    ) -> tuple[list[Person], Person | None]:
+        height_px, width_px = shape[0], shape[1]
+        target = None
+        people = []
+        if status.target_id != self._filtered_id:
+            self.distance.reset()  # another person: their distance history is not ours
+            self._filtered_id = status.target_id
+        for t in tracks:
+            if not t.visible:
+                continue
+            if status.track is t:
+                d = self.distance.update(t.detection.box_tlwh, height_px, stamp_s, robot_speed_mps)
+                target = self._person(t.detection, d, width_px, t.track_id)
+                people.append(target)
+            else:
+                people.append(self._person(t.detection, self._raw_m(t), width_px, t.track_id))
+        people.sort(key=lambda p: p is not target)  # the followed person first
+        return people, target
+
+    def _raw_m(self, track: Track) -> float:
+        return self.calibration.distance_m(max(track.detection.box_tlwh[2], 1))
+
+    def _command(self, target: Person | None, status: TargetStatus, stamp_s: float) -> Command:
+        dt = stamp_s - self._last_stamp_s if math.isfinite(self._last_stamp_s) else None
+        self._last_stamp_s = stamp_s
+        if target is not None and status.state == LOCKED:
+            if isinstance(self.controller, ProportionalController):
+                return self.controller.command(
+                    target.detection.center_x, target.distance_m, dt, self.distance.speed_mps
+                )
+            return self.controller.command(target.detection.center_x, target.distance_m, dt)
+        if status.state == SEARCHING:
+            searching_for = status.since_s - self.tracking.target.occluded_timeout_s
+            side = self.regions.region(status.last_center_x_px)
+            want = search_command(side, searching_for, self.tracking.search)
+            limited = self.controller.limit(want, dt)
+            return Command(limited.linear_mps, limited.angular_rps, want.label)
+        # Nobody to follow, or the target unseen or in doubt: stop now, unramped.
+        self.controller.reset()
+        return STOP

@@ -1,0 +1,68 @@
+"""Box formats and overlaps used by the tracker.
+
+tlwh: (top-left x, top-left y, width, height) in pixels, as the detector returns.
+xyah: (centre x, centre y, aspect = width / height, height), the Kalman filter's
+measurement: aspect and height change slowly for a walking person, width alone does not.
+tlbr: (x0, y0, x1, y1) in pixels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def tlwh_to_xyah(box_tlwh: np.ndarray) -> np.ndarray:
+    """(4,) tlwh px -> (4,) xyah."""
+    x, y, w, h = np.asarray(box_tlwh, dtype=float)
+    h = max(h, 1e-6)
+    return np.array([x + w / 2.0, y + h / 2.0, w / h, h])
+
+
+def xyah_to_tlwh(box_xyah: np.ndarray) -> np.ndarray:
+    """(4,) xyah -> (4,) tlwh px."""
+    cx, cy, a, h = np.asarray(box_xyah, dtype=float)[:4]
+    w = a * h
+    return np.array([cx - w / 2.0, cy - h / 2.0, w, h])
+
+
+def tlwh_to_tlbr(boxes_tlwh: np.ndarray) -> np.ndarray:
+    """(N, 4) tlwh -> (N, 4) tlbr."""
+    b = np.asarray(boxes_tlwh, dtype=float).reshape(-1, 4)
+    return np.concatenate([b[:, :2], b[:, :2] + b[:, 2:]], axis=1)
+
+
+def iou_matrix(boxes_a_tlwh: np.ndarray, boxes_b_tlwh: np.ndarray) -> np.ndarray:
+    """(N, M) intersection over union of (N, 4) and (M, 4) tlwh boxes; (N, M) zeros if empty."""
+    a = tlwh_to_tlbr(boxes_a_tlwh)
+    b = tlwh_to_tlbr(boxes_b_tlwh)
+    if len(a) == 0 or len(b) == 0:
+        return np.zeros((len(a), len(b)))
+    x0 = np.maximum(a[:, None, 0], b[None, :, 0])
+    y0 = np.maximum(a[:, None, 1], b[None, :, 1])
+    x1 = np.minimum(a[:, None, 2], b[None, :, 2])
+    y1 = np.minimum(a[:, None, 3], b[None, :, 3])
+    inter = np.clip(x1 - x0, 0, None) * np.clip(y1 - y0, 0, None)
+    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
+    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+    union = area_a[:, None] + area_b[None, :] - inter
+    return np.where(union > 0, inter / np.maximum(union, 1e-9), 0.0)
+
+
+def covered_fraction(boxes_tlwh: np.ndarray) -> np.ndarray:
+    """(N,) for each of N tlwh boxes, the largest fraction of its area that one other
+    box covers (0 = overlaps no other box).
+
+    Used to tell an unoccluded person from one whose box another person's box overlaps.
+    """
+    t = tlwh_to_tlbr(boxes_tlwh)
+    n = len(t)
+    if n < 2:
+        return np.zeros(n)
+    x0 = np.maximum(t[:, None, 0], t[None, :, 0])
+    y0 = np.maximum(t[:, None, 1], t[None, :, 1])
+    x1 = np.minimum(t[:, None, 2], t[None, :, 2])
+    y1 = np.minimum(t[:, None, 3], t[None, :, 3])
+    inter = np.clip(x1 - x0, 0, None) * np.clip(y1 - y0, 0, None)
+    np.fill_diagonal(inter, 0.0)
+    area = np.maximum((t[:, 2] - t[:, 0]) * (t[:, 3] - t[:, 1]), 1e-9)
+    return inter.max(axis=1) / area

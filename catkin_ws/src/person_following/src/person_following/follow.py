@@ -1,0 +1,187 @@
+"""The followed person's distance, filtered over time and robust to arms.
+
+Eq. 5 reads distance from the box width, and the paper notes the estimate degrades
+"as the hand is raised wider": an arm held out widens the box, the person seems
+nearer, and the robot backs away. A body's height does not change when an arm
+moves, so while the whole body is in view (box not cut at the top or bottom) the
+width is checked against what the height predicts, with the person's own
+width/height ratio learned from views where the two agreed. A width that jumps
+without the height is replaced by the height's prediction. When the box is cut
+vertically (too near, feet out of view) the height says nothing and the width is used.
+The result is then low-pass filtered with a time constant, over frame stamps.
+
+The target's own speed along the camera axis (what a follower must match) comes from the
+same samples: the robot's forward travel, integrated from its speed, is added to each
+distance, which turns them into the target's position along the axis; a least-squares
+line through the last ``speed_window_s`` of those positions gives her speed. A camera on
+the axle midpoint measures depth (Eq. 5 is depth, not range), and the robot's forward
+motion changes depth one to one, whatever the bearing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .distance import Calibration
+from .tracker import TrackingError
+
+
+@dataclass(frozen=True)
+class DistanceFilterConfig:
+    """time_constant_s: low-pass time constant (0 = no smoothing).
+    width_tolerance: relative width deviation from the height's prediction still believed.
+    aspect_window: views of the width/height ratio kept (median; bounded).
+    min_aspect_views: views needed before the height may overrule the width.
+    edge_margin_px: a box edge this near the top/bottom of the image is cut.
+    speed_window_s: the target's speed is the slope over this much of the newest samples.
+    min_speed_samples: samples (spanning half the window) needed before a speed is given.
+    max_speed_samples: samples kept at most (bounds the history at any frame rate).
+    """
+
+    time_constant_s: float = 0.3
+    width_tolerance: float = 0.15
+    aspect_window: int = 30
+    min_aspect_views: int = 3
+    edge_margin_px: float = 4.0
+    speed_window_s: float = 0.5
+    min_speed_samples: int = 4
+    max_speed_samples: int = 64
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.time_constant_s) and self.time_constant_s >= 0):
+            raise TrackingError(f"time_constant_s must be >= 0, got {self.time_constant_s}")
+        if not 0.0 < self.width_tolerance < 1.0:
+            raise TrackingError(f"width_tolerance must be in (0, 1), got {self.width_tolerance}")
+        if self.aspect_window < 1 or not 1 <= self.min_aspect_views <= self.aspect_window:
+            raise TrackingError("need 1 <= min_aspect_views <= aspect_window")
+        if not (math.isfinite(self.speed_window_s) and 0.05 <= self.speed_window_s <= 5.0):
+            raise TrackingError(f"speed_window_s must be in [0.05, 5], got {self.speed_window_s}")
+        if not 2 <= self.min_speed_samples <= self.max_speed_samples <= 1000:
+            raise TrackingError("need 2 <= min_speed_samples <= max_speed_samples <= 1000")
+
+
+class SpeedEstimator:
+    """The target's speed along the camera axis (m/s, away positive) from her distance
+    samples and the robot's forward speed; reset() when the target changes.
+
+    Each sample is (stamp, distance + the robot's travel so far): her position along the
+    axis. The speed is the least-squares slope of the samples of the last ``window_s``,
+    NaN until ``min_samples`` of them span half the window. A gap longer than the window
+    or a stamp going back starts over: an old slope says nothing about now.
+    """
+
+    def __init__(self, window_s: float, min_samples: int, max_samples: int) -> None:
+        self.window_s = window_s
+        self.min_samples = min_samples
+        self._samples: deque[tuple[float, float]] = deque(maxlen=max_samples)
+        self.reset()
+
+    def reset(self) -> None:
+        self._samples.clear()
+        self._travel_m = 0.0
+        self.speed_mps = math.nan
+
+    def update(self, stamp_s: float, distance_m: float, robot_speed_mps: float) -> float:
+        """Add the distance (m) seen at ``stamp_s`` (s) while the robot drives forward at
+        ``robot_speed_mps`` (m/s, since the previous sample); returns the speed (m/s)."""
+        if not (math.isfinite(stamp_s) and math.isfinite(distance_m)):
+            return self.speed_mps
+        if self._samples:
+            dt = stamp_s - self._samples[-1][0]
+            if dt == 0.0:
+                return self.speed_mps  # the same frame twice
+            if not 0.0 < dt <= self.window_s:
+                self.reset()
+            elif math.isfinite(robot_speed_mps):
+                self._travel_m += robot_speed_mps * dt
+        self._samples.append((stamp_s, distance_m + self._travel_m))
+        while self._samples[0][0] < stamp_s - self.window_s:
+            self._samples.popleft()
+        self.speed_mps = self._slope()
+        return self.speed_mps
+
+    def _slope(self) -> float:
+        n = len(self._samples)
+        if n < self.min_samples or self._samples[-1][0] - self._samples[0][0] < self.window_s / 2:
+            return math.nan
+        t_mean = sum(t for t, _ in self._samples) / n
+        x_mean = sum(x for _, x in self._samples) / n
+        stt = sum((t - t_mean) ** 2 for t, _ in self._samples)
+        stx = sum((t - t_mean) * (x - x_mean) for t, x in self._samples)
+        return stx / stt if stt > 0 else math.nan
+
+
+class DistanceFilter:
+    """One target's distance and speed; reset() when the target changes."""
+
+    def __init__(self, calibration: Calibration, cfg: DistanceFilterConfig | None = None) -> None:
+        self.calibration = calibration
+        self.cfg = cfg or DistanceFilterConfig()
+        self.speed = SpeedEstimator(
+            self.cfg.speed_window_s, self.cfg.min_speed_samples, self.cfg.max_speed_samples
+        )
+        self.reset()
+
+    @property
+    def speed_mps(self) -> float:
+        """The target's speed along the camera axis (m/s, away positive; NaN = not known)."""
+        return self.speed.speed_mps
+
+    def reset(self) -> None:
+        self.speed.reset()
+        self._aspects: deque[float] = deque(maxlen=self.cfg.aspect_window)
+        self.distance_m = math.nan
+        self.width_used_px = math.nan
+        self._stamp_s = math.nan
+
+    def effective_width_px(
+        self, box_tlwh: tuple[float, float, float, float], image_height_px: int
+    ) -> float:
+        """The width Eq. 5 should use for ``box_tlwh`` (px), learning the aspect as it goes."""
+        _, y, w, h = box_tlwh
+        whole_body = (
+            y >= self.cfg.edge_margin_px
+            and y + h <= image_height_px - self.cfg.edge_margin_px
+            and h > 0
+        )
+        if not whole_body:
+            return float(w)
+        if len(self._aspects) >= self.cfg.min_aspect_views:
+            expected = float(np.median(self._aspects)) * h
+            if abs(w - expected) > self.cfg.width_tolerance * expected:
+                return expected  # the width moved and the height did not: arms, not range
+        self._aspects.append(w / h)
+        return float(w)
+
+    def update(
+        self,
+        box_tlwh: tuple[float, float, float, float],
+        image_height_px: int,
+        stamp_s: float,
+        robot_speed_mps: float = 0.0,
+    ) -> float:
+        """Filtered distance (m) of the target whose box is ``box_tlwh`` (px) at ``stamp_s`` (s).
+
+        robot_speed_mps: the robot's forward speed (m/s) since the previous frame, for the
+        target's speed (``speed_mps``); 0 = standing, as without it.
+        """
+        width = max(self.effective_width_px(box_tlwh, image_height_px), 1.0)
+        self.width_used_px = width
+        raw = self.calibration.distance_m(width)
+        # The unfiltered distance: the regression is its own filter, and a low-pass in
+        # front of it would only add lag.
+        self.speed.update(stamp_s, raw, robot_speed_mps)
+        dt = stamp_s - self._stamp_s if math.isfinite(self._stamp_s) else math.nan
+        self._stamp_s = stamp_s
+        if not math.isfinite(self.distance_m) or not math.isfinite(dt) or dt < 0:
+            self.distance_m = raw
+        elif self.cfg.time_constant_s > 0:
+            alpha = 1.0 - math.exp(-dt / self.cfg.time_constant_s)
+            self.distance_m += alpha * (raw - self.distance_m)
+        else:
+            self.distance_m = raw
+        return self.distance_m

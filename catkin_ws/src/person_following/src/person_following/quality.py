@@ -1,0 +1,188 @@
+"""Does a faster backend see what the reference sees? `bench --quality FRAMES...`.
+
+Runs the reference detector (cv2.dnn at 416, the paper's) and each candidate
+backend on the same frames and reports, per backend:
+  * frames with a person found (must not be fewer than the reference's);
+  * against the reference: detections matched one-to-one (IoU >= MATCH_IOU),
+    missed and extra ones, and the largest / mean box-edge difference in px;
+  * with ground truth (a bag's /ground_truth topic, JSON as bags/make_bags.py
+    writes it): how often the target, when at least half visible, is found.
+
+The last line is one JSON object, so scripts and tests can read it.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from . import params
+from .detector import Detection, DetectorConfig, PersonDetector
+
+MATCH_IOU = 0.5  # same person, same box (a different person overlaps far less)
+TRUTH_IOU = 0.3  # as bags/check_bags.py counts a ground-truth hit
+MIN_VISIBLE = 0.5
+TRUTH_TOPIC = "/ground_truth"
+CANDIDATES = (
+    ("onnxruntime", False),
+    ("onnxruntime", True),
+    ("onnxruntime-int8", False),
+    ("onnxruntime-int8", True),
+)
+
+
+def iou_tlwh(a: tuple, b: tuple) -> float:
+    iw = min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0])
+    ih = min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1])
+    if iw <= 0 or ih <= 0:
+        return 0.0
+    inter = iw * ih
+    return inter / (a[2] * a[3] + b[2] * b[3] - inter)
+
+
+def match(ref: list[Detection], got: list[Detection], min_iou: float) -> list[tuple[int, int]]:
+    """Greedy one-to-one pairs (i in ref, j in got), highest IoU first."""
+    pairs = sorted(
+        (
+            (iou_tlwh(r.box_tlwh, g.box_tlwh), i, j)
+            for i, r in enumerate(ref)
+            for j, g in enumerate(got)
+        ),
+        reverse=True,
+    )
+    used_r, used_g, out = set(), set(), []
+    for iou, i, j in pairs:
+        if iou >= min_iou and i not in used_r and j not in used_g:
+            used_r.add(i)
+            used_g.add(j)
+            out.append((i, j))
+    return out
+
+
+def edge_diff_px(a: tuple, b: tuple) -> float:
+    """Largest difference of the four box edges, px."""
+    ea = (a[0], a[1], a[0] + a[2], a[1] + a[3])
+    eb = (b[0], b[1], b[0] + b[2], b[1] + b[3])
+    return float(max(abs(x - y) for x, y in zip(ea, eb, strict=True)))
+
+
+def read_truth(paths: list[str]) -> list[dict | None]:
+    """Ground truth per image message, in the order bench.load_frames yields frames."""
+    from rosbags.rosbag1 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from .bench import COMPRESSED_TYPES, IMAGE_SUFFIXES, RAW_TYPES
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    out: list[dict | None] = []
+    for name in paths:
+        path = Path(name)
+        bags = (
+            sorted(path.glob("*.bag")) if path.is_dir() else [path] if path.suffix == ".bag" else []
+        )
+        if path.is_dir():
+            out += [None] * sum(1 for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        elif not bags:
+            out.append(None)
+        for bag in bags:
+            stamps, truths = [], {}
+            with Reader(bag) as reader:
+                for conn, _, raw in reader.messages():
+                    if conn.msgtype in COMPRESSED_TYPES + RAW_TYPES:
+                        h = store.deserialize_ros1(raw, conn.msgtype).header.stamp
+                        stamps.append(h.sec * 10**9 + h.nanosec)
+                    elif conn.topic == TRUTH_TOPIC:
+                        truth = json.loads(store.deserialize_ros1(raw, conn.msgtype).data)
+                        truths[truth.get("stamp_ns")] = truth
+            out += [truths.get(s) for s in stamps]
+    return out
+
+
+def _target_box(truth: dict | None) -> tuple | None:
+    if not truth:
+        return None
+    for person in truth.get("people", []):
+        if person.get("target") and person.get("visible", 1.0) >= MIN_VISIBLE:
+            return tuple(person["box_tlwh"])
+    return None
+
+
+def evaluate(
+    images: list[np.ndarray],
+    truths: list[dict | None],
+    ref_dets: list[list[Detection]],
+    det: PersonDetector,
+) -> dict:
+    """One candidate's row; ``ref_dets`` are the reference's detections per image."""
+    frames_found = ref_found = matched = missed = extra = 0
+    diffs: list[float] = []
+    truth_frames = truth_hits = truth_hits_ref = 0
+    for img, truth, r in zip(images, truths, ref_dets, strict=True):
+        g = det.detect(img)
+        ref_found += bool(r)
+        frames_found += bool(g)
+        pairs = match(r, g, MATCH_IOU)
+        matched += len(pairs)
+        missed += len(r) - len(pairs)
+        extra += len(g) - len(pairs)
+        diffs += [edge_diff_px(r[i].box_tlwh, g[j].box_tlwh) for i, j in pairs]
+        box = _target_box(truth)
+        if box is not None:
+            truth_frames += 1
+            truth_hits += any(iou_tlwh(d.box_tlwh, box) >= TRUTH_IOU for d in g)
+            truth_hits_ref += any(iou_tlwh(d.box_tlwh, box) >= TRUTH_IOU for d in r)
+    return {
+        "backend": det.backend,
+        "frames": len(images),
+        "frames_with_person": frames_found,
+        "ref_frames_with_person": ref_found,
+        "matched": matched,
+        "missed": missed,
+        "extra": extra,
+        "edge_diff_max_px": max(diffs, default=0.0),
+        "edge_diff_mean_px": round(statistics.fmean(diffs), 2) if diffs else 0.0,
+        "edge_diff_p95_px": float(np.percentile(diffs, 95)) if diffs else 0.0,
+        "target_frames": truth_frames,
+        "target_found": truth_hits,
+        "ref_target_found": truth_hits_ref,
+        "no_worse": frames_found >= ref_found and truth_hits >= truth_hits_ref,
+    }
+
+
+def compare_backends(paths: list[str], p: dict, candidates=CANDIDATES) -> int:  # noqa: ANN001
+    """Print one row per candidate backend against the reference; last line JSON."""
+    from .bench import load_frames
+
+    frames = load_frames(paths)
+    images = [f.decode() for f in frames]
+    truths = read_truth(paths)
+    if len(truths) != len(images):
+        truths = [None] * len(images)
+    base = params.detector_config(p)
+    ref = PersonDetector(replace(base, backend="opencv"))
+    ref_dets = [ref.detect(img) for img in images]
+    rows = []
+    for backend, letterbox in candidates:
+        cfg: DetectorConfig = replace(base, backend=backend, extra={"letterbox": letterbox})
+        rows.append(evaluate(images, truths, ref_dets, PersonDetector(cfg)))
+    print(f"== detection quality vs {ref.backend} on {len(images)} frames")
+    print(
+        f"  {'backend':<66}{'person':>7}{'ref':>6}{'miss':>6}{'extra':>6}"
+        f"{'dmax':>6}{'dmean':>7}{'tgt':>6}{'ref':>6}"
+    )
+    for r in rows:
+        print(
+            f"  {r['backend']:<66}{r['frames_with_person']:>7}{r['ref_frames_with_person']:>6}"
+            f"{r['missed']:>6}{r['extra']:>6}{r['edge_diff_max_px']:>6.0f}"
+            f"{r['edge_diff_mean_px']:>7.2f}{r['target_found']:>6}{r['ref_target_found']:>6}"
+        )
+    print(
+        "  person/ref = frames with a person (candidate/reference); miss/extra = detections vs "
+        "the reference's; dmax/dmean = box edge difference px; tgt/ref = ground-truth target found"
+    )
+    print(json.dumps({"quality": rows}))
+    return 0

@@ -1,0 +1,162 @@
+"""The scripted scenarios: who walks where, and how fast.
+
+Every scenario starts the same way: the robot at the origin facing +x, the target
+(woman_blue) standing still 1.5 m ahead (the node's default follow distance) for
+SETTLE_S, long enough for the node to confirm a track and auto-lock on her (lock_time_s
+1 s in the middle region) before she moves. Walking speeds are those of people indoors:
+the target walks at 0.3-0.5 m/s, below the robot's 0.5 m/s limit (a target walking away
+faster than the robot can drive is lost by any controller); the distractors cross at
+1.0-1.2 m/s, a brisk walk.
+
+The crowd scenarios (crossing, occlusion) put the distractors where they test the lock:
+between the robot and the target, behind her, and standing square in front of her.
+Distractors are placed in world coordinates on the paths the robot takes when it follows
+well; if it lags, they still pass through its view, only at another range.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from .world import Actor, WalkBuilder
+
+TARGET = "woman_blue"
+TARGET_ID = 1
+START_DISTANCE_M = 1.5
+SETTLE_S = 3.0
+MIN_WALK_SPEED_MPS = 0.3  # the range the issue asks for
+MAX_WALK_SPEED_MPS = 1.2
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named set of actors; ``duration_s`` is the default run length (sim seconds)."""
+
+    name: str
+    description: str
+    actors: tuple[Actor, ...]
+    duration_s: float
+    crowd: bool = False
+
+    @property
+    def target(self) -> Actor:
+        return next(a for a in self.actors if a.target)
+
+
+def _target() -> WalkBuilder:
+    return WalkBuilder(START_DISTANCE_M, 0.0).wait(SETTLE_S)
+
+
+def straight_away() -> Scenario:
+    walk = _target().go(7.5, 0.0, 0.4).build()  # 15 s at 0.4 m/s
+    return Scenario(
+        "straight_away",
+        "the target walks 6 m straight away at 0.4 m/s, then stands",
+        (Actor(TARGET_ID, TARGET, walk, True),),
+        25.0,
+    )
+
+
+def turn() -> Scenario:
+    walk = (
+        _target()
+        .go(3.5, 0.0, 0.4)
+        .turn(math.pi / 2, 1.2, 0.4)  # a 90 degree left turn on a 1.2 m radius
+        .go(4.7, 4.0, 0.4)
+        .build()
+    )
+    return Scenario(
+        "turn",
+        "the target walks 2 m away, turns 90 deg left (1.2 m radius), walks on; 0.4 m/s",
+        (Actor(TARGET_ID, TARGET, walk, True),),
+        25.0,
+    )
+
+
+def zig_zag() -> Scenario:
+    b = _target()
+    for k, x in enumerate((2.7, 3.9, 5.1, 6.3)):
+        b.go(x, 0.7 if k % 2 == 0 else -0.7, 0.4)  # legs of ~1.4 m at +-30 deg off the axis
+    return Scenario(
+        "zig_zag",
+        "the target zig-zags +-0.7 m across the robot's axis while walking away, 0.4 m/s",
+        (Actor(TARGET_ID, TARGET, b.build(), True),),
+        25.0,
+    )
+
+
+def stop_and_go() -> Scenario:
+    walk = (
+        _target().go(3.5, 0.0, 0.5).wait(3.0).go(5.5, 0.0, 0.5).wait(3.0).go(7.0, 0.0, 0.3).build()
+    )
+    return Scenario(
+        "stop_and_go",
+        "the target walks 2 m at 0.5 m/s, stops 3 s, again, then 1.5 m at 0.3 m/s",
+        (Actor(TARGET_ID, TARGET, walk, True),),
+        27.0,
+    )
+
+
+def crossing() -> Scenario:
+    target = _target().go(4.8, 0.0, 0.3).build()  # 11 s at 0.3 m/s
+    # woman_red (the look-alike that the tracker finds hardest) crosses right to left
+    # between the robot and the target, ~1.2 m in front of a robot that follows well.
+    front = WalkBuilder(1.9, -2.5).wait(5.0).go(1.9, 2.5, 1.0).build()
+    # man_grey crosses left to right ~1.5 m behind the target.
+    behind = WalkBuilder(5.5, 3.0).wait(9.0).go(5.5, -3.0, 1.2).build()
+    return Scenario(
+        "crossing",
+        "the target walks away at 0.3 m/s; woman_red crosses in front at 1.0 m/s, "
+        "man_grey behind at 1.2 m/s",
+        (
+            Actor(TARGET_ID, TARGET, target, True),
+            Actor(2, "woman_red", front),
+            Actor(3, "man_grey", behind),
+        ),
+        25.0,
+        crowd=True,
+    )
+
+
+def occlusion() -> Scenario:
+    target = _target().go(3.0, 0.0, 0.3).build()  # 5 s at 0.3 m/s, then stands
+    # By t = 10 s a robot that follows well stands ~1.5 m behind her (x ~ 1.5). woman_red
+    # walks in from the right, stands between them (0.8 m from the robot) for 2 s, hiding
+    # her completely, and walks out to the left.
+    occluder = (
+        WalkBuilder(2.3, -2.2).wait(10.0).go(2.3, 0.0, 1.0).wait(2.0).go(2.3, 2.2, 1.0).build()
+    )
+    # man_grey stands to the right all along: a second wrong choice after the occlusion.
+    bystander = WalkBuilder(3.6, -1.3).wait(1.0).build()
+    return Scenario(
+        "occlusion",
+        "the target walks 1.5 m away and stands; woman_red stands square in front of her "
+        "for 2 s; man_grey stands to the right",
+        (
+            Actor(TARGET_ID, TARGET, target, True),
+            Actor(2, "woman_red", occluder),
+            Actor(3, "man_grey", bystander),
+        ),
+        25.0,
+        crowd=True,
+    )
+
+
+SCENARIOS: dict[str, Callable[[], Scenario]] = {
+    "straight_away": straight_away,
+    "turn": turn,
+    "zig_zag": zig_zag,
+    "stop_and_go": stop_and_go,
+    "crossing": crossing,
+    "occlusion": occlusion,
+}
+
+
+def get(name: str) -> Scenario:
+    """The scenario called ``name``; KeyError naming the known ones."""
+    try:
+        return SCENARIOS[name]()
+    except KeyError:
+        raise KeyError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}") from None

@@ -1,0 +1,270 @@
+"""Which track is the person to follow: a state machine over the tracker's output.
+
+    idle ──(a track in the middle, in range, for lock_time_s; or ~select)──> locked
+    locked ──(target not seen, or seen but not looking like the target)──> occluded
+    occluded ──(unseen for occluded_timeout_s)──> searching
+    searching ──(search_time_s)──> lost
+    occluded | searching | lost ──(re-acquired)──> locked
+    any ──(~release)──> idle;  any ──(~select id)──> locked on that track
+
+The target's looks (appearance.py) are learned online, slowly, and only from clean
+views: a confident match, not overlapped by another box, not cut by the image edge.
+They are what keeps the lock honest: the tracker may hand the target's id to
+someone else in a crossing, so a track whose looks disagree is refused even if it
+carries the target's id, and after an occlusion another track is taken only if it
+looks clearly like the target and clearly more so than anyone else in view.
+
+Times come from the caller (frame stamps, seconds), so a replayed bag behaves as live.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import appearance as app
+from .tracker import Track, TrackingError
+
+IDLE, LOCKED, OCCLUDED, SEARCHING, LOST = "idle", "locked", "occluded", "searching", "lost"
+STATES = (IDLE, LOCKED, OCCLUDED, SEARCHING, LOST)
+
+
+@dataclass(frozen=True)
+class TargetConfig:
+    """Timings (s) and appearance thresholds (similarity 0..1, see appearance.py).
+
+    The thresholds were set on rendered scenes of the three cast members: the same
+    person scores 0.9-1.0 against their own model, the red-jacket look-alike about 0.3,
+    the grey man about 0.1; an honest partly hidden view of the target about 0.6-0.8.
+    """
+
+    lock_time_s: float = 1.0  # in the middle region and in range this long -> locked
+    occluded_timeout_s: float = 1.0  # unseen this long -> searching
+    search_time_s: float = 3.0  # searching this long -> lost
+    accept_similarity: float = 0.55  # the target's own track must look at least this alike
+    reacquire_similarity: float = 0.75  # another track must look this alike to be taken
+    reacquire_margin: float = 0.15  # ... and this much more than the next best candidate
+    reacquire_frames: int = 2  # ... on this many consecutive frames
+    mismatch_frames: int = 2  # the target's track looks wrong this often -> let go of it
+    update_similarity: float = 0.8  # learn only from views at least this alike
+    update_rate: float = 0.05  # EMA weight of one view (about 20 views to turn the model)
+    clean_max_covered: float = 0.05  # learn only if no other box covers more of it
+    edge_margin_px: float = 4.0  # a box this near the image side is cut: do not learn
+
+    def __post_init__(self) -> None:
+        for name in ("lock_time_s", "occluded_timeout_s", "search_time_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise TrackingError(f"{name} must be >= 0, got {value}")
+        for name in (
+            "accept_similarity",
+            "reacquire_similarity",
+            "reacquire_margin",
+            "update_similarity",
+            "update_rate",
+            "clean_max_covered",
+        ):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise TrackingError(f"{name} must be in [0, 1], got {value}")
+        if self.reacquire_similarity < self.accept_similarity:
+            raise TrackingError("reacquire_similarity must be >= accept_similarity")
+        if self.reacquire_frames < 1 or self.mismatch_frames < 1:
+            raise TrackingError("reacquire_frames and mismatch_frames must be >= 1")
+
+
+@dataclass(frozen=True)
+class TargetStatus:
+    """The outcome for one frame.
+
+    track: the target's track if it is seen (and looks right) in this frame, else None.
+    target_id: the id of the track last followed (-1 if none); kept while occluded.
+    similarity: the latest view's appearance similarity to the model (0 if not seen).
+    last_center_x_px: where the target was last seen (box centre), NaN if never.
+    since_s: seconds since the target was last seen (0 when seen).
+    """
+
+    state: str
+    target_id: int
+    track: Track | None
+    similarity: float
+    last_center_x_px: float
+    since_s: float
+
+
+class TargetSelector:
+    """update() once per frame after the tracker; select()/release() between frames."""
+
+    def __init__(self, cfg: TargetConfig | None = None) -> None:
+        self.cfg = cfg or TargetConfig()
+        self.model: np.ndarray | None = None  # the target's looks, (parts, bins)
+        self.release()
+
+    # --- operator requests -------------------------------------------------------
+    def release(self) -> None:
+        """Forget the target and its looks; auto-lock starts over."""
+        self.state = IDLE
+        self.target_id = -1  # the track last followed, as published; kept while unseen
+        self._track_id = -1  # the track trusted to be the target; -1 after a refusal
+        self.model = None
+        self.last_seen_s = math.nan
+        self.last_center_x_px = math.nan
+        self._pending_select: int | None = None
+        self._eligible_since: dict[int, float] = {}
+        self._reacquire_hits: dict[int, int] = {}
+        self._mismatches = 0
+
+    def select(self, track_id: int) -> None:
+        """Follow ``track_id`` from the next update() on (ignored if it is not in view)."""
+        self._pending_select = int(track_id)
+
+    # --- per frame ---------------------------------------------------------------
+    def update(
+        self,
+        tracks: list[Track],
+        eligible: dict[int, float],
+        now_s: float,
+        image_width_px: int,
+        relabel: Callable[[Track, int], None] | None = None,
+    ) -> TargetStatus:
+        """Advance the state machine by one frame.
+
+        tracks: the tracker's tracks after this frame's update.
+        eligible: track id -> |box centre - image centre| (px) for visible confirmed tracks
+            standing where auto-lock may pick them (middle region, within range).
+        now_s: this frame's time, seconds (any epoch, non-decreasing).
+        relabel: called as relabel(track, old_id) when the target is re-acquired on a
+            new track, so the person keeps the id they were followed by (Tracker.relabel).
+        """
+        visible = {t.track_id: t for t in tracks if t.visible}
+        # 1. Operator requests win over everything.
+        if self._pending_select is not None:
+            wanted, self._pending_select = self._pending_select, None
+            track = visible.get(wanted)
+            if track is not None and track.features is not None:
+                self._lock(track, now_s, fresh_model=True)
+                return self._status(track, 1.0, now_s)
+        # 2. No target: time the candidates for auto-lock.
+        if self.state == IDLE:
+            return self._auto_lock(visible, eligible, now_s)
+        # 3. The target's own track, if seen and still looking like the target.
+        own = visible.get(self._track_id)
+        if own is not None:
+            sim = app.similarity(self.model, own.features)
+            if sim >= self.cfg.accept_similarity:
+                self._mismatches = 0
+                self._lock(own, now_s)
+                self._learn(own, sim, image_width_px)
+                return self._status(own, sim, now_s)
+            # Someone else wears the target's id (a swap in a crossing), or the view is
+            # mostly an occluder: either way do not follow it, and after a few such frames
+            # stop trusting the id at all.
+            self._mismatches += 1
+            if self._mismatches >= self.cfg.mismatch_frames:
+                self._track_id = -1
+        # 4. Not seen: look for the target among the other tracks.
+        found = self._reacquire(visible)
+        if found is not None:
+            track, sim = found
+            if relabel is not None and self.target_id >= 0 and track.track_id != self.target_id:
+                relabel(track, self.target_id)
+            self._lock(track, now_s)
+            self._learn(track, sim, image_width_px)
+            return self._status(track, sim, now_s)
+        # 5. Still unseen: occluded -> searching -> lost as time passes.
+        since = self._since(now_s)
+        if since <= self.cfg.occluded_timeout_s:
+            self.state = OCCLUDED
+        elif since <= self.cfg.occluded_timeout_s + self.cfg.search_time_s:
+            self.state = SEARCHING
+        else:
+            self.state = LOST
+        return self._status(None, 0.0, now_s)
+
+    # --- steps -------------------------------------------------------------------
+    def _auto_lock(
+        self, visible: dict[int, Track], eligible: dict[int, float], now_s: float
+    ) -> TargetStatus:
+        # Bounded: only ids eligible in this frame are remembered.
+        self._eligible_since = {
+            tid: self._eligible_since.get(tid, now_s)
+            for tid in eligible
+            if tid in visible and visible[tid].features is not None
+        }
+        ready = [
+            tid
+            for tid, since in self._eligible_since.items()
+            if now_s - since >= self.cfg.lock_time_s
+        ]
+        if not ready:
+            return self._status(None, 0.0, now_s)
+        best = min(ready, key=lambda tid: eligible[tid])  # the most central one
+        self._lock(visible[best], now_s, fresh_model=True)
+        return self._status(visible[best], 1.0, now_s)
+
+    def _reacquire(self, visible: dict[int, Track]) -> tuple[Track, float] | None:
+        scored = sorted(
+            (
+                (app.similarity(self.model, t.features), t)
+                for t in visible.values()
+                if t.confirmed and t.features is not None
+            ),
+            key=lambda st: -st[0],
+        )
+        best_sim, best = scored[0] if scored else (0.0, None)
+        runner_up = scored[1][0] if len(scored) > 1 else 0.0
+        ok = (
+            best is not None
+            and best_sim >= self.cfg.reacquire_similarity
+            and best_sim - runner_up >= self.cfg.reacquire_margin
+        )
+        # Bounded: only the current best candidate's streak is remembered.
+        hits = self._reacquire_hits.get(best.track_id, 0) + 1 if ok else 0
+        self._reacquire_hits = {best.track_id: hits} if ok else {}
+        if ok and hits >= self.cfg.reacquire_frames:
+            self._reacquire_hits = {}
+            return best, best_sim
+        return None
+
+    def _lock(self, track: Track, now_s: float, fresh_model: bool = False) -> None:
+        if fresh_model or self.model is None:
+            looks = track.descriptor if track.descriptor is not None else track.features
+            self.model = None if looks is None else looks.copy()
+            self._eligible_since = {}
+        self.state = LOCKED
+        self.target_id = self._track_id = track.track_id
+        self.last_seen_s = now_s
+        self._mismatches = 0
+        self._reacquire_hits = {}
+        x, _, w, _ = track.detection.box_tlwh
+        self.last_center_x_px = x + w / 2.0
+
+    def _learn(self, track: Track, sim: float, image_width_px: int) -> None:
+        cfg = self.cfg
+        det = track.detection
+        x, _, w, _ = det.box_tlwh
+        clean = (
+            sim >= cfg.update_similarity
+            and track.covered <= cfg.clean_max_covered
+            and x >= cfg.edge_margin_px
+            and x + w <= image_width_px - cfg.edge_margin_px
+        )
+        if clean and track.features is not None:
+            self.model = app.blend(self.model, track.features, cfg.update_rate)
+
+    def _since(self, now_s: float) -> float:
+        # A stamp going backwards (a bag restarted) must not make the target look fresh.
+        return max(0.0, now_s - self.last_seen_s) if math.isfinite(self.last_seen_s) else math.inf
+
+    def _status(self, track: Track | None, sim: float, now_s: float) -> TargetStatus:
+        return TargetStatus(
+            state=self.state,
+            target_id=self.target_id,
+            track=track,
+            similarity=sim,
+            last_center_x_px=self.last_center_x_px,
+            since_s=0.0 if track is not None else self._since(now_s),
+        )

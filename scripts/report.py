@@ -1,0 +1,251 @@
+#!/usr/bin/env python3
+"""`make report`: the paper's experiments (section 3) regenerated from the bags.
+
+- Table 2 and Figures 7, 8, 9 from bags/distance_sweep.bag: detection confidence,
+  estimated against actual distance, error and accuracy, 0.9 to 3.3 m. The
+  estimate is the paper's: Eq. 5 on the widest box of each frame.
+- Figure 10 from bags/regions.bag: the command in each region (Table 1).
+- Per-frame time of the node's pipeline (detect, track, control) on every bag.
+- Following the chosen person (person_following.evaluate) on the multi-person bags.
+
+ROS-free and deterministic: the bags are read with rosbags and each frame goes
+through the same Pipeline the node runs. Writes results/report/ and prints the
+tables (Markdown).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from person_following import evaluate, params  # noqa: E402
+from person_following.bagio import read_frames  # noqa: E402
+from person_following.detector import PersonDetector  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+BAGS = ROOT / "bags"
+TRACKING_BAGS = ["crossing_front", "crossing_behind", "occlusion", "reenter", "distractor_middle"]
+# The paper's published summary of its Table 2 (0.9-3.3 m): worst error 0.10 m,
+# every reading above 95 % accurate.
+PAPER_WORST_ERROR_M = 0.10
+PAPER_MIN_ACCURACY_PCT = 95.0
+
+
+def paper_pipeline(p: dict, detector: PersonDetector):  # noqa: ANN201
+    """The paper's per-frame choice and command: widest box, region controller."""
+    q = dict(p, controller="region", target_policy="nearest")
+    return params.pipeline(q, detector, params.calibration(q))
+
+
+def sweep(p: dict) -> list[dict]:
+    """Per actual distance: detection rate, confidence and Eq. 5 estimates."""
+    detector = PersonDetector(params.detector_config(dict(p, target_policy="nearest")))
+    pipe = paper_pipeline(p, detector)
+    rows: dict[float, dict] = defaultdict(lambda: {"frames": 0, "scores": [], "est": []})
+    for frame in read_frames(BAGS / "distance_sweep.bag"):
+        actual = round(frame.truth["people"][0]["distance_m"], 2)
+        row = rows[actual]
+        row["frames"] += 1
+        result = pipe.process(frame.frame_bgr, frame.stamp_ns / 1e9)
+        if result.target is not None:
+            row["scores"].append(result.target.detection.score)
+            row["est"].append(result.target.distance_m)
+    out = []
+    for actual in sorted(rows):
+        row = rows[actual]
+        est = statistics.mean(row["est"]) if row["est"] else float("nan")
+        worst = max((abs(e - actual) for e in row["est"]), default=float("nan"))
+        out.append(
+            {
+                "actual_m": actual,
+                "frames": row["frames"],
+                "detected": len(row["est"]),
+                "score": statistics.mean(row["scores"]) if row["scores"] else float("nan"),
+                "score_min": min(row["scores"], default=float("nan")),
+                "estimated_m": est,
+                "error_m": abs(est - actual),
+                "worst_error_m": worst,
+                "accuracy_pct": 100.0 * (1 - abs(est - actual) / actual),
+            }
+        )
+    return out
+
+
+def regions(p: dict) -> dict[str, dict[str, int]]:
+    """Commands given per true region (the paper's Figure 10), paper policy."""
+    detector = PersonDetector(params.detector_config(dict(p, target_policy="nearest")))
+    pipe = paper_pipeline(p, detector)
+    table: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    for frame in read_frames(BAGS / "regions.bag"):
+        people = [q for q in frame.truth["people"] if q["visible"] > 0]
+        key = f"{people[0]['region']} at {people[0]['distance_m']:.1f} m" if people else "nobody"
+        table[key][pipe.process(frame.frame_bgr, frame.stamp_ns / 1e9).command.label] += 1
+    return table
+
+
+def latency(p: dict) -> dict[str, dict[str, float]]:
+    """Per-stage milliseconds of the node's default pipeline over every bag's frames."""
+    detector = PersonDetector(params.detector_config(p))
+    stages: dict[str, list[float]] = defaultdict(list)
+    for bag in sorted(BAGS.glob("*.bag")):
+        pipe = params.pipeline(p, detector, params.calibration(p))
+        for frame in read_frames(bag):
+            result = pipe.process(frame.frame_bgr, frame.stamp_ns / 1e9)
+            for k, v in result.stage_ms.items():
+                stages[k].append(v)
+            stages["total"].append(sum(result.stage_ms.values()))
+    return {
+        k: {"p50": float(np.percentile(v, 50)), "p95": float(np.percentile(v, 95)), "n": len(v)}
+        for k, v in stages.items()
+    }
+
+
+def plot_sweep(rows: list[dict], out: Path) -> list[Path]:
+    actual = [r["actual_m"] for r in rows]
+    paths = []
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(actual, [r["score"] for r in rows], "o-", label="mean")
+    ax.plot(actual, [r["score_min"] for r in rows], "v--", label="lowest", alpha=0.6)
+    ax.axhline(0.4, color="grey", lw=0.8, ls=":", label="threshold 0.4")
+    ax.set(
+        xlabel="actual distance (m)",
+        ylabel="detection confidence",
+        ylim=(0, 1.02),
+        title="Fig. 7: confidence against distance",
+    )
+    ax.legend(loc="lower left")
+    paths.append(out / "fig7_confidence.png")
+    fig.tight_layout()
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(5, 4.5))
+    ax.plot([0.8, 3.4], [0.8, 3.4], color="grey", lw=0.8, label="ideal")
+    ax.plot(actual, [r["estimated_m"] for r in rows], "o", label="estimated (mean)")
+    ax.set(
+        xlabel="actual distance (m)",
+        ylabel="estimated distance d* (m)",
+        title="Fig. 8: estimated against actual",
+    )
+    ax.legend()
+    paths.append(out / "fig8_estimated_vs_actual.png")
+    fig.tight_layout()
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    fig, ax1 = plt.subplots(figsize=(6, 3.5))
+    ax1.bar(actual, [r["error_m"] for r in rows], width=0.12, label="error of the mean")
+    ax1.plot(actual, [r["worst_error_m"] for r in rows], "kx", label="worst frame")
+    ax1.axhline(PAPER_WORST_ERROR_M, color="red", lw=0.8, ls="--", label="paper's worst")
+    ax1.set(xlabel="actual distance (m)", ylabel="error (m)", title="Fig. 9: distance error")
+    ax1.legend(loc="upper left")
+    paths.append(out / "fig9_error.png")
+    fig.tight_layout()
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+    return paths
+
+
+def md_table(header: list[str], rows: list[list]) -> str:
+    def cell(v: object) -> str:
+        return f"{v:.2f}" if isinstance(v, float) else str(v)
+
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-o", "--output", default=str(ROOT / "results/report"))
+    args = ap.parse_args(argv)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    p = params.resolve({})
+    params.validate(p)
+    sections = []
+
+    print("[report] distance sweep (Table 2, Fig. 7-9) ...", file=sys.stderr, flush=True)
+    rows = sweep(p)
+    table2 = md_table(
+        [
+            "actual (m)",
+            "detected",
+            "confidence",
+            "estimated (m)",
+            "error (m)",
+            "worst frame (m)",
+            "accuracy %",
+        ],
+        [
+            [
+                r["actual_m"],
+                f"{r['detected']}/{r['frames']}",
+                r["score"],
+                r["estimated_m"],
+                r["error_m"],
+                r["worst_error_m"],
+                f"{r['accuracy_pct']:.1f}",
+            ]
+            for r in rows
+        ],
+    )
+    worst = max(r["worst_error_m"] for r in rows)
+    low_acc = min(r["accuracy_pct"] for r in rows)
+    summary = (
+        f"Worst single-frame error {worst:.2f} m (paper: {PAPER_WORST_ERROR_M:.2f} m); "
+        f"lowest accuracy of a distance's mean {low_acc:.1f} % "
+        f"(paper: every reading above {PAPER_MIN_ACCURACY_PCT:.0f} %)."
+    )
+    sections.append(f"## Table 2: estimated against actual distance\n\n{table2}\n\n{summary}")
+    figures = plot_sweep(rows, out)
+
+    print("[report] regions (Fig. 10) ...", file=sys.stderr, flush=True)
+    reg = regions(p)
+    labels = ["left", "right", "forward", "backward", "stop"]
+    sections.append(
+        "## Figure 10: the command per region (paper policy, Table 1)\n\n"
+        + md_table(
+            ["person", *labels], [[k, *(reg[k].get(c, 0) for c in labels)] for k in sorted(reg)]
+        )
+    )
+
+    print("[report] per-frame time on every bag ...", file=sys.stderr, flush=True)
+    lat = latency(p)
+    sections.append(
+        f"## Per-frame time of the node's pipeline (backend {p['backend']}, all bags)\n\n"
+        + md_table(
+            ["stage", "p50 ms", "p95 ms", "frames"],
+            [[k, v["p50"], v["p95"], v["n"]] for k, v in lat.items()],
+        )
+    )
+
+    print("[report] following the chosen person ...", file=sys.stderr, flush=True)
+    detector = PersonDetector(params.detector_config(p))
+    for select in (False, True):
+        scores = [
+            evaluate.evaluate_bag(BAGS / f"{b}.bag", detector, select=select) for b in TRACKING_BAGS
+        ]
+        how = "operator ~select on the target" if select else "default auto-lock"
+        sections.append(
+            f"## Following one person ({how})\n\n```\n" + evaluate.format_table(scores) + "\n```"
+        )
+
+    text = "# Experiments report\n\nRegenerate with `make report`.\n\n" + "\n\n".join(sections)
+    (out / "report.md").write_text(text + "\n")
+    print(text)
+    for path in [*figures, out / "report.md"]:
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,201 @@
+"""The experiment bags replayed by `rosbag play` through the rosrun'd node (paper section 3).
+
+The node's ~cmd_stamped carries each answer with its frame's stamp, so every
+answer is checked against that frame's /ground_truth. The bags are played
+slower than recorded so that every frame is processed even on a loaded CI
+machine; what is asserted is the answer to each frame, never the timing.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import threading
+import time
+
+import pytest
+import rospy
+from conftest import ROOT, wait_for
+from geometry_msgs.msg import PointStamped, TwistStamped
+from rostools import MegaSim, truth_by_stamp
+
+pytestmark = pytest.mark.ros
+BAGS = ROOT / "bags"
+PLAY_RATE = 0.3  # 15 Hz bags -> 4.5 Hz: the detector keeps up with room to spare
+
+# The largest distance error seen on bags/distance_sweep.bag (0.9-3.3 m) is 15 % of
+# the true distance, at 2.3 m, where YOLO's box is looser than elsewhere (see the
+# README's Table 2); 20 % leaves margin for detector differences between backends.
+DISTANCE_ERROR_BOUND = 0.20
+
+
+def label(twist) -> str:  # noqa: ANN001
+    if twist.linear.x > 0:
+        return "forward"
+    if twist.linear.x < 0:
+        return "backward"
+    if twist.angular.z > 0:
+        return "left"
+    if twist.angular.z < 0:
+        return "right"
+    return "stop"
+
+
+def table1(region: str, distance_m: float) -> str:
+    """The paper's Table 1, written out again independently of the controller under test."""
+    if region in ("left", "right"):
+        return region
+    return "backward" if distance_m <= 1.0 else "forward" if distance_m <= 5.0 else "stop"
+
+
+class Answers:
+    """~cmd_stamped and ~target messages keyed by their frame's stamp (ns)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.cmds: dict[int, object] = {}
+        self.targets: dict[int, object] = {}
+        self.subs = [
+            rospy.Subscriber(
+                "/people_and_distance/cmd_stamped",
+                TwistStamped,
+                self._put(self.cmds),
+                queue_size=200,
+            ),
+            rospy.Subscriber(
+                "/people_and_distance/target", PointStamped, self._put(self.targets), queue_size=200
+            ),
+        ]
+
+    def _put(self, table: dict):  # noqa: ANN202
+        def cb(msg) -> None:  # noqa: ANN001
+            with self.lock:
+                table[msg.header.stamp.to_nsec()] = msg
+
+        return cb
+
+    def close(self) -> None:
+        for s in self.subs:
+            s.unregister()
+
+
+def replay(ros, bag: str, *node_args: str) -> Answers:
+    answers = Answers()
+    ros.rosrun(
+        "people_and_distance",
+        "person_following",
+        "people_and_distance",
+        "_image_topic:=/camera/image_raw/compressed",
+        "_stale_timeout_s:=5.0",
+        *node_args,
+    )
+    wait_for(lambda: all(s.get_num_connections() > 0 for s in answers.subs), 30)
+    subprocess.run(
+        ["rosbag", "play", "--quiet", "-r", str(PLAY_RATE), str(BAGS / bag)],
+        env=ros.env,
+        check=True,
+        timeout=300,
+        capture_output=True,
+    )
+    rospy.sleep(1.0)
+    answers.close()
+    return answers
+
+
+def test_regions_bag_gives_table1_for_every_frame_with_a_person(ros):
+    truth = truth_by_stamp(BAGS / "regions.bag")
+    answers = replay(ros, "regions.bag", "_controller:=region", "_target_policy:=nearest")
+    assert len(answers.cmds) >= 0.9 * len(truth), "frames went unanswered"
+    checked = {"left": 0, "middle": 0, "right": 0, "nobody": 0}
+    for stamp, cmd in answers.cmds.items():
+        people = [p for p in truth[stamp]["people"] if p["visible"] > 0]
+        if not people:
+            assert label(cmd.twist) == "stop", f"frame {truth[stamp]['frame']}: nobody, moved"
+            checked["nobody"] += 1
+            continue
+        (person,) = people
+        want = table1(person["region"], person["distance_m"])
+        assert label(cmd.twist) == want, (
+            f"frame {truth[stamp]['frame']}: person {person['region']} at "
+            f"{person['distance_m']} m -> {label(cmd.twist)}, Table 1 says {want}"
+        )
+        checked[person["region"]] += 1
+    assert min(checked.values()) >= 4, checked  # every row of Table 1 was exercised
+
+
+def test_distance_sweep_estimates_within_the_measured_bound(ros):
+    truth = truth_by_stamp(BAGS / "distance_sweep.bag")
+    answers = replay(ros, "distance_sweep.bag", "_controller:=region", "_target_policy:=nearest")
+    assert len(answers.targets) >= 0.9 * len(truth)
+    worst = 0.0
+    for stamp, target in answers.targets.items():
+        actual = truth[stamp]["people"][0]["distance_m"]
+        error = abs(target.point.x - actual) / actual
+        worst = max(worst, error)
+        assert error <= DISTANCE_ERROR_BOUND, (
+            f"{actual} m estimated {target.point.x:.2f} m ({error:.0%})"
+        )
+    assert worst > 0.0  # real estimates, not an echo of the truth
+
+
+def expected_wheels(label_: str) -> tuple[int, int]:
+    """Signs of (left, right) wheel speed the paper's command should produce."""
+    return {
+        "forward": (1, 1),
+        "backward": (-1, -1),
+        "left": (-1, 1),
+        "right": (1, -1),
+        "stop": (0, 0),
+    }[label_]
+
+
+def test_walk_bag_turns_the_simulated_wheels_the_right_way_at_the_right_times(ros):
+    """bags/walk.bag -> people_and_distance -> /cmd_vel -> navbot -> firmware in simavr.
+
+    The walk has phases (away, back, a step left, a step right); in each phase long
+    enough for the wheels to settle, the true simulated wheel speeds must have the
+    signs of Table 1's command for that frame.
+    """
+    truth = truth_by_stamp(BAGS / "walk.bag")
+    link = ros.tmp / "ttyMEGA"
+    sim = MegaSim(ros, "mega_sim", link)
+    ros.rosrun("navbot", "navbot", "navbot", f"_port:={link}")
+    wait_for(lambda: (s := sim.latest()) and s["rx_bytes"] > 0, 20)
+    arrivals: dict[int, float] = {}
+    sub = rospy.Subscriber(
+        "/people_and_distance/cmd_stamped",
+        TwistStamped,
+        lambda m: arrivals.setdefault(m.header.stamp.to_nsec(), time.monotonic()),
+        queue_size=200,
+    )
+    try:
+        answers = replay(ros, "walk.bag", "_controller:=region", "_target_policy:=nearest")
+    finally:
+        sub.unregister()
+    phases: list[tuple[str, list[float]]] = []
+    for stamp in sorted(answers.cmds):
+        people = [p for p in truth[stamp]["people"] if p["visible"] > 0]
+        want = table1(people[0]["region"], people[0]["distance_m"]) if people else "stop"
+        if not phases or phases[-1][0] != want:
+            phases.append((want, []))
+        phases[-1][1].append(arrivals[stamp])
+    settle_s = 0.8  # PID rise + the node's and navbot's relay: well under this
+    checked = set()
+    for want, times in phases:
+        window = [s for t, s in sim.status_between(times[0] + settle_s, times[-1])]
+        if len(window) < 5:
+            continue  # too short a phase to settle in
+        signs = expected_wheels(want)
+        good = sum(
+            all(
+                (s[side]["speed_mps"] > 0.03)
+                if sign > 0
+                else (s[side]["speed_mps"] < -0.03)
+                if sign < 0
+                else abs(s[side]["speed_mps"]) < 0.03
+                for side, sign in zip(("left", "right"), signs, strict=True)
+            )
+            for s in window
+        )
+        assert good >= 0.8 * len(window), f"{want}: wheels right in {good}/{len(window)}"
+        checked.add(want)
+    assert {"forward", "left", "right"} <= checked, phases and [p[0] for p in phases]

@@ -1,0 +1,107 @@
+"""follow_sim's scenarios: who walks, where, and how fast; and its parameters."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+from person_following.sim import config, scenarios
+from person_following.sim.world import Pose2D, relative
+
+STEP_S = 0.05
+CI_MAX_S = 30.0  # a CI scenario runs in real time; the issue bounds each at 30 s
+
+
+def speeds(walk, duration_s: float) -> list[float]:
+    return [walk.speed(k * STEP_S) for k in range(round(duration_s / STEP_S))]
+
+
+@pytest.mark.parametrize("name", list(scenarios.SCENARIOS))
+def test_every_scenario_starts_with_the_target_standing_in_front(name: str) -> None:
+    s = scenarios.get(name)
+    assert [a.name for a in s.actors if a.target] == ["woman_blue"]
+    x, y = s.target.walk.position(0.0)
+    assert (x, y) == (scenarios.START_DISTANCE_M, 0.0)
+    assert all(v == 0.0 for v in speeds(s.target.walk, scenarios.SETTLE_S - STEP_S))
+    assert s.duration_s <= CI_MAX_S
+    assert s.target.walk.end_s < s.duration_s  # she finishes within the run
+    assert len({a.id for a in s.actors}) == len(s.actors)
+
+
+@pytest.mark.parametrize("name", list(scenarios.SCENARIOS))
+def test_people_walk_at_indoor_speeds(name: str) -> None:
+    s = scenarios.get(name)
+    for a in s.actors:
+        moving = [v for v in speeds(a.walk, s.duration_s) if v > 0]
+        assert all(
+            scenarios.MIN_WALK_SPEED_MPS - 1e-6 <= v <= scenarios.MAX_WALK_SPEED_MPS + 1e-6
+            for v in moving
+        ), (a.name, min(moving, default=0), max(moving, default=0))
+    assert speeds(s.target.walk, s.duration_s).count(0.0) < len(speeds(s.target.walk, s.duration_s))
+
+
+def test_the_cast_exists_and_crowds_have_the_distractors() -> None:
+    cast = yaml.safe_load(config.DEFAULT_PEOPLE_YAML.read_text())["people"]
+    for name in scenarios.SCENARIOS:
+        s = scenarios.get(name)
+        assert {a.name for a in s.actors} <= set(cast)
+        if s.crowd:
+            assert 2 <= len(s.actors) <= 3
+            assert {a.name for a in s.actors if not a.target} <= {"man_grey", "woman_red"}
+        else:
+            assert len(s.actors) == 1
+
+
+def test_walks_have_their_shapes() -> None:
+    t = scenarios.get("turn").target.walk
+    assert t.position(t.end_s)[1] > 3.0  # turned left and walked on
+    z = scenarios.get("zig_zag").target.walk
+    lateral = [z.position(k * STEP_S)[1] for k in range(500)]
+    assert max(lateral) == pytest.approx(0.7, abs=0.01)
+    assert min(lateral) == pytest.approx(-0.7, abs=0.01)
+    g = scenarios.get("stop_and_go").target.walk
+    pauses = [g.speed(k * STEP_S) == 0 for k in range(round(g.end_s / STEP_S))]
+    # settle, then walk / stop / walk / stop / walk: three separate walking stretches.
+    starts = sum(1 for a, b in zip(pauses, pauses[1:], strict=False) if a and not b)
+    assert starts == 3
+
+
+def test_the_occluder_stands_square_between_a_good_follower_and_the_target() -> None:
+    s = scenarios.get("occlusion")
+    occluder = next(a for a in s.actors if a.name == "woman_red")
+    robot = Pose2D(s.target.walk.position(12.0)[0] - scenarios.START_DISTANCE_M, 0.0, 0.0)
+    for t in (12.2, 13.0, 13.8):
+        o = relative(robot, *occluder.walk.position(t))
+        g = relative(robot, *s.target.walk.position(t))
+        assert o.lateral_m == pytest.approx(0.0) and 0.5 < o.forward_m < g.forward_m
+
+
+def test_unknown_scenario_names_the_known_ones() -> None:
+    with pytest.raises(KeyError, match="straight_away"):
+        scenarios.get("moonwalk")
+
+
+def test_parameters_default_and_validate() -> None:
+    cfg = config.resolve({})
+    assert cfg.scenario == "straight_away"
+    assert cfg.duration_s == scenarios.get("straight_away").duration_s  # 0 = its own
+    assert cfg.people_path == config.DEFAULT_PEOPLE_YAML and cfg.people_path.is_file()
+    assert cfg.background_path.is_file()
+    assert config.resolve({"scenario": "turn", "duration_s": 12}).duration_s == 12.0
+    for bad, name in (
+        ({"scenario": "moonwalk"}, "~scenario"),
+        ({"camera_rate_hz": 60}, "~camera_rate_hz"),
+        ({"duration_s": -1}, "~duration_s"),
+        ({"duration_s": "long"}, "~duration_s"),
+        ({"jpeg_quality": 7.5}, "~jpeg_quality"),
+        ({"plot": "yes"}, "~plot"),
+        ({"people_yaml": "/nonexistent.yaml"}, "~people_yaml"),
+        ({"wheel_topic": ""}, "~wheel_topic"),
+        ({"scenery": "x"}, "~scenery"),
+    ):
+        with pytest.raises(config.ConfigError, match=name):
+            config.resolve(bad)
+
+
+def test_every_parameter_is_documented_in_the_yaml() -> None:
+    documented = set(config.defaults())
+    assert documented == set(config.SimConfig.__dataclass_fields__)

@@ -1,0 +1,170 @@
+"""The whole chain on rendered scenes (scene.py), with a stand-in detector that returns
+the true boxes, so these tests are about tracking and control, not about YOLO."""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from person_following.control import ProportionalController, RegionController
+from person_following.detector import Detection
+from person_following.distance import Calibration
+from person_following.pipeline import Pipeline, TrackingConfig
+from person_following.scene import Camera, Cutout, Person, SceneRenderer
+from person_following.target import TargetConfig
+
+BAGS = Path(__file__).resolve().parents[2] / "bags"
+CAMERA = Camera(focal_length_px=450.0, height_m=1.4)
+CAL = Calibration(focal_length_px=450.0, person_width_m=0.5)
+FPS = 15.0
+
+
+class TruthDetector:
+    """Returns what the scene says is there: sure boxes when mostly visible, low-score
+    boxes when partly hidden (as YOLO does), nothing when mostly hidden."""
+
+    def __init__(self) -> None:
+        self.truth = []
+
+    def detect(self, frame_bgr: np.ndarray) -> list[Detection]:
+        out = []
+        for t in self.truth:
+            if t.box_tlwh is None or t.visible < 0.3:
+                continue
+            out.append(Detection(tuple(t.box_tlwh), 0.9 if t.visible > 0.7 else 0.3))
+        return sorted(out, key=lambda d: -d.score)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    bg = cv2.imread(str(BAGS / "backgrounds" / "street.jpg"))
+    cast = {
+        n: Cutout.load(BAGS / "people" / f"{n}.png", 1.65, 0.5, n)
+        for n in ("woman_blue", "woman_red", "man_grey")
+    }
+    return SceneRenderer(bg, CAMERA, seed=1), cast
+
+
+def run(scene, people_per_frame, controller=None, tracking=None, select_at=None):
+    renderer, cast = scene
+    det = TruthDetector()
+    pipe = Pipeline(
+        det,
+        CAL,
+        controller or ProportionalController(),
+        tracking or TrackingConfig(),
+        regions=RegionController(),
+    )
+    results = []
+    for k, people in enumerate(people_per_frame):
+        frame, det.truth = renderer.render(
+            [Person(cast[n], y, d, pid, pid == 1) for n, y, d, pid in people], k
+        )
+        results.append((pipe.process(frame, k / FPS), det.truth))
+    return pipe, results
+
+
+def followed_gt_id(result, truth) -> int | None:
+    if result.target is None:
+        return None
+    box = result.target.detection.box_tlwh
+    return next(t.id for t in truth if t.box_tlwh is not None and tuple(t.box_tlwh) == box)
+
+
+def test_a_crossing_in_front_keeps_the_target_and_its_id(scene):
+    frames = []
+    for k in range(100):
+        other_y = 2.0 - 4.0 * max(0, k - 20) / 70  # walks right to left in front
+        frames.append([("woman_blue", 0.0, 2.5, 1), ("woman_red", other_y, 1.6, 2)])
+    _, results = run(scene, frames)
+    followed = [followed_gt_id(r, t) for r, t in results]
+    assert 2 not in followed  # never the other person
+    ids = {r.target_id for r, _ in results if r.target is not None}
+    assert len(ids) == 1  # one identity throughout
+    assert followed[-1] == 1
+    # While hidden the robot waits: every frame without the target is a zero command.
+    assert all(r.command.is_stop for r, _ in results if r.target is None)
+
+
+def test_the_stage_timings_include_track(scene):
+    _, results = run(scene, [[("woman_blue", 0.0, 2.5, 1)]] * 3)
+    assert set(results[-1][0].stage_ms) == {"detect", "track", "control"}
+
+
+def test_lost_stop_at_once_then_a_bounded_slow_turn_then_stopped(scene):
+    frames = [[("woman_blue", 0.0, 3.0, 1)]] * 40
+    # She walks out to the left (lateral +) within half a second, and stays out.
+    frames += [[("woman_blue", 0.2 + 0.25 * k, 3.0, 1)] for k in range(8)]
+    frames += [[] for _ in range(100)]
+    _, results = run(scene, frames)
+    moving = [r.command for r, _ in results[:40]]
+    assert moving[-1].linear_mps > 0.2  # following at speed
+    gone = next(i for i, (r, _) in enumerate(results) if r.target is None and i > 40)
+    assert results[gone][0].command.is_stop  # the first frame without her: zero, no ramp
+    after = [r for r, _ in results[gone:]]
+    searching = [r for r in after if r.target_state == "searching"]
+    assert searching and all(r.command.linear_mps == 0.0 for r in after)
+    turns = [r.command.angular_rps for r in searching if r.command.angular_rps]
+    assert turns and all(w > 0 for w in turns)  # left, where she went
+    assert max(turns) <= TrackingConfig().search.turn_rps + 1e-9
+    assert after[-1].target_state == "lost" and after[-1].command.is_stop
+
+
+def test_a_distractor_in_the_middle_is_not_followed_once_the_target_is_selected(scene):
+    frames = [[("woman_blue", 0.85, 2.0, 1), ("woman_red", 0.0, 1.8, 2)]] * 60
+    pipe, results = run(scene, frames[:3])
+    target_track = next(p.track_id for p in results[-1][0].people if p.region == "left")
+    pipe.select(target_track)
+    renderer, cast = scene
+    det = pipe.detector
+    for k, people in enumerate(frames[3:], start=3):
+        frame, det.truth = renderer.render(
+            [Person(cast[n], y, d, pid, pid == 1) for n, y, d, pid in people], k
+        )
+        result = pipe.process(frame, k / FPS)
+        assert result.target is not None and result.target.track_id == target_track
+        assert result.command.angular_rps > 0  # turning left, toward her
+
+
+def test_auto_lock_would_take_the_middle_person(scene):
+    # The documented default: without ~select the person in the middle is locked.
+    frames = [[("woman_blue", 0.85, 2.0, 1), ("woman_red", 0.0, 1.8, 2)]] * 25
+    _, results = run(scene, frames)
+    assert followed_gt_id(*results[-1]) == 2
+
+
+def test_release_stops_at_once_and_auto_lock_starts_over(scene):
+    frames = [[("woman_blue", 0.0, 3.0, 1)]] * 30
+    pipe, results = run(scene, frames)
+    assert results[-1][0].command.linear_mps > 0
+    pipe.release()
+    renderer, cast = scene
+    frame, pipe.detector.truth = renderer.render([Person(cast["woman_blue"], 0.0, 3.0, 1)])
+    result = pipe.process(frame, 31 / FPS)
+    assert result.target_state == "idle" and result.command.is_stop
+
+
+def test_region_controller_mode_gives_table_1_commands(scene):
+    frames = [[("woman_blue", 0.0, 2.5, 1)]] * 20
+    _, results = run(scene, frames, controller=RegionController())
+    cmd = results[-1][0].command
+    assert (cmd.label, cmd.linear_mps, cmd.angular_rps) == ("forward", 0.3, 0.0)
+
+
+def test_lock_time_zero_locks_on_the_first_frame(scene):
+    tracking = TrackingConfig(target=TargetConfig(lock_time_s=0.0))
+    _, results = run(scene, [[("woman_blue", 0.0, 2.5, 1)]] * 3, tracking=tracking)
+    # A new track is tentative on its first frame; confirmed (and locked) on the second.
+    assert results[1][0].target_state == "locked"
+
+
+def test_without_tracking_the_paper_follows_the_widest_box(scene):
+    renderer, cast = scene
+    det = TruthDetector()
+    frame, det.truth = renderer.render(
+        [Person(cast["woman_blue"], 0.8, 3.0, 1), Person(cast["woman_red"], -0.5, 1.8, 2)]
+    )
+    result = Pipeline(det, CAL, RegionController()).process(frame)
+    assert result.target is result.people[0]
+    assert result.target.detection.box_tlwh == tuple(det.truth[1].box_tlwh)
+    assert result.state == "following" and "track" in result.stage_ms
