@@ -2,7 +2,7 @@
 SHELL := /bin/bash
 ENV   := source scripts/env.sh &&
 
-.PHONY: help setup demo test lint firmware bench report graph clean
+.PHONY: help setup demo test lint firmware bench report follow-sim clean
 help:        ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/' | column -t -s $$'\t'
 
@@ -28,9 +28,8 @@ firmware:    ## build the Mega firmware and the simulator (make -C arduino)
 bench: setup ## time the node's per-frame work against the paper's pipeline (BENCH_FRAMES=bags/walk.bag)
 	@$(ENV) rosrun person_following bench --compare $${BENCH_FRAMES:-bags/walk.bag}
 
-.PHONY: follow-sim
-follow-sim: setup ## closed loop: every scenario x both controllers through the real chain (~8 min), writes results/follow_sim/
-	@$(ENV) python scripts/follow_sim_report.py
+follow-sim: setup ## closed loop through the real chain, every scenario x both controllers (~8 min; SCENARIOS=, CONTROLLERS= pick), results/follow_sim/
+	@$(ENV) python scripts/follow_sim_report.py $(if $(SCENARIOS),--scenarios $(SCENARIOS)) $(if $(CONTROLLERS),--controllers $(CONTROLLERS))
 
 clean:       ## remove build outputs (keeps .venv)
 	rm -rf catkin_ws/build catkin_ws/devel results

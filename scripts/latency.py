@@ -26,18 +26,14 @@ from __future__ import annotations
 import argparse
 import bisect
 import json
-import os
 import re
-import signal
-import socket
-import subprocess
-import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
+from person_following.rosproc import RosEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_BAG = ROOT / "bags" / "walk.bag"
@@ -47,14 +43,7 @@ PAIR_WINDOW_S = 0.010  # the node publishes cmd and target within well under a m
 WARMUP_S = 2.0
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def load_jpegs(paths: list[str]) -> list[bytes]:
-    sys.path.insert(0, str(ROOT / "catkin_ws/src/person_following/src"))
     import cv2
     from person_following.bench import load_frames
 
@@ -76,69 +65,13 @@ def load_jpegs(paths: list[str]) -> list[bytes]:
     return out
 
 
-class Stack:
-    """roscore + node started by this script, stopped by their own process groups."""
-
-    def __init__(self, node_args: list[str], tmp: Path) -> None:
-        self.tmp = tmp
-        port = free_port()
-        self.env = dict(os.environ)
-        self.env.update(
-            ROS_MASTER_URI=f"http://127.0.0.1:{port}",
-            ROS_IP="127.0.0.1",
-            ROS_HOME=str(tmp / "ros_home"),
-            ROS_LOG_DIR=str(tmp / "ros_log"),
-            PYTHONUNBUFFERED="1",
-        )
-        self.env.pop("ROS_HOSTNAME", None)
-        os.environ.update(
-            {k: self.env[k] for k in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOME", "ROS_LOG_DIR")}
-        )
-        self.master = self._spawn("roscore", ["roscore", "-p", str(port)])
-        self._wait_master()
-        self.node = self._spawn(
-            "node",
-            [
-                "rosrun",
-                "person_following",
-                "people_and_distance",
-                f"_image_topic:={TOPIC}",
-                *node_args,
-            ],
-        )
-
-    def _spawn(self, name: str, argv: list[str]) -> subprocess.Popen:
-        log = open(self.tmp / f"{name}.log", "wb")  # noqa: SIM115 - lives as long as the process
-        return subprocess.Popen(
-            argv, env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
-        )
-
-    def _wait_master(self, timeout_s: float = 20.0) -> None:
-        import rosgraph
-
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if rosgraph.is_master_online(self.env["ROS_MASTER_URI"]):
-                return
-            time.sleep(0.1)
-        raise SystemExit("latency: roscore did not come up")
-
-    def node_log(self) -> str:
-        return (self.tmp / "node.log").read_text(errors="replace")
-
-    @staticmethod
-    def _stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-            try:
-                proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
-
-    def close(self) -> None:
-        self._stop(self.node)
-        self._stop(self.master)
+def start_stack(node_args: list[str], tmp: Path) -> RosEnv:
+    """roscore on a free port and the node, as a user starts them (rosrun)."""
+    ros = RosEnv(tmp)
+    ros.rosrun(
+        "node", "person_following", "people_and_distance", f"_image_topic:={TOPIC}", *node_args
+    )
+    return ros
 
 
 def measure(jpegs: list[bytes], seconds: float, rate_hz: float, node_ready_s: float) -> dict:
@@ -241,14 +174,14 @@ def main() -> int:
     node_args = [a for a in args.frames if ":=" in a]
     jpegs = load_jpegs([a for a in args.frames if ":=" not in a])
     with tempfile.TemporaryDirectory(prefix="latency-") as tmp:
-        stack = None if args.attach else Stack(node_args, Path(tmp))
+        stack = None if args.attach else start_stack(node_args, Path(tmp))
         try:
             result = measure(jpegs, args.seconds, args.rate, node_ready_s=60.0)
         finally:
             if stack is not None:
                 stack.close()
         if stack is not None:
-            log = stack.node_log()
+            log = stack.log("node")
             m = re.search(r"stopped \((\d+) frames, (\d+) dropped, (\d+) bad\)", log)
             if m:
                 result.update(node_frames=int(m[1]), node_dropped=int(m[2]), node_bad=int(m[3]))

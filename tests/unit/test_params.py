@@ -40,3 +40,25 @@ def test_bad_values_are_named(overrides, name):
 def test_overrides_beat_the_calibration_file():
     cal = params.calibration(params.resolve({"focal_length_px": 700.0}))
     assert cal.focal_length_px == 700.0
+
+
+@pytest.mark.parametrize(
+    ("overrides", "name"),
+    [
+        ({"feedforward_gain": -1.0}, "~feedforward_gain"),
+        ({"feedforward_fade_m": 0.0}, "~feedforward_fade_m"),
+        ({"moving_speed_mps": -0.1}, "~moving_speed_mps"),
+        ({"moving_deadband_m": 0.5}, "~moving_deadband_m"),
+        ({"target_speed_window_s": 0.0}, "~target_speed_window_s"),
+    ],
+)
+def test_bad_feed_forward_values_are_named(overrides, name):
+    with pytest.raises(params.ParamError, match=name):
+        params.validate(params.resolve(overrides))
+
+
+def test_feed_forward_parameters_reach_the_controller_and_the_filter():
+    p = params.resolve({"feedforward_gain": 0.8, "target_speed_window_s": 0.7})
+    cal = params.calibration(p)
+    assert params.proportional_config(p, cal).feedforward_gain == 0.8
+    assert params.tracking_config(p).distance.speed_window_s == 0.7

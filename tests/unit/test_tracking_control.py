@@ -119,3 +119,85 @@ def test_search_turns_toward_the_side_it_left_by_for_a_bounded_time():
     assert search_command(LEFT, 3.0, cfg) == STOP  # bounded
     assert search_command(MIDDLE, 0.5, cfg) == STOP  # hidden in front: wait, do not turn
     assert search_command(LEFT, 0.5, SearchConfig(turn_rps=0.0)) == STOP  # disabled
+
+
+# --- feed-forward of the target's own speed ---
+
+
+def following(d_m: float, speed_mps: float, x_px: float = 320, cfg=CFG) -> float:
+    ctrl = ProportionalController(cfg)
+    for _ in range(100):
+        cmd = ctrl.command(x_px, d_m, 0.1, speed_mps)
+    return cmd.linear_mps
+
+
+def test_a_walking_target_is_kept_pace_with_at_the_set_distance():
+    # Without her speed the robot would stand (inside the deadband) and fall behind.
+    assert following(1.5, math.nan) == 0.0
+    assert following(1.5, 0.4) == pytest.approx(0.4)
+    # Behind her, the proportional term closes the gap on top of her speed ...
+    assert following(1.7, 0.3) == pytest.approx(0.3 + CFG.linear_gain_per_s * 0.2)
+    # ... within the speed limit.
+    assert following(3.0, 0.4) == pytest.approx(CFG.max_linear_mps)
+
+
+def test_the_deadband_shrinks_while_the_target_walks():
+    assert following(1.55, 0.0) == 0.0  # standing: the deadband keeps the robot still
+    assert following(1.55, 0.3) == pytest.approx(0.3 + CFG.linear_gain_per_s * 0.05)
+    assert following(1.51, 0.3) == pytest.approx(0.3)  # inside the moving deadband
+
+
+def test_the_feed_forward_never_drives_backward_and_is_limited():
+    ctrl = ProportionalController(CFG)
+    assert ctrl.feedforward_mps(1.5, -0.4) == 0.0  # she comes closer: the P term backs off
+    assert ctrl.feedforward_mps(1.5, 2.0) == CFG.max_linear_mps
+    assert ctrl.feedforward_mps(1.5, math.nan) == 0.0
+    assert following(1.5, -0.4) == 0.0
+    assert following(1.2, -0.4) == pytest.approx(-CFG.linear_gain_per_s * 0.3)
+
+
+def test_the_feed_forward_fades_as_the_target_comes_nearer():
+    ctrl = ProportionalController(CFG)
+    fade = CFG.feedforward_fade_m
+    assert ctrl.feedforward_mps(1.5, 0.4) == pytest.approx(0.4)
+    assert ctrl.feedforward_mps(1.5 - fade / 2, 0.4) == pytest.approx(0.2)
+    assert ctrl.feedforward_mps(1.5 - fade, 0.4) == 0.0
+    # She stopped in front of the robot but her speed is still being estimated: it backs off.
+    assert following(1.5 - fade, 0.4) < 0.0
+
+
+def test_the_feed_forward_keeps_the_other_limits():
+    # Off to the side: turn first, even behind a walker.
+    assert following(1.5, 0.4, x_px=0) == 0.0
+    # Beyond max_follow_distance_m: never forward.
+    assert following(CFG.max_follow_distance_m + 0.5, 0.4) == 0.0
+    # Speeding up is ramped, a stop is still immediate.
+    ctrl = ProportionalController(CFG)
+    first = ctrl.command(320, 1.5, 0.1, 0.4)
+    assert first.linear_mps == pytest.approx(CFG.max_linear_accel_mps2 * 0.1)
+    for _ in range(30):
+        ctrl.command(320, 1.5, 0.1, 0.4)
+    assert ctrl.limit(STOP, 0.1) == STOP
+    assert ctrl.command(math.nan, 1.5, 0.1, 0.4) == STOP
+
+
+def test_no_feed_forward_gain_is_the_plain_proportional_controller():
+    cfg = ProportionalConfig(
+        image_width_px=640, focal_length_px=450.0, follow_distance_m=1.5, feedforward_gain=0.0
+    )
+    assert following(1.5, 0.4, cfg=cfg) == 0.0
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"feedforward_gain": -0.1},
+        {"feedforward_gain": math.nan},
+        {"feedforward_fade_m": 0.0},
+        {"moving_speed_mps": -1.0},
+        {"moving_deadband_m": 0.5},  # wider than distance_deadband_m
+    ],
+)
+def test_bad_feed_forward_config_is_named(kwargs):
+    with pytest.raises(ControlError, match=next(iter(kwargs))):
+        ProportionalConfig(**kwargs)

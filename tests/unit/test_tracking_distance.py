@@ -1,10 +1,17 @@
-"""The target's distance: filtered over time, and not fooled by raised or spread arms."""
+"""The target's distance: filtered over time, and not fooled by raised or spread arms;
+her speed along the camera axis, from her distance and the robot's own speed."""
 
 import math
 
+import numpy as np
 import pytest
 from person_following.distance import Calibration
-from person_following.follow import DistanceFilter, DistanceFilterConfig
+from person_following.follow import (
+    DistanceFilter,
+    DistanceFilterConfig,
+    RobotTravel,
+    SpeedEstimator,
+)
 from person_following.tracker import TrackingError
 
 CAL = Calibration(focal_length_px=450.0, person_width_m=0.5)
@@ -67,3 +74,134 @@ def test_reset_and_bounded_history():
 def test_bad_config_is_named():
     with pytest.raises(TrackingError, match="width_tolerance"):
         DistanceFilterConfig(width_tolerance=0.0)
+
+
+# --- the target's speed along the camera axis ---
+
+
+def walk(
+    estimator: SpeedEstimator,
+    fps: float,
+    seconds: float,
+    d0_m: float,
+    v_target_mps: float,
+    v_robot_mps: float,
+    t0_s: float = 0.0,
+) -> float:
+    """Feed ``seconds`` of frames of a target walking away at v_target from a robot
+    driving at v_robot; returns the last estimate."""
+    speed = math.nan
+    for k in range(round(seconds * fps) + 1):
+        t = k / fps
+        speed = estimator.update(t0_s + t, d0_m + (v_target_mps - v_robot_mps) * t, v_robot_mps)
+    return speed
+
+
+def test_speed_of_a_target_walking_away_from_a_standing_robot():
+    assert walk(SpeedEstimator(0.5, 3, 64), 15, 2.0, 1.5, 0.4, 0.0) == pytest.approx(0.4)
+
+
+def test_speed_of_a_target_the_robot_keeps_pace_with():
+    # The distance does not change: all of her speed is the robot's.
+    assert walk(SpeedEstimator(0.5, 3, 64), 15, 2.0, 1.5, 0.4, 0.4) == pytest.approx(0.4)
+    # The robot lags: she gains 0.1 m/s on it.
+    assert walk(SpeedEstimator(0.5, 3, 64), 15, 2.0, 1.5, 0.4, 0.3) == pytest.approx(0.4)
+    # She walks toward the robot, which backs away slower than she comes.
+    assert walk(SpeedEstimator(0.5, 3, 64), 15, 2.0, 2.5, -0.3, -0.1) == pytest.approx(-0.3)
+
+
+def test_speed_is_unknown_until_enough_samples_span_half_the_window():
+    est = SpeedEstimator(0.5, 3, 64)
+    assert math.isnan(est.update(0.0, 1.5, 0.0))
+    assert math.isnan(est.update(0.1, 1.54, 0.0))
+    assert math.isnan(est.update(0.2, 1.58, 0.0))  # three, but over 0.2 s < 0.25 s
+    assert est.update(0.3, 1.62, 0.0) == pytest.approx(0.4)
+
+
+def test_speed_at_a_low_frame_rate_uses_older_samples_to_make_up_the_minimum():
+    # 4 fps on a busy machine: a 0.5 s window holds two frames, too few for a slope alone.
+    assert walk(SpeedEstimator(0.5, 3, 64), 4, 3.0, 1.5, 0.4, 0.0) == pytest.approx(0.4)
+
+
+def test_speed_follows_a_change_within_the_window():
+    est = SpeedEstimator(0.5, 3, 64)
+    walk(est, 15, 2.0, 1.5, 0.4, 0.0)
+    d = 1.5 + 0.4 * 2.0
+    assert walk(est, 15, 1.0, d, 0.0, 0.0, t0_s=2.0 + 1 / 15) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_speed_averages_out_noise():
+    rng = np.random.default_rng(3)
+    est = SpeedEstimator(1.0, 3, 64)
+    errors = []
+    for k in range(150):
+        t = k / 15
+        speed = est.update(t, 1.5 + 0.4 * t + rng.normal(0.0, 0.02), 0.0)
+        if t > 1.0:
+            errors.append(speed - 0.4)
+    assert abs(np.mean(errors)) < 0.02 and np.std(errors) < 0.06
+
+
+def test_a_gap_or_a_stamp_going_back_starts_the_speed_over():
+    est = SpeedEstimator(0.5, 3, 64)
+    walk(est, 15, 1.0, 1.5, 0.4, 0.0)
+    assert math.isnan(est.update(5.0, 3.0, 0.0))  # 4 s unseen: her old speed says nothing
+    walk(est, 15, 1.0, 1.5, 0.4, 0.0, t0_s=10.0)
+    assert math.isnan(est.update(9.0, 3.0, 0.0))  # a bag replayed from the start
+
+
+def test_speed_history_is_bounded_and_reset():
+    est = SpeedEstimator(5.0, 3, 16)
+    walk(est, 30, 4.0, 1.5, 0.4, 0.0)
+    assert len(est._samples) == 16
+    est.reset()
+    assert math.isnan(est.speed_mps) and not est._samples
+
+
+def test_the_distance_filter_gives_the_targets_speed_and_resets_it():
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.3, speed_window_s=0.5))
+    for k in range(31):
+        t = k / 15
+        # The robot drives at 0.3 m/s behind her at 0.4: she gains 0.1 m/s.
+        f.update(box_at(2.0 + 0.1 * t), H, t, robot_speed_mps=0.3)
+    assert f.speed_mps == pytest.approx(0.4, abs=0.01)
+    f.reset()
+    assert math.isnan(f.speed_mps)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"speed_window_s": 0.0}, "speed_window_s"),
+        ({"speed_window_s": math.nan}, "speed_window_s"),
+        ({"min_speed_samples": 1}, "min_speed_samples"),
+        ({"min_speed_samples": 80, "max_speed_samples": 64}, "min_speed_samples"),
+    ],
+)
+def test_bad_speed_config_is_named(kwargs, name):
+    with pytest.raises(TrackingError, match=name):
+        DistanceFilterConfig(**kwargs)
+
+
+def test_robot_travel_gives_the_mean_speed_between_two_frame_stamps():
+    travel = RobotTravel(max_samples=64)
+    for k in range(21):  # 20 Hz speeds: standing for 0.5 s, then 0.4 m/s
+        travel.add(k * 0.05, 0.0 if k < 10 else 0.4)
+    assert travel.mean_speed_mps(0.0, 0.5) == pytest.approx(0.0)
+    assert travel.mean_speed_mps(0.5, 1.0) == pytest.approx(0.4)
+    assert travel.mean_speed_mps(0.25, 0.75) == pytest.approx(0.2)  # half standing, half driving
+    assert travel.mean_speed_mps(1.0, 1.3) == pytest.approx(0.4)  # the newest speed holds ...
+    assert travel.mean_speed_mps(1.0, 2.0) is None  # ... for a while only
+    assert travel.mean_speed_mps(-1.0, 0.5) is None  # before anything was measured
+    assert travel.mean_speed_mps(0.5, 0.5) is None
+    travel.add(0.2, 1.0)  # out of order: dropped
+    assert travel.mean_speed_mps(0.5, 1.0) == pytest.approx(0.4)
+
+
+def test_robot_travel_is_bounded():
+    travel = RobotTravel(max_samples=8)
+    for k in range(100):
+        travel.add(k * 0.05, 0.3)
+    assert len(travel._samples) == 8
+    assert travel.mean_speed_mps(0.0, 1.0) is None  # forgotten
+    assert travel.mean_speed_mps(4.7, 4.95) == pytest.approx(0.3)

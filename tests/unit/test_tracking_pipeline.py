@@ -6,7 +6,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from person_following.control import ProportionalController, RegionController
+from person_following.control import ProportionalConfig, ProportionalController, RegionController
 from person_following.detector import Detection
 from person_following.distance import Calibration
 from person_following.pipeline import Pipeline, TrackingConfig
@@ -168,3 +168,21 @@ def test_without_tracking_the_paper_follows_the_widest_box(scene):
     assert result.target is result.people[0]
     assert result.target.detection.box_tlwh == tuple(det.truth[1].box_tlwh)
     assert result.state == "following" and "track" in result.stage_ms
+
+
+def test_the_robots_measured_speed_tells_a_walker_from_a_standing_person(scene):
+    """The same frames (she stays 2 m ahead) mean she walks at the robot's speed when it
+    drives, and stands when it does not: the feed-forward then differs by that speed."""
+    renderer, cast = scene
+    speeds = {}
+    for robot_mps in (0.0, 0.4):
+        det = TruthDetector()
+        ctrl = ProportionalController(ProportionalConfig(focal_length_px=450.0, max_linear_mps=1.0))
+        pipe = Pipeline(det, CAL, ctrl, TrackingConfig())
+        for k in range(45):
+            frame, det.truth = renderer.render([Person(cast["woman_blue"], 0.0, 2.0, 1, True)], k)
+            result = pipe.process(frame, k / FPS, robot_speed_mps=robot_mps)
+        speeds[robot_mps] = (pipe.distance.speed_mps, result.command.linear_mps)
+    assert speeds[0.0][0] == pytest.approx(0.0, abs=0.05)
+    assert speeds[0.4][0] == pytest.approx(0.4, abs=0.05)
+    assert speeds[0.4][1] == pytest.approx(speeds[0.0][1] + 0.4, abs=0.05)

@@ -44,13 +44,13 @@ angular_speed_rps: 0.5      # the paper's code sends 4.0
 follow_distance_m: 1.5      # distance kept from the target
 distance_deadband_m: 0.1    # no linear speed within this of follow_distance_m
 max_follow_distance_m: 5.0  # beyond this do not drive forward (the paper stops beyond 5 m)
-linear_gain_per_s: 0.6      # m/s per m of distance error
+linear_gain_per_s: 2.0      # m/s per m of distance error (on top of the feed-forward below)
 angular_gain_per_s: 1.5     # rad/s per rad of bearing (bearing = atan(offset px / focal px))
 turn_in_place_rad: 0.5      # forward speed fades to 0 as |bearing| reaches this: turn first
-max_linear_mps: 0.5
+max_linear_mps: 0.6         # navbot's and the firmware's limit: 0.1 m/s over a 0.5 m/s walker to catch up
 max_reverse_mps: 0.2
 max_angular_rps: 0.8
-max_linear_accel_mps2: 0.5  # limits speeding up only: stopping and braking are immediate
+max_linear_accel_mps2: 1.5  # limits speeding up only: stopping and braking are immediate
 max_angular_accel_rps2: 2.0
 feedforward_gain: 1.0       # share of the target's own speed (~target_speed_window_s) driven at, so
                             # the robot keeps pace without lagging by speed/gain; 0 = none. Never
@@ -73,11 +73,11 @@ search_turn_rps: 0.3        # while searching, turn toward the side it left by (
 accept_similarity: 0.55     # appearance (0..1) the target's own track must keep, else refused
 reacquire_similarity: 0.75  # appearance another track needs to be taken as the target
 distance_time_constant_s: 0.3  # low-pass of the target's distance
-target_speed_window_s: 0.5  # the target's speed along the camera axis: least-squares slope of her
+target_speed_window_s: 0.8  # the target's speed along the camera axis: least-squares slope of her
                             # distance plus the robot's travel over this many seconds of frames
 robot_speed_topic: /odom    # nav_msgs/Odometry whose twist.linear.x is the robot's measured forward
-                            # speed (navbot's); "" or no message within stale_timeout_s = the last
-                            # commanded speed
+                            # speed (navbot's), averaged between frame stamps; "" or not measured
+                            # around a frame (none up to 0.5 s before it) = the last commanded speed
 
 # --- output ---
 annotate: true              # draw ~annotated (only while it has subscribers)

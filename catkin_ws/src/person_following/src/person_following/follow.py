@@ -20,6 +20,7 @@ motion changes depth one to one, whatever the bearing.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -28,6 +29,10 @@ import numpy as np
 
 from .distance import Calibration
 from .tracker import TrackingError
+
+# At a low frame rate (a busy machine) the window may hold too few samples for a slope;
+# samples up to this many windows old then complete the minimum, older ones never do.
+SPEED_HOLD_WINDOWS = 3.0
 
 
 @dataclass(frozen=True)
@@ -38,7 +43,8 @@ class DistanceFilterConfig:
     min_aspect_views: views needed before the height may overrule the width.
     edge_margin_px: a box edge this near the top/bottom of the image is cut.
     speed_window_s: the target's speed is the slope over this much of the newest samples.
-    min_speed_samples: samples (spanning half the window) needed before a speed is given.
+    min_speed_samples: samples (spanning half the window) needed before a speed is given;
+        older ones than the window are kept to make up this number (up to 3 windows old).
     max_speed_samples: samples kept at most (bounds the history at any frame rate).
     """
 
@@ -47,8 +53,8 @@ class DistanceFilterConfig:
     aspect_window: int = 30
     min_aspect_views: int = 3
     edge_margin_px: float = 4.0
-    speed_window_s: float = 0.5
-    min_speed_samples: int = 4
+    speed_window_s: float = 0.8
+    min_speed_samples: int = 3
     max_speed_samples: int = 64
 
     def __post_init__(self) -> None:
@@ -69,9 +75,10 @@ class SpeedEstimator:
     samples and the robot's forward speed; reset() when the target changes.
 
     Each sample is (stamp, distance + the robot's travel so far): her position along the
-    axis. The speed is the least-squares slope of the samples of the last ``window_s``,
-    NaN until ``min_samples`` of them span half the window. A gap longer than the window
-    or a stamp going back starts over: an old slope says nothing about now.
+    axis. The speed is the least-squares slope of the samples of the last ``window_s``
+    (or the newest ``min_samples``, if no older than SPEED_HOLD_WINDOWS windows), NaN until
+    ``min_samples`` of them span half the window. A longer gap, or a stamp going back,
+    starts over: an old slope says nothing about now.
     """
 
     def __init__(self, window_s: float, min_samples: int, max_samples: int) -> None:
@@ -94,12 +101,16 @@ class SpeedEstimator:
             dt = stamp_s - self._samples[-1][0]
             if dt == 0.0:
                 return self.speed_mps  # the same frame twice
-            if not 0.0 < dt <= self.window_s:
+            if not 0.0 < dt <= SPEED_HOLD_WINDOWS * self.window_s:
                 self.reset()
             elif math.isfinite(robot_speed_mps):
                 self._travel_m += robot_speed_mps * dt
         self._samples.append((stamp_s, distance_m + self._travel_m))
-        while self._samples[0][0] < stamp_s - self.window_s:
+        while (
+            len(self._samples) > self.min_samples and self._samples[0][0] < stamp_s - self.window_s
+        ):
+            self._samples.popleft()
+        while self._samples[0][0] < stamp_s - SPEED_HOLD_WINDOWS * self.window_s:
             self._samples.popleft()
         self.speed_mps = self._slope()
         return self.speed_mps
@@ -113,6 +124,48 @@ class SpeedEstimator:
         stt = sum((t - t_mean) ** 2 for t, _ in self._samples)
         stx = sum((t - t_mean) * (x - x_mean) for t, x in self._samples)
         return stx / stt if stt > 0 else math.nan
+
+
+class RobotTravel:
+    """The robot's forward travel from its measured speeds, so that the speed it drove
+    between two frames is known at the frames' own stamps, not at whatever time a speed
+    message happened to come last. Each speed holds from its stamp until the next one.
+    At most ``max_samples`` are kept.
+    """
+
+    def __init__(self, max_samples: int = 64, max_extrapolation_s: float = 0.5) -> None:
+        # (stamp s, speed m/s, travel m at stamp)
+        self._samples: deque[tuple[float, float, float]] = deque(maxlen=max_samples)
+        self.max_extrapolation_s = max_extrapolation_s
+
+    def add(self, stamp_s: float, speed_mps: float) -> None:
+        """A measured forward speed (m/s) at ``stamp_s`` (s); out-of-order ones are dropped."""
+        if not (math.isfinite(stamp_s) and math.isfinite(speed_mps)):
+            return
+        if not self._samples:
+            self._samples.append((stamp_s, speed_mps, 0.0))
+            return
+        t, v, travel = self._samples[-1]
+        if stamp_s > t:
+            self._samples.append((stamp_s, speed_mps, travel + v * (stamp_s - t)))
+
+    def travel_at(self, t_s: float) -> float | None:
+        """Travel (m, from an arbitrary origin) at ``t_s``; None outside what is known
+        (before the oldest sample, or more than max_extrapolation_s after the newest)."""
+        if not self._samples or t_s < self._samples[0][0]:
+            return None
+        if t_s - self._samples[-1][0] > self.max_extrapolation_s:
+            return None
+        i = bisect.bisect_right(self._samples, t_s, key=lambda s: s[0]) - 1
+        t, v, travel = self._samples[i]
+        return travel + v * (t_s - t)
+
+    def mean_speed_mps(self, t0_s: float, t1_s: float) -> float | None:
+        """The mean forward speed (m/s) over [t0_s, t1_s]; None if not known."""
+        a, b = self.travel_at(t0_s), self.travel_at(t1_s)
+        if a is None or b is None or not t1_s > t0_s:
+            return None
+        return (b - a) / (t1_s - t0_s)
 
 
 class DistanceFilter:

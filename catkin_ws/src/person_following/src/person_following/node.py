@@ -10,7 +10,8 @@ The target: ``~select`` (std_msgs/Int32, a track id) and ``~release``
 (std_msgs/Empty) are queued by their callbacks and applied by the main loop
 before the next frame, so the pipeline is only ever touched by one thread.
 ``~robot_speed_topic`` (nav_msgs/Odometry, navbot's /odom) gives the robot's measured
-forward speed, from which the pipeline tells the target's own speed from the robot's.
+forward speed; its mean between two frames' stamps lets the pipeline tell the target's
+own speed from the robot's.
 ``~target_state`` (std_msgs/String, JSON {"id", "state", "stamp_ns"}) is
 published for every processed frame; ``~people`` (JSON) lists the tracks in
 view with their ids, for an operator to pick one to ``~select``.
@@ -19,6 +20,7 @@ view with their ids, for an operator to pick one to ``~select``.
 from __future__ import annotations
 
 import json
+import math
 import threading
 import time
 from collections import deque
@@ -33,6 +35,7 @@ from . import params
 from .annotate import annotate
 from .control import STOP, Command
 from .detector import DetectorError, PersonDetector
+from .follow import RobotTravel
 from .frames import FrameError, decode_compressed, decode_raw
 from .pipeline import FrameResult
 from .source import CameraSource, SourceError
@@ -95,8 +98,9 @@ class PeopleAndDistance:
         self.frames = 0
         self.bad_frames = 0
         self._last_label = ""
-        # (forward m/s, monotonic s when it came); one slot, written by the callback only.
-        self._robot_speed: tuple[float, float] | None = None
+        self._travel = RobotTravel()
+        self._travel_lock = threading.Lock()
+        self._last_frame_s = math.nan
         if p["robot_speed_topic"]:
             rospy.Subscriber(p["robot_speed_topic"], Odometry, self._on_odometry, queue_size=1)
         self._camera: CameraSource | None = None
@@ -161,22 +165,23 @@ class PeopleAndDistance:
                 self.pipeline.release()
 
     def _on_odometry(self, msg: Odometry) -> None:
-        self._robot_speed = (msg.twist.twist.linear.x, time.monotonic())
+        with self._travel_lock:
+            self._travel.add(msg.header.stamp.to_sec(), msg.twist.twist.linear.x)
 
-    def robot_speed_mps(self) -> float | None:
-        """The newest measured forward speed (m/s); None if none came within stale_timeout_s
-        (the pipeline then takes the last commanded speed)."""
-        last = self._robot_speed
-        if last is None or time.monotonic() - last[1] > self.p["stale_timeout_s"]:
-            return None
-        return last[0]
+    def robot_speed_mps(self, stamp_s: float) -> float | None:
+        """The robot's mean measured forward speed (m/s) since the previous frame's stamp;
+        None if unknown (the pipeline then takes the last commanded speed)."""
+        with self._travel_lock:
+            speed = self._travel.mean_speed_mps(self._last_frame_s, stamp_s)
+        self._last_frame_s = stamp_s
+        return speed
 
     def handle(self, raw: object, stamp: rospy.Time) -> None:
         self.apply_requests()
         try:
             frame = self.decode(raw)
             result = self.pipeline.process(
-                frame, stamp.to_sec(), robot_speed_mps=self.robot_speed_mps()
+                frame, stamp.to_sec(), robot_speed_mps=self.robot_speed_mps(stamp.to_sec())
             )
         except (FrameError, DetectorError) as exc:
             self.bad_frames += 1
