@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
             link = out / "ros" / "ttyMEGA"
             ros.rosrun("mega_sim", "navbot", "mega_sim", "--link", str(link))
             wait_for(link.exists, 20)
-            ros.rosrun("navbot", "navbot", f"_port:={link}")
+            ros.rosrun("navbot", "navbot", "navbot", f"_port:={link}")
         node_args = ["_image_topic:=/camera/image_raw/compressed"]
         if args.controller:
             node_args.append(f"_controller:={args.controller}")
@@ -160,6 +160,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {path}")
         (out / "frames.txt").write_text("\n".join(watcher.lines) + "\n")
         return 0
+    except AssertionError as exc:  # a wait_for that timed out: a node did not come up
+        print(f"error: {exc}; see the logs in {out / 'ros'}", file=sys.stderr)
+        return 1
     finally:
         rospy.signal_shutdown("demo done")
         ros.close()

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import rospy
 from conftest import wait_for
-from geometry_msgs.msg import PointStamped, Twist
+from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from rostools import Recorder
 from sensor_msgs.msg import CompressedImage, Image
 
@@ -237,3 +237,41 @@ def test_missing_camera_keeps_the_robot_stopped(ros, tmp_path: Path):
         wait_for(lambda: "not available" in ros.log("nocam"), 10)
     finally:
         cmd.close()
+
+
+def test_video_file_as_camera_is_followed_and_recordable(ros, tmp_path: Path):
+    """_camera:=FILE reads frames like a webcam; they are republished, so rosbag records them."""
+    video = tmp_path / "person_right.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10, (640, 480))
+    assert writer.isOpened()
+    for _ in range(40):  # 4 s of the woman in the right region
+        writer.write(frame_with_person_at(560))
+    writer.release()
+    cmd = Recorder("/people_and_distance/cmd_stamped", TwistStamped)
+    cam = Recorder("/camera/image_raw/compressed", CompressedImage)
+    try:
+        ros.rosrun(
+            "people_and_distance",
+            "person_following",
+            "people_and_distance",
+            f"_camera:={video}",
+            "_controller:=region",
+            "_target_policy:=nearest",
+        )
+        wait_for(lambda: len(cam.msgs) >= 5 and len(cmd.msgs) >= 5, 60)
+        cmds = {m.header.stamp.to_nsec(): m.twist for m in cmd.take()}
+        frames = cam.take()
+        assert all(
+            cmds[f.header.stamp.to_nsec()].angular.z < 0
+            for f in frames
+            if f.header.stamp.to_nsec() in cmds
+        )  # right region: turn right
+        assert sum(f.header.stamp.to_nsec() in cmds for f in frames) >= 3
+        assert cv2.imdecode(np.frombuffer(frames[0].data, np.uint8), cv2.IMREAD_COLOR).shape == (
+            480,
+            640,
+            3,
+        )
+    finally:
+        cmd.close()
+        cam.close()

@@ -5,7 +5,8 @@
 
 # --- frame source: a camera/video (like the paper) or a topic (for bags) ---
 camera: ""                  # "" = read image_topic; 0, /dev/video0 or a video file = open it with OpenCV
-image_topic: /camera/image_raw/compressed  # sensor_msgs/Image (bgr8/rgb8/mono8), or CompressedImage if it ends in /compressed
+image_topic: /camera/image_raw/compressed  # sensor_msgs/Image (bgr8/rgb8/mono8), or CompressedImage if it ends in /compressed;
+                            # with camera set, the frames processed are published here as CompressedImage (for rosbag record)
 camera_width_px: 640        # requested capture size when camera is set
 camera_height_px: 480
 stale_timeout_s: 0.5        # no new frame for this long -> publish a zero Twist (and again each period)

@@ -25,6 +25,7 @@ import threading
 import time
 from collections import deque
 
+import cv2
 import rospy
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -41,6 +42,7 @@ from .pipeline import FrameResult
 from .source import CameraSource, SourceError
 
 NODE_NAME = "people_and_distance"
+CAMERA_JPEG_QUALITY = 90  # republished camera frames: near-lossless, ~50 KB at 640x480
 MAX_PENDING_REQUESTS = 8  # operator requests between two frames; older ones are dropped
 
 
@@ -113,7 +115,10 @@ class PeopleAndDistance:
                 log=rospy.logwarn,
             )
             self._camera.start()
-            source = f"camera {p['camera']!r}"
+            # The frames read from the camera go out on image_topic too (while someone
+            # listens), so `rosbag record` of a robot run replays through this node as is.
+            self.camera_pub = rospy.Publisher(p["image_topic"], CompressedImage, queue_size=2)
+            source = f"camera {p['camera']!r} (republished on {p['image_topic']})"
         else:
             topic = p["image_topic"]
             compressed = topic.rstrip("/").endswith("/compressed")
@@ -189,6 +194,8 @@ class PeopleAndDistance:
             return
         self.frames += 1
         self.publish_command(result.command, stamp)
+        if self._camera is not None and self.camera_pub.get_num_connections() > 0:
+            self.publish_camera(frame, stamp)
         self.publish_target_state(result, stamp)
         if result.target is not None:
             point = PointStamped()
@@ -200,6 +207,14 @@ class PeopleAndDistance:
         if self.p["annotate"] and self.annotated_pub.get_num_connections() > 0:
             self.publish_annotated(frame, result, stamp)
         self.log_change(result)
+
+    def publish_camera(self, frame, stamp: rospy.Time) -> None:  # noqa: ANN001 - BGR array
+        ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, CAMERA_JPEG_QUALITY])
+        if ok:
+            msg = CompressedImage(format="jpeg", data=jpeg.tobytes())
+            msg.header.stamp = stamp
+            msg.header.frame_id = "camera"
+            self.camera_pub.publish(msg)
 
     def decode(self, raw: object):  # noqa: ANN201 - numpy array
         if isinstance(raw, CompressedImage):
