@@ -22,6 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import yaml
+from person_following.boxes import iou_tlwh
 from person_following.detector import Detection, PersonDetector
 from person_following.distance import distance_m, focal_length_px
 from rosbags.rosbag1 import Reader
@@ -30,15 +31,6 @@ from rosbags.typesys import Stores, get_typestore
 HERE = Path(__file__).resolve().parent
 MATCH_IOU = 0.3  # a detection counts as the person if its box overlaps the truth this much
 MIN_VISIBLE = 0.5
-
-
-def iou_tlwh(a: tuple | list, b: tuple | list) -> float:
-    ax1, ay1, bx1, by1 = a[0] + a[2], a[1] + a[3], b[0] + b[2], b[1] + b[3]
-    iw = max(0.0, min(ax1, bx1) - max(a[0], b[0]))
-    ih = max(0.0, min(ay1, by1) - max(a[1], b[1]))
-    inter = iw * ih
-    union = a[2] * a[3] + b[2] * b[3] - inter
-    return inter / union if union > 0 else 0.0
 
 
 def read_bag(path: Path) -> list[tuple[np.ndarray, dict]]:

@@ -15,13 +15,12 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 import rosgraph
 import rospy
 from conftest import ROOT, wait_for
 from geometry_msgs.msg import TwistStamped
-from person_following.boxes import iou_matrix
+from person_following.evaluate import best_match
 from rostools import truth_by_stamp
 from std_msgs.msg import Int32, String
 
@@ -89,12 +88,7 @@ def play(ros, bag: Path) -> None:
 
 
 def person_of(box: list, truth: dict) -> dict | None:
-    people = [p for p in truth["people"] if p.get("box_tlwh")]
-    if not people:
-        return None
-    ious = iou_matrix(np.array([box]), np.array([p["box_tlwh"] for p in people]))[0]
-    best = int(np.argmax(ious))
-    return people[best] if ious[best] >= MATCH_IOU else None
+    return best_match(box, truth["people"], MATCH_IOU)
 
 
 def check_frames(truths: dict, recs: dict, from_stamp_ns: int = 0) -> dict:

@@ -6,6 +6,7 @@ import json
 import math
 
 import pytest
+from person_following.boxes import iou_tlwh as iou
 from person_following.scene import Camera
 from person_following.sim.metrics import (
     MetricsError,
@@ -13,7 +14,6 @@ from person_following.sim.metrics import (
     PersonSample,
     TruthFrame,
     compute,
-    iou,
     load_bag,
     main,
     node_frame,

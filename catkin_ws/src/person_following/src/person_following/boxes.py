@@ -1,4 +1,4 @@
-"""Box formats and overlaps used by the tracker.
+"""Box formats and overlaps (the tracker, the evaluations, the simulator's metrics).
 
 tlwh: (top-left x, top-left y, width, height) in pixels, as the detector returns.
 xyah: (centre x, centre y, aspect = width / height, height), the Kalman filter's
@@ -29,6 +29,16 @@ def tlwh_to_tlbr(boxes_tlwh: np.ndarray) -> np.ndarray:
     """(N, 4) tlwh -> (N, 4) tlbr."""
     b = np.asarray(boxes_tlwh, dtype=float).reshape(-1, 4)
     return np.concatenate([b[:, :2], b[:, :2] + b[:, 2:]], axis=1)
+
+
+def iou_tlwh(a: tuple | list, b: tuple | list) -> float:
+    """Intersection over union of two tlwh boxes (px); 0 when they do not overlap."""
+    iw = min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0])
+    ih = min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1])
+    if iw <= 0 or ih <= 0:
+        return 0.0
+    inter = iw * ih
+    return inter / (a[2] * a[3] + b[2] * b[3] - inter)
 
 
 def iou_matrix(boxes_a_tlwh: np.ndarray, boxes_b_tlwh: np.ndarray) -> np.ndarray:

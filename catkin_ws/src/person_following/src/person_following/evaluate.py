@@ -78,7 +78,9 @@ class BagScore:
     )
 
 
-def _best_match(box_tlwh: tuple, truth: list[dict], min_iou: float) -> dict | None:
+def best_match(box_tlwh: tuple, truth: list[dict], min_iou: float) -> dict | None:
+    """The ground-truth person (a /ground_truth "people" entry) whose box_tlwh best
+    overlaps ``box_tlwh`` (px), if the IoU is at least ``min_iou``."""
     boxes = [p for p in truth if p.get("box_tlwh")]
     if not boxes:
         return None
@@ -104,7 +106,7 @@ def score_frame(score: BagScore, index: int, result: FrameResult, truth: dict, s
         for person in result.people:
             if person.track_id < 0:
                 continue
-            match = _best_match(person.detection.box_tlwh, [gt_target], TRACK_MATCH_IOU)
+            match = best_match(person.detection.box_tlwh, [gt_target], TRACK_MATCH_IOU)
             if match is not None:
                 carrier = person.track_id
                 break
@@ -115,7 +117,7 @@ def score_frame(score: BagScore, index: int, result: FrameResult, truth: dict, s
     followed = result.target
     on_target = False
     if followed is not None:
-        match = _best_match(followed.detection.box_tlwh, people, FOLLOW_MATCH_IOU)
+        match = best_match(followed.detection.box_tlwh, people, FOLLOW_MATCH_IOU)
         if match is None:
             score.unknown_box += 1
         elif match.get("target"):
@@ -165,7 +167,7 @@ def evaluate_bag(
                         and gt.get("box_tlwh")
                         and track is not None
                         and track.confirmed
-                        and _best_match(person.detection.box_tlwh, [gt], TRACK_MATCH_IOU)
+                        and best_match(person.detection.box_tlwh, [gt], TRACK_MATCH_IOU)
                     ):
                         pipe.select(person.track_id)
                         selected = True

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from . import params
+from .boxes import iou_tlwh
 from .detector import Detection, DetectorConfig, PersonDetector
 
 MATCH_IOU = 0.5  # same person, same box (a different person overlaps far less)
@@ -33,15 +34,6 @@ CANDIDATES = (
     ("onnxruntime-int8", False),
     ("onnxruntime-int8", True),
 )
-
-
-def iou_tlwh(a: tuple, b: tuple) -> float:
-    iw = min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0])
-    ih = min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1])
-    if iw <= 0 or ih <= 0:
-        return 0.0
-    inter = iw * ih
-    return inter / (a[2] * a[3] + b[2] * b[3] - inter)
 
 
 def match(ref: list[Detection], got: list[Detection], min_iou: float) -> list[tuple[int, int]]:

@@ -31,6 +31,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from ..boxes import iou_tlwh
 from ..scene import Camera
 from .world import Pose2D, in_view, relative
 
@@ -120,18 +121,6 @@ class Metrics:
         return out
 
 
-def iou(a: Sequence[float], b: Sequence[float]) -> float:
-    """Intersection over union of two tlwh boxes (px)."""
-    ax, ay, aw, ah = a
-    bx, by, bw, bh = b
-    iw = min(ax + aw, bx + bw) - max(ax, bx)
-    ih = min(ay + ah, by + bh) - max(ay, by)
-    if iw <= 0 or ih <= 0:
-        return 0.0
-    inter = iw * ih
-    return inter / (aw * ah + bw * bh - inter)
-
-
 def _weights(times: Sequence[float]) -> list[float]:
     """Each frame's share of time: up to the next frame (the last gets the median step)."""
     steps = [b - a for a, b in zip(times, times[1:], strict=False)]
@@ -143,7 +132,7 @@ def match(node: NodeFrame, truth: TruthFrame) -> PersonSample | None:
     """The person whose true box best overlaps the node's followed box (IoU >= MATCH_IOU)."""
     if node.box_tlwh is None:
         return None
-    scored = [(iou(node.box_tlwh, p.box_tlwh), p) for p in truth.people if p.box_tlwh]
+    scored = [(iou_tlwh(node.box_tlwh, p.box_tlwh), p) for p in truth.people if p.box_tlwh]
     best = max(scored, key=lambda s: s[0], default=(0.0, None))
     return best[1] if best[0] >= MATCH_IOU else None
 
