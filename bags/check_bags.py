@@ -14,7 +14,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 from collections import defaultdict
 from pathlib import Path
@@ -22,11 +21,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 import yaml
+from person_following.bagio import read_frames
 from person_following.boxes import iou_tlwh
 from person_following.detector import Detection, PersonDetector
 from person_following.distance import distance_m, focal_length_px
-from rosbags.rosbag1 import Reader
-from rosbags.typesys import Stores, get_typestore
 
 HERE = Path(__file__).resolve().parent
 MATCH_IOU = 0.3  # a detection counts as the person if its box overlaps the truth this much
@@ -35,20 +33,10 @@ MIN_VISIBLE = 0.5
 
 def read_bag(path: Path) -> list[tuple[np.ndarray, dict]]:
     """(BGR frame, ground-truth dict) pairs in order, matched by stamp."""
-    store = get_typestore(Stores.ROS1_NOETIC)
-    images, truths = {}, {}
-    with Reader(path) as reader:
-        for conn, _, raw in reader.messages():
-            msg = store.deserialize_ros1(raw, conn.msgtype)
-            if conn.topic == "/camera/image_raw/compressed":
-                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-                images[stamp] = cv2.imdecode(np.asarray(msg.data), cv2.IMREAD_COLOR)
-            elif conn.topic == "/ground_truth":
-                truth = json.loads(msg.data)
-                truths[truth["stamp_ns"]] = truth
-    if images.keys() != truths.keys():
+    frames = list(read_frames(path))
+    if any(f.truth is None for f in frames):
         raise SystemExit(f"{path.name}: image and ground-truth stamps differ")
-    return [(images[s], truths[s]) for s in sorted(images)]
+    return [(f.frame_bgr, f.truth) for f in frames]
 
 
 def match(dets: list[Detection], box_tlwh: list | None) -> Detection | None:

@@ -21,6 +21,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import yaml
+from person_following.bagio import CAMERA_TOPIC as IMAGE_TOPIC
+from person_following.bagio import TRUTH_TOPIC
 from person_following.detector import PersonDetector
 from person_following.distance import PAPER_REFERENCE_DISTANCE_M
 from person_following.scene import Camera, Cutout, Person, SceneRenderer, truths_to_dicts
@@ -44,8 +46,6 @@ BRIGHTNESS_JITTER = 0.03  # +-3 % gain per frame (auto-exposure flicker)
 NOISE_SIGMA = 0.0  # grey levels of sensor noise (0: noise bloats the JPEGs past the size budget)
 SEED = 20240
 T0_NS = 1_700_000_000 * 10**9  # fixed bag start, so regenerated bags are byte-identical
-IMAGE_TOPIC = "/camera/image_raw/compressed"
-TRUTH_TOPIC = "/ground_truth"
 FRAME_ID = "camera"
 
 # Real heights are assumptions (the photos carry no scale); SOURCES.md says why.

@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from person_following import bench
+from person_following import bagio, bench
 
 PHOTO = Path("/usr/share/darknet/data/person.jpg")
 KEYS = {"fps", "p50_ms", "p95_ms", "rss_mb", "frames", "backend", "input"}
@@ -76,6 +76,9 @@ def test_bag_with_compressed_and_raw_frames(tmp_path, frame, capsys):
     assert len(frames) == 4 and {bool(f.encoding) for f in frames} == {True, False}
     assert all(f.decode().shape == (480, 640, 3) for f in frames)
     assert len(bench.load_frames([str(tmp_path / "t.bag")], "/camera/image_raw")) == 2
+    # No /ground_truth in a robot's own recording: frames come without truth.
+    camera = list(bagio.read_frames(tmp_path / "t.bag"))
+    assert len(camera) == 2 and all(f.truth is None for f in camera)
     assert bench.main([str(tmp_path / "t.bag"), "--warmup", "0", "--min-frames", "1"]) == 0
     result = _last_json(capsys.readouterr().out)
     assert result["frames"] == 4 and result["input"] == "640x480"

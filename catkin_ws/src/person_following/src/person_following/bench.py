@@ -34,14 +34,13 @@ import numpy as np
 
 from . import params
 from .annotate import annotate
+from .bagio import read_images
 from .detector import DetectorError, PersonDetector, default_model_paths
 from .distance import PAPER_PERSON_WIDTH_M
 from .frames import FrameError, decode_compressed, decode_raw
 from .pipeline import Pipeline
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
-COMPRESSED_TYPES = ("sensor_msgs/msg/CompressedImage", "sensor_msgs/CompressedImage")
-RAW_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/Image")
 JPEG_QUALITY = 90  # frames rebuilt from image files are re-encoded like a webcam's MJPEG
 CAMERA_RATE_HZ = 30.0
 PAPER_INPUT_PX = 416
@@ -64,6 +63,7 @@ class EncodedFrame:
     width: int = 0
     height: int = 0
     step: int = 0
+    truth: dict | None = None  # the bag's /ground_truth for it (None for image files)
 
     def decode(self) -> np.ndarray:
         if not self.encoding:
@@ -83,29 +83,20 @@ def _image_file(path: Path) -> EncodedFrame:
 
 
 def read_bag(path: Path, topic: str = "") -> list[EncodedFrame]:
-    """Image and CompressedImage messages of a ROS1 bag, in bag order (rosbags, no ROS)."""
-    from rosbags.rosbag1 import Reader
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS1_NOETIC)
+    """Image and CompressedImage messages of a ROS1 bag, in bag order (rosbags, no ROS);
+    every image topic unless ``topic`` names one."""
     out: list[EncodedFrame] = []
-    with Reader(path) as reader:
-        conns = [
-            c
-            for c in reader.connections
-            if c.msgtype in COMPRESSED_TYPES + RAW_TYPES and (not topic or c.topic == topic)
-        ]
-        for conn, _, raw in reader.messages(connections=conns):
-            msg = store.deserialize_ros1(raw, conn.msgtype)
-            name = f"{path.name}:{conn.topic}#{len(out)}"
-            if conn.msgtype in COMPRESSED_TYPES:
-                out.append(EncodedFrame(name, bytes(msg.data)))
-            else:
-                out.append(
-                    EncodedFrame(
-                        name, bytes(msg.data), msg.encoding, msg.width, msg.height, msg.step
-                    )
+    for im in read_images(path, topic, every_topic=not topic):
+        name = f"{path.name}:{im.topic}#{len(out)}"
+        m = im.msg
+        if im.compressed:
+            out.append(EncodedFrame(name, bytes(m.data), truth=im.truth))
+        else:
+            out.append(
+                EncodedFrame(
+                    name, bytes(m.data), m.encoding, m.width, m.height, m.step, truth=im.truth
                 )
+            )
     return out
 
 

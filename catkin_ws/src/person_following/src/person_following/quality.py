@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import statistics
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
@@ -27,7 +26,6 @@ from .detector import Detection, DetectorConfig, PersonDetector
 MATCH_IOU = 0.5  # same person, same box (a different person overlaps far less)
 TRUTH_IOU = 0.3  # as bags/check_bags.py counts a ground-truth hit
 MIN_VISIBLE = 0.5
-TRUTH_TOPIC = "/ground_truth"
 CANDIDATES = (
     ("onnxruntime", False),
     ("onnxruntime", True),
@@ -60,38 +58,6 @@ def edge_diff_px(a: tuple, b: tuple) -> float:
     ea = (a[0], a[1], a[0] + a[2], a[1] + a[3])
     eb = (b[0], b[1], b[0] + b[2], b[1] + b[3])
     return float(max(abs(x - y) for x, y in zip(ea, eb, strict=True)))
-
-
-def read_truth(paths: list[str]) -> list[dict | None]:
-    """Ground truth per image message, in the order bench.load_frames yields frames."""
-    from rosbags.rosbag1 import Reader
-    from rosbags.typesys import Stores, get_typestore
-
-    from .bench import COMPRESSED_TYPES, IMAGE_SUFFIXES, RAW_TYPES
-
-    store = get_typestore(Stores.ROS1_NOETIC)
-    out: list[dict | None] = []
-    for name in paths:
-        path = Path(name)
-        bags = (
-            sorted(path.glob("*.bag")) if path.is_dir() else [path] if path.suffix == ".bag" else []
-        )
-        if path.is_dir():
-            out += [None] * sum(1 for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-        elif not bags:
-            out.append(None)
-        for bag in bags:
-            stamps, truths = [], {}
-            with Reader(bag) as reader:
-                for conn, _, raw in reader.messages():
-                    if conn.msgtype in COMPRESSED_TYPES + RAW_TYPES:
-                        h = store.deserialize_ros1(raw, conn.msgtype).header.stamp
-                        stamps.append(h.sec * 10**9 + h.nanosec)
-                    elif conn.topic == TRUTH_TOPIC:
-                        truth = json.loads(store.deserialize_ros1(raw, conn.msgtype).data)
-                        truths[truth.get("stamp_ns")] = truth
-            out += [truths.get(s) for s in stamps]
-    return out
 
 
 def _target_box(truth: dict | None) -> tuple | None:
@@ -151,9 +117,7 @@ def compare_backends(paths: list[str], p: dict, candidates=CANDIDATES) -> int:  
 
     frames = load_frames(paths)
     images = [f.decode() for f in frames]
-    truths = read_truth(paths)
-    if len(truths) != len(images):
-        truths = [None] * len(images)
+    truths = [f.truth for f in frames]
     base = params.detector_config(p)
     ref = PersonDetector(replace(base, backend="opencv"))
     ref_dets = [ref.detect(img) for img in images]
