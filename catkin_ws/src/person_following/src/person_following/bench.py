@@ -127,10 +127,9 @@ def build_pipeline(p: dict) -> tuple[Pipeline, object]:
     params.pipeline is the node's own factory, so the tracker and the chosen
     controller are in what is timed.
     """
-    calibration = params.calibration(p)
     detector = PersonDetector(params.detector_config(p))
-    regions = params.region_config(p, calibration.image_width_px)
-    return params.pipeline(p, detector, calibration), regions
+    pipeline = params.pipeline(p, detector, params.calibration(p))
+    return pipeline, pipeline.regions.cfg
 
 
 class ProjectRunner:

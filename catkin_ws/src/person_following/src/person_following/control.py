@@ -101,10 +101,16 @@ class RegionController:
         """Table 1 has no acceleration limits; ``want`` as is."""
         return want
 
-    def command(self, center_x_px: float, distance_m: float, dt_s: float | None = None) -> Command:
+    def command(
+        self,
+        center_x_px: float,
+        distance_m: float,
+        dt_s: float | None = None,
+        target_speed_mps: float = math.nan,
+    ) -> Command:
         """Table 1 for a person whose box centre is at ``center_x_px`` at ``distance_m``.
 
-        dt_s is accepted for the controllers' common interface and ignored.
+        dt_s and target_speed_mps are the controllers' common interface; Table 1 uses neither.
         """
         if not (math.isfinite(center_x_px) and math.isfinite(distance_m)):
             return STOP

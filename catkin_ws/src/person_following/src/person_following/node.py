@@ -81,8 +81,8 @@ class PeopleAndDistance:
         self.p = p
         self.calibration = params.calibration(p)
         self.detector = PersonDetector(params.detector_config(p))
-        self.regions = params.region_config(p, self.calibration.image_width_px)
         self.pipeline = params.pipeline(p, self.detector, self.calibration)
+        self.regions = self.pipeline.regions.cfg  # drawn on ~annotated
         self.cmd_pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
         self.target_pub = rospy.Publisher("~target", PointStamped, queue_size=1)
         self.state_pub = rospy.Publisher("~target_state", String, queue_size=10)

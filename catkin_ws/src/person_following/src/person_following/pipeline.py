@@ -21,7 +21,6 @@ from .control import (
     MIDDLE,
     STOP,
     Command,
-    ProportionalController,
     RegionController,
     SearchConfig,
     search_command,
@@ -133,8 +132,7 @@ class Pipeline:
     # --- per frame -------------------------------------------------------------
     def measure(self, detection: Detection, image_width_px: int) -> Person:
         """Distance (Eq. 5), lateral offset and region of one detection."""
-        _, _, w, _ = detection.box_tlwh
-        return self._person(detection, self.calibration.distance_m(max(w, 1)), image_width_px)
+        return self._person(detection, self._raw_m(detection), image_width_px)
 
     def _person(
         self, detection: Detection, distance_m: float, image_width_px: int, track_id: int = -1
@@ -227,10 +225,8 @@ class Pipeline:
         for t in tracks:
             if not (t.visible and t.confirmed):
                 continue
-            x, _, w, _ = t.detection.box_tlwh
-            center = x + w / 2.0
-            d = self.calibration.distance_m(max(w, 1))
-            if self.regions.region(center) == MIDDLE and low <= d <= high:
+            center = t.detection.center_x
+            if self.regions.region(center) == MIDDLE and low <= self._raw_m(t.detection) <= high:
                 eligible[t.track_id] = abs(center - width_px / 2.0)
         return self.selector.update(tracks, eligible, stamp_s, width_px, self.tracker.relabel)
 
@@ -256,22 +252,23 @@ class Pipeline:
                 target = self._person(t.detection, d, width_px, t.track_id)
                 people.append(target)
             else:
-                people.append(self._person(t.detection, self._raw_m(t), width_px, t.track_id))
+                people.append(
+                    self._person(t.detection, self._raw_m(t.detection), width_px, t.track_id)
+                )
         people.sort(key=lambda p: p is not target)  # the followed person first
         return people, target
 
-    def _raw_m(self, track: Track) -> float:
-        return self.calibration.distance_m(max(track.detection.box_tlwh[2], 1))
+    def _raw_m(self, detection: Detection) -> float:
+        """Eq. 5 on the box width alone (no filtering), m."""
+        return self.calibration.distance_m(max(detection.box_tlwh[2], 1))
 
     def _command(self, target: Person | None, status: TargetStatus, stamp_s: float) -> Command:
         dt = stamp_s - self._last_stamp_s if math.isfinite(self._last_stamp_s) else None
         self._last_stamp_s = stamp_s
         if target is not None and status.state == LOCKED:
-            if isinstance(self.controller, ProportionalController):
-                return self.controller.command(
-                    target.detection.center_x, target.distance_m, dt, self.distance.speed_mps
-                )
-            return self.controller.command(target.detection.center_x, target.distance_m, dt)
+            return self.controller.command(
+                target.detection.center_x, target.distance_m, dt, self.distance.speed_mps
+            )
         if status.state == SEARCHING:
             searching_for = status.since_s - self.tracking.target.occluded_timeout_s
             side = self.regions.region(status.last_center_x_px)
