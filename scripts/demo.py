@@ -22,6 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 from person_following.rosproc import RosEnv, wait_for
+from person_following.sim.rig import RigError, start_mega
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -134,9 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         wheels = MEGA_SIM.exists() and not args.no_wheels
         if wheels:
-            link = out / "ros" / "ttyMEGA"
-            ros.rosrun("mega_sim", "navbot", "mega_sim", "--link", str(link))
-            wait_for(link.exists, 20)
+            link = start_mega(ros)
             ros.rosrun("navbot", "navbot", "navbot", f"_port:={link}")
         node_args = ["_image_topic:=/camera/image_raw/compressed"]
         if args.controller:
@@ -160,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {path}")
         (out / "frames.txt").write_text("\n".join(watcher.lines) + "\n")
         return 0
-    except AssertionError as exc:  # a wait_for that timed out: a node did not come up
+    except (AssertionError, RigError) as exc:  # a node did not come up in time
         print(f"error: {exc}; see the logs in {out / 'ros'}", file=sys.stderr)
         return 1
     finally:

@@ -39,15 +39,18 @@ PAPER_WORST_ERROR_M = 0.10
 PAPER_MIN_ACCURACY_PCT = 95.0
 
 
-def paper_pipeline(p: dict, detector: PersonDetector):  # noqa: ANN201
+def paper_params(p: dict) -> dict:
     """The paper's per-frame choice and command: widest box, region controller."""
-    q = dict(p, controller="region", target_policy="nearest")
+    return dict(p, controller="region", target_policy="nearest")
+
+
+def paper_pipeline(p: dict, detector: PersonDetector):  # noqa: ANN201
+    q = paper_params(p)
     return params.pipeline(q, detector, params.calibration(q))
 
 
-def sweep(p: dict) -> list[dict]:
+def sweep(p: dict, detector: PersonDetector) -> list[dict]:
     """Per actual distance: detection rate, confidence and Eq. 5 estimates."""
-    detector = PersonDetector(params.detector_config(dict(p, target_policy="nearest")))
     pipe = paper_pipeline(p, detector)
     rows: dict[float, dict] = defaultdict(lambda: {"frames": 0, "scores": [], "est": []})
     for frame in read_frames(BAGS / "distance_sweep.bag"):
@@ -79,9 +82,8 @@ def sweep(p: dict) -> list[dict]:
     return out
 
 
-def regions(p: dict) -> dict[str, dict[str, int]]:
+def regions(p: dict, detector: PersonDetector) -> dict[str, dict[str, int]]:
     """Commands given per true region (the paper's Figure 10), paper policy."""
-    detector = PersonDetector(params.detector_config(dict(p, target_policy="nearest")))
     pipe = paper_pipeline(p, detector)
     table: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
     for frame in read_frames(BAGS / "regions.bag"):
@@ -91,9 +93,8 @@ def regions(p: dict) -> dict[str, dict[str, int]]:
     return table
 
 
-def latency(p: dict) -> dict[str, dict[str, float]]:
+def latency(p: dict, detector: PersonDetector) -> dict[str, dict[str, float]]:
     """Per-stage milliseconds of the node's default pipeline over every bag's frames."""
-    detector = PersonDetector(params.detector_config(p))
     stages: dict[str, list[float]] = defaultdict(list)
     for bag in sorted(BAGS.glob("*.bag")):
         pipe = params.pipeline(p, detector, params.calibration(p))
@@ -172,9 +173,13 @@ def main(argv: list[str] | None = None) -> int:
     p = params.resolve({})
     params.validate(p)
     sections = []
+    # One model each: the paper's (detector at confidence 0.4) and the node's (tracking's
+    # low threshold); every part below runs on one of these two.
+    paper_detector = PersonDetector(params.detector_config(paper_params(p)))
+    detector = PersonDetector(params.detector_config(p))
 
     print("[report] distance sweep (Table 2, Fig. 7-9) ...", file=sys.stderr, flush=True)
-    rows = sweep(p)
+    rows = sweep(p, paper_detector)
     table2 = md_table(
         [
             "actual (m)",
@@ -209,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     figures = plot_sweep(rows, out)
 
     print("[report] regions (Fig. 10) ...", file=sys.stderr, flush=True)
-    reg = regions(p)
+    reg = regions(p, paper_detector)
     labels = ["left", "right", "forward", "backward", "stop"]
     sections.append(
         "## Figure 10: the command per region (paper policy, Table 1)\n\n"
@@ -219,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     print("[report] per-frame time on every bag ...", file=sys.stderr, flush=True)
-    lat = latency(p)
+    lat = latency(p, detector)
     sections.append(
         f"## Per-frame time of the node's pipeline (backend {p['backend']}, all bags)\n\n"
         + md_table(
@@ -229,7 +234,6 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     print("[report] following the chosen person ...", file=sys.stderr, flush=True)
-    detector = PersonDetector(params.detector_config(p))
     for select in (False, True):
         scores = [
             evaluate.evaluate_bag(BAGS / f"{b}.bag", detector, select=select) for b in TRACKING_BAGS
