@@ -306,27 +306,13 @@ def _clip_tlwh(cx: int, cy: int, w: int, h: int, frame_w: int, frame_h: int) -> 
 def nms_tlwh(boxes_tlwh: np.ndarray, scores: np.ndarray, iou_max: float) -> list[int]:
     """Greedy NMS: indices kept, best score first; a box goes if IoU > ``iou_max`` with a kept one.
 
-    boxes_tlwh: n x 4 (x, y, w, h) px. Ties keep input order, like OpenCV's stable sort.
+    boxes_tlwh: n x 4 (x, y, w, h) px. OpenCV's own NMSBoxes, the one cv2.dnn's
+    DetectionModel applies, so this backend keeps exactly the boxes the reference keeps.
     """
-    order = np.argsort(-scores, kind="stable")
-    x1, y1 = boxes_tlwh[:, 0], boxes_tlwh[:, 1]
-    x2, y2 = x1 + boxes_tlwh[:, 2], y1 + boxes_tlwh[:, 3]
-    area = boxes_tlwh[:, 2] * boxes_tlwh[:, 3]
-    keep: list[int] = []
-    for i in order:
-        ok = True
-        for j in keep:
-            iw = min(x2[i], x2[j]) - max(x1[i], x1[j])
-            ih = min(y2[i], y2[j]) - max(y1[i], y1[j])
-            if iw <= 0 or ih <= 0:
-                continue
-            inter = iw * ih
-            if inter / (area[i] + area[j] - inter) > iou_max:
-                ok = False
-                break
-        if ok:
-            keep.append(int(i))
-    return keep
+    kept = cv2.dnn.NMSBoxes(
+        np.asarray(boxes_tlwh).tolist(), np.asarray(scores, float).tolist(), 0.0, iou_max
+    )
+    return [int(i) for i in np.ravel(kept)]
 
 
 def main() -> int:
