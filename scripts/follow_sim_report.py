@@ -29,6 +29,10 @@ CONTROLLERS = ("proportional", "region")
 IN_VIEW_MIN = 0.99
 RMSE_MAX_M = 0.2
 MIN_DISTANCE_M = 0.5
+# Everyone is an obstacle: nobody nearer than the follower's ~personal_space_m (0.8 m),
+# less one frame of the fastest walker (1.2 m/s at 15 Hz: the sim's step).
+PERSONAL_SPACE_M = 0.8
+SIM_STEP_M = 0.08
 
 
 def _fmt(value: object, spec: str = ".2f") -> str:
@@ -39,13 +43,17 @@ def _fmt(value: object, spec: str = ".2f") -> str:
     return str(value)
 
 
-def verdict(m: dict, crowd: bool) -> str:
-    """Which of the issue's targets this run misses ("" = none)."""
+def verdict(m: dict, crowd: bool, blocked: bool = False) -> str:
+    """Which of the issue's targets this run misses ("" = none). ``blocked``: someone
+    stands in the robot's way by design, so the RMSE target does not apply."""
     misses = []
     if m["in_view_fraction"] < IN_VIEW_MIN:
         misses.append("in view")
-    if m["distance_rmse_m"] is not None and m["distance_rmse_m"] > RMSE_MAX_M:
+    rmse = m["distance_rmse_m"]
+    if not blocked and rmse is not None and rmse > RMSE_MAX_M:
         misses.append("RMSE")
+    if m["min_distance_any_m"] < PERSONAL_SPACE_M - SIM_STEP_M:
+        misses.append("personal space")
     if m["min_distance_target_m"] < MIN_DISTANCE_M:
         misses.append("min dist")
     if crowd and m["wrong_person_frames"] > 0:
@@ -57,8 +65,8 @@ def table(runs: list[dict]) -> str:
     head = (
         "| scenario | controller | in view | RMSE (m) | mean d (m) | min d target (m) | "
         "min d anyone (m) | re-acquire (s) | wrong-person frames | unmatched | "
-        "frames rendered / processed | targets |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "slowed / stopped for someone (frames) | frames rendered / processed | targets |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     rows = []
     for r in runs:
@@ -70,6 +78,7 @@ def table(runs: list[dict]) -> str:
             f"{_fmt(m['distance_rmse_m'])} | {_fmt(m['distance_mean_m'])} | "
             f"{_fmt(m['min_distance_target_m'])} | {_fmt(m['min_distance_any_m'])} | {reacq} | "
             f"{m['wrong_person_frames']} | {m['unmatched_frames']} | "
+            f"{m.get('safety_slow_frames', 0)} / {m.get('safety_stop_frames', 0)} | "
             f"{m['frames']} / {m['node_frames']} | {r['verdict']} |"
         )
     return head + "\n".join(rows) + "\n"
@@ -119,8 +128,14 @@ def main(argv: list[str] | None = None) -> int:
                         continue
                     finally:
                         env.stop_all()
-                    crowd = scenarios.get(name).crowd
-                    runs.append({"metrics": m, "verdict": verdict(m, crowd), "crowd": crowd})
+                    sc = scenarios.get(name)
+                    runs.append(
+                        {
+                            "metrics": m,
+                            "verdict": verdict(m, sc.crowd, sc.blocked),
+                            "crowd": sc.crowd,
+                        }
+                    )
                     print(
                         f"{name} / {controller} ({time.monotonic() - t0:.0f} s): {json.dumps(m)}",
                         flush=True,
@@ -137,8 +152,10 @@ def main(argv: list[str] | None = None) -> int:
         "# follow_sim: the closed loop, all scenarios x both controllers\n\n"
         f"Produced by `{command.strip()}`. Targets (the issue's, for the proportional "
         f"controller): target in view >= {IN_VIEW_MIN:.0%}, distance RMSE <= {RMSE_MAX_M} m "
-        f"while she walks, never nearer than {MIN_DISTANCE_M} m; crowds: no wrong-person "
-        "frame. Plots: `<scenario>_<controller>.png`.\n\n" + table(runs)
+        f"while she walks (not where someone blocks the robot by design), never nearer "
+        f"than {MIN_DISTANCE_M} m; crowds: no wrong-person frame; both controllers: nobody "
+        f"nearer than {PERSONAL_SPACE_M} m less the sim's step ({SIM_STEP_M} m). "
+        "Plots: `<scenario>_<controller>.png`.\n\n" + table(runs)
     )
     (args.out / f"{stem}.md").write_text(md)
     print(md)

@@ -186,3 +186,20 @@ def test_the_robots_measured_speed_tells_a_walker_from_a_standing_person(scene):
     assert speeds[0.0][0] == pytest.approx(0.0, abs=0.05)
     assert speeds[0.4][0] == pytest.approx(0.4, abs=0.05)
     assert speeds[0.4][1] == pytest.approx(speeds[0.0][1] + 0.4, abs=0.05)
+
+
+@pytest.mark.parametrize("controller", [ProportionalController(), RegionController()])
+def test_someone_stepping_in_front_stops_either_controller_and_it_resumes(scene, controller):
+    """Everyone is an obstacle: the target 3 m ahead, then someone else stands 0.75 m in
+    front of the robot, inside its path, then walks off. Whatever the controller wants,
+    the robot does not drive at them, and drives on after her once they are gone."""
+    target = ("woman_blue", -0.3, 3.0, 1)
+    frames = [[target]] * 30
+    frames += [[target, ("man_grey", 0.15, 0.75, 3)]] * 20
+    frames += [[target]] * 20
+    _, results = run(scene, frames, controller=controller)
+    before, blocked, after = results[:30], results[32:50], results[55:]
+    assert before[-1][0].command.linear_mps > 0.2
+    assert all(r.command.linear_mps == 0.0 and r.command.safety == "stop" for r, _ in blocked)
+    assert all(followed_gt_id(r, t) in (1, None) for r, t in blocked)  # never him
+    assert after[-1][0].command.linear_mps > 0.2 and not after[-1][0].command.safety

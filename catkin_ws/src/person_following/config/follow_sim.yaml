@@ -3,7 +3,7 @@
 # value, logs the resolved set once, and a bad value stops it with a message naming it.
 
 # --- the run ---
-scenario: straight_away     # straight_away | turn | zig_zag | stop_and_go | crossing | occlusion
+scenario: straight_away     # straight_away | turn | zig_zag | stop_and_go | crossing | occlusion | stop_in_front
 duration_s: 0.0             # sim seconds to run after the chain is live; 0 = the scenario's own length
 startup_timeout_s: 90.0     # wait this long for wheel speeds on wheel_topic and the follower's first
                             # ~target_state (model loading on a busy machine), else exit 1

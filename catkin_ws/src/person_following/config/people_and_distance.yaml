@@ -61,6 +61,15 @@ feedforward_fade_m: 0.3     # the feed-forward fades to 0 as the target comes th
 moving_speed_mps: 0.1       # the target walks faster than this: moving_deadband_m replaces
 moving_deadband_m: 0.02     # distance_deadband_m (a deadband behind a walker is a steady lag)
 
+# --- everyone is an obstacle (both controllers; our addition to the paper) ---
+personal_space_m: 0.8       # never drive at anyone in the path nearer than this (target or not); 0 = off
+robot_width_m: 0.3          # the robot's width; its path is this plus path_margin_m either side
+path_margin_m: 0.25         # a person whose centre is inside the path is in the way (0.25 ~ their half width)
+safety_lookahead_s: 1.0     # the path and every person's motion are predicted this far ahead at the
+                            # commanded speed: the robot slows as someone nears the line, stops at it,
+                            # turns in place if nobody is within turn_clearance_m, resumes when clear
+turn_clearance_m: 0.35
+
 # --- tracking and the target ---
 target_policy: lock         # lock = follow one chosen person (auto-lock below, or ~select); nearest = the
                             # paper's: the widest box of each frame, no identity (needs controller: region)

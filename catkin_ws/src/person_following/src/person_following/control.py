@@ -27,6 +27,7 @@ within max_reverse_mps) and fades out as she comes nearer than the set distance.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 LEFT, MIDDLE, RIGHT = "left", "middle", "right"
@@ -43,6 +44,7 @@ class Command:
     linear_mps: float
     angular_rps: float
     label: str  # forward | backward | stop | left | right
+    safety: str = ""  # "" | "slow" | "stop": cut by the safety check (safe_command)
 
     @property
     def is_stop(self) -> bool:
@@ -100,6 +102,9 @@ class RegionController:
     def limit(self, want: Command, dt_s: float | None) -> Command:
         """Table 1 has no acceleration limits; ``want`` as is."""
         return want
+
+    def applied(self, sent: Command) -> None:
+        """Nothing to remember (the same interface as the others)."""
 
     def command(
         self,
@@ -269,6 +274,11 @@ class ProportionalController:
         self._last = Command(linear, angular, _label(linear, angular))
         return self._last
 
+    def applied(self, sent: Command) -> None:
+        """What was sent after this controller's command was cut (the safety check):
+        speeding up again starts from it, not from what was asked."""
+        self._last = sent
+
     def command(
         self,
         center_x_px: float,
@@ -303,3 +313,203 @@ def search_command(side: str, searching_for_s: float, cfg: SearchConfig) -> Comm
         return STOP
     sign = 1.0 if side == LEFT else -1.0
     return Command(0.0, sign * cfg.turn_rps, f"search-{side}")
+
+
+# --- everyone is an obstacle ----------------------------------------------------------
+#
+# Whoever the controller follows, the robot must not drive at anyone: the target, a
+# distractor, a child walking through. Every person the camera sees is an obstacle with
+# a position (forward, left of the camera, m) and a velocity of their own (m/s, in the
+# robot's frame, the robot's own motion taken out). The forward speed a controller asks
+# for is cut to the largest one for which, over the next ``lookahead_s`` on the
+# commanded arc, nobody inside the robot's path (its width plus a margin either side)
+# comes nearer than ``personal_space_m``: the robot slows as someone nears that line and
+# stops at it. Turning in place moves the robot toward nobody, so it is kept unless
+# someone stands within the robot's turning reach. Backing away is never cut (the camera
+# sees nothing behind the robot, and moving away from the person in front is the safe
+# way). This is our addition to the paper; it applies to both controllers alike.
+
+SAFETY_NONE, SAFETY_SLOW, SAFETY_STOP = "", "slow", "stop"
+SAFETY_STEPS = 20  # candidate speeds tried between 0 and the wanted one
+SAFETY_SAMPLES = 10  # points of the next lookahead_s checked on the arc
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """personal_space_m: nobody inside the path may come nearer than this (m; 0 = off).
+    robot_width_m, path_margin_m: the path is robot_width_m + 2 x path_margin_m wide
+        (a person's centre inside it is in the way; the margin covers their own width).
+    lookahead_s: how far ahead the path (at the commanded speed) and people are predicted.
+    turn_clearance_m: someone nearer than this (any side in view) stops turning too.
+    velocity_window_s: a person's velocity is the slope of their positions over this.
+    max_person_speed_mps: velocities are clipped to this (a jumpy box is not a sprinter).
+    """
+
+    personal_space_m: float = 0.8
+    robot_width_m: float = 0.3
+    path_margin_m: float = 0.25  # about a person's half width: their centre this near counts
+    lookahead_s: float = 1.0
+    turn_clearance_m: float = 0.35
+    velocity_window_s: float = 0.5
+    max_person_speed_mps: float = 2.0
+
+    def __post_init__(self) -> None:
+        _check("personal_space_m", self.personal_space_m, 0.0, 10.0)
+        _check("robot_width_m", self.robot_width_m, 0.0, 5.0)
+        _check("path_margin_m", self.path_margin_m, 0.0, 5.0)
+        _check("lookahead_s", self.lookahead_s, 0.05, 10.0)
+        _check("turn_clearance_m", self.turn_clearance_m, 0.0, 5.0)
+        _check("velocity_window_s", self.velocity_window_s, 0.05, 5.0)
+        _check("max_person_speed_mps", self.max_person_speed_mps, 0.0, 10.0)
+
+    @property
+    def half_width_m(self) -> float:
+        return self.robot_width_m / 2.0 + self.path_margin_m
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A person as the safety check sees them: position in the robot's frame (forward,
+    left, m) and their own velocity in that frame (m/s; 0 = standing or not yet known)."""
+
+    forward_m: float
+    lateral_m: float
+    forward_mps: float = 0.0
+    lateral_mps: float = 0.0
+
+    @property
+    def range_m(self) -> float:
+        return math.hypot(self.forward_m, self.lateral_m)
+
+
+def _arc(linear_mps: float, angular_rps: float, t_s: float) -> tuple[float, float, float]:
+    """The robot's pose (x forward, y left, yaw) after ``t_s`` on a constant arc."""
+    yaw = angular_rps * t_s
+    if abs(angular_rps) < 1e-6:
+        return linear_mps * t_s, 0.0, yaw
+    r = linear_mps / angular_rps
+    return r * math.sin(yaw), r * (1.0 - math.cos(yaw)), yaw
+
+
+def _intrudes(
+    obstacles: list[Obstacle], linear_mps: float, angular_rps: float, cfg: SafetyConfig
+) -> bool:
+    """Whether driving (linear_mps, angular_rps) for lookahead_s brings anyone who is in
+    the path at that moment nearer than personal_space_m."""
+    for k in range(1, SAFETY_SAMPLES + 1):
+        t = cfg.lookahead_s * k / SAFETY_SAMPLES
+        x, y, yaw = _arc(linear_mps, angular_rps, t)
+        c, s = math.cos(yaw), math.sin(yaw)
+        for o in obstacles:
+            dx = o.forward_m + o.forward_mps * t - x
+            dy = o.lateral_m + o.lateral_mps * t - y
+            ahead, left = c * dx + s * dy, -s * dx + c * dy
+            if (
+                ahead > 0
+                and abs(left) <= cfg.half_width_m
+                and math.hypot(ahead, left) < (cfg.personal_space_m)
+            ):
+                return True
+    return False
+
+
+def safe_command(want: Command, obstacles: list[Obstacle], cfg: SafetyConfig) -> Command:
+    """``want`` with its forward speed cut so that nobody in the path comes nearer than
+    personal_space_m over the next lookahead_s (see above); ``safety`` says whether it was
+    slowed or stopped. A turn is kept unless someone is within turn_clearance_m."""
+    if cfg.personal_space_m <= 0 or want.linear_mps <= 0 or not obstacles:
+        return want
+    linear = want.linear_mps
+    if _intrudes(obstacles, linear, want.angular_rps, cfg):
+        linear = 0.0
+        for k in range(SAFETY_STEPS - 1, 0, -1):
+            candidate = want.linear_mps * k / SAFETY_STEPS
+            if not _intrudes(obstacles, candidate, want.angular_rps, cfg):
+                linear = candidate
+                break
+    if linear == want.linear_mps:
+        return want
+    angular = want.angular_rps
+    if linear == 0.0 and any(o.range_m < cfg.turn_clearance_m for o in obstacles):
+        angular = 0.0
+    safety = SAFETY_SLOW if linear > 0 else SAFETY_STOP
+    return Command(linear, angular, _label(linear, angular), safety)
+
+
+class PeopleMotion:
+    """Every track's velocity in the robot's frame, with the robot's own motion taken out.
+
+    update() once per frame with every visible person (track id, forward m, left m) and
+    the robot's speeds since the previous frame. The robot's pose is dead-reckoned in a
+    local frame, each sighting is put into that frame (where a standing person stands
+    still), and a person's velocity is the least-squares slope of their sightings over
+    the last velocity_window_s, turned back into the robot's current frame. Only ids
+    seen in the latest frame are kept, each with a bounded history.
+    """
+
+    MAX_SAMPLES = 32
+
+    def __init__(self, cfg: SafetyConfig | None = None) -> None:
+        self.cfg = cfg or SafetyConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self._pose = (0.0, 0.0, 0.0)  # x, y, yaw of the robot in the local frame
+        self._stamp_s = math.nan
+        self._seen: dict[int, deque[tuple[float, float, float]]] = {}
+
+    def update(
+        self,
+        stamp_s: float,
+        people: list[tuple[int, float, float]],
+        linear_mps: float,
+        angular_rps: float,
+    ) -> list[Obstacle]:
+        """Obstacles for ``people`` [(track_id, forward_m, lateral_m)] seen at ``stamp_s``
+        (s) after the robot drove at (linear_mps, angular_rps) since the last frame."""
+        dt = stamp_s - self._stamp_s if math.isfinite(self._stamp_s) else 0.0
+        if not 0.0 <= dt <= 2.0 * self.cfg.velocity_window_s:
+            self.reset()  # a gap or a stamp going back: old sightings say nothing now
+            dt = 0.0
+        self._stamp_s = stamp_s
+        if dt > 0 and math.isfinite(linear_mps) and math.isfinite(angular_rps):
+            x, y, yaw = self._pose
+            ax, ay, ayaw = _arc(linear_mps, angular_rps, dt)
+            c, s = math.cos(yaw), math.sin(yaw)
+            self._pose = (x + c * ax - s * ay, y + s * ax + c * ay, yaw + ayaw)
+        x, y, yaw = self._pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        seen: dict[int, deque[tuple[float, float, float]]] = {}
+        out = []
+        for track_id, forward_m, lateral_m in people:
+            if not (math.isfinite(forward_m) and math.isfinite(lateral_m)):
+                continue
+            history = self._seen.get(track_id, deque(maxlen=self.MAX_SAMPLES))
+            history.append(
+                (stamp_s, x + c * forward_m - s * lateral_m, y + s * forward_m + c * lateral_m)
+            )
+            while history[0][0] < stamp_s - self.cfg.velocity_window_s:
+                history.popleft()
+            if track_id >= 0:
+                seen[track_id] = history
+            vx, vy = self._velocity(history)
+            out.append(Obstacle(forward_m, lateral_m, c * vx + s * vy, -s * vx + c * vy))
+        self._seen = seen
+        return out
+
+    def _velocity(self, history: deque[tuple[float, float, float]]) -> tuple[float, float]:
+        n = len(history)
+        if n < 3 or history[-1][0] - history[0][0] < self.cfg.velocity_window_s / 2:
+            return 0.0, 0.0
+        t_mean = sum(h[0] for h in history) / n
+        stt = sum((h[0] - t_mean) ** 2 for h in history)
+        if stt <= 0:
+            return 0.0, 0.0
+        vs = []
+        for axis in (1, 2):
+            mean = sum(h[axis] for h in history) / n
+            vs.append(sum((h[0] - t_mean) * (h[axis] - mean) for h in history) / stt)
+        speed = math.hypot(*vs)
+        cap = self.cfg.max_person_speed_mps
+        scale = cap / speed if speed > cap else 1.0
+        return vs[0] * scale, vs[1] * scale

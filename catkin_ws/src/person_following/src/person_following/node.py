@@ -234,6 +234,7 @@ class PeopleAndDistance:
     def publish_target_state(self, result: FrameResult, stamp: rospy.Time) -> None:
         stamp_ns = stamp.to_nsec()
         state = {"id": result.target_id, "state": result.target_state, "stamp_ns": stamp_ns}
+        state["safety"] = result.command.safety  # "" | slow | stop: someone in the path
         self.state_pub.publish(String(data=json.dumps(state)))
         if self.people_pub.get_num_connections() > 0:
             people = [p.as_json() for p in result.people]

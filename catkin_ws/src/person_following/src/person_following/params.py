@@ -17,6 +17,7 @@ from .control import (
     ProportionalController,
     RegionConfig,
     RegionController,
+    SafetyConfig,
     SearchConfig,
 )
 from .detector import DetectorConfig, DetectorError, PersonDetector
@@ -35,6 +36,7 @@ _PARAM_OF_FIELD = {
     "turn_rps": "search_turn_rps",
     "turn_time_s": "search_time_s",
     "lost_max_frames": "track_lost_frames",
+    "lookahead_s": "safety_lookahead_s",
 }
 
 
@@ -208,6 +210,19 @@ def tracking_config(p: dict[str, Any]) -> TrackingConfig:
         raise _named(exc) from None
 
 
+def safety_config(p: dict[str, Any]) -> SafetyConfig:
+    try:
+        return SafetyConfig(
+            personal_space_m=p["personal_space_m"],
+            robot_width_m=p["robot_width_m"],
+            path_margin_m=p["path_margin_m"],
+            lookahead_s=p["safety_lookahead_s"],
+            turn_clearance_m=p["turn_clearance_m"],
+        )
+    except ControlError as exc:
+        raise _named(exc) from None
+
+
 def pipeline(p: dict[str, Any], detector: PersonDetector, calibration: Calibration) -> Pipeline:
     """The node's Pipeline: tracking on, the controller ~controller names."""
     regions = RegionController(region_config(p, calibration.image_width_px))
@@ -217,7 +232,9 @@ def pipeline(p: dict[str, Any], detector: PersonDetector, calibration: Calibrati
         controller = ProportionalController(proportional_config(p, calibration))
     # "nearest" is the paper's policy: the widest box of each frame, no identity kept.
     tracking = tracking_config(p) if p["target_policy"] == "lock" else None
-    return Pipeline(detector, calibration, controller, tracking, regions=regions)
+    return Pipeline(
+        detector, calibration, controller, tracking, regions=regions, safety=safety_config(p)
+    )
 
 
 def validate(p: dict[str, Any]) -> None:
@@ -261,4 +278,5 @@ def validate(p: dict[str, Any]) -> None:
     except DetectorError as exc:
         raise ParamError(f"parameter ~{exc}") from None
     tracking_config(p)
+    safety_config(p)
     proportional_config(p, Calibration(focal_length_px=600.0))

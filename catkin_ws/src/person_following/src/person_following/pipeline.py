@@ -21,8 +21,11 @@ from .control import (
     MIDDLE,
     STOP,
     Command,
+    PeopleMotion,
     RegionController,
+    SafetyConfig,
     SearchConfig,
+    safe_command,
     search_command,
 )
 from .detector import Detection, PersonDetector
@@ -99,6 +102,7 @@ class Pipeline:
         controller,  # noqa: ANN001 - RegionController or ProportionalController
         tracking: TrackingConfig | None = None,
         regions: RegionController | None = None,
+        safety: SafetyConfig | None = None,
     ) -> None:
         self.detector = detector
         self.calibration = calibration
@@ -108,6 +112,10 @@ class Pipeline:
             controller if isinstance(controller, RegionController) else RegionController()
         )
         self.tracking = tracking
+        # Everyone in view is an obstacle, whichever controller drives (control.py).
+        self.safety = safety or SafetyConfig()
+        self.motion = PeopleMotion(self.safety)
+        self._last_angular_rps = 0.0
         if tracking is not None:
             self.tracker = Tracker(tracking.tracker)
             self.selector = TargetSelector(tracking.target)
@@ -174,13 +182,24 @@ class Pipeline:
         detections = self.detector.detect(frame_bgr)
         t1 = time.perf_counter()
         if self.tracking is None:
-            return self._process_untracked(detections, frame_bgr.shape[1], t0, t1)
+            return self._process_untracked(
+                detections, frame_bgr.shape[1], t0, t1, stamp_s, robot_speed_mps
+            )
         tracks = self.tracker.update(detections, frame_bgr)
         status = self._choose_target(tracks, frame_bgr.shape[1], stamp_s)
         t2 = time.perf_counter()
         people, target = self._people(tracks, status, frame_bgr.shape, stamp_s, robot_speed_mps)
-        command = self._command(target, status, stamp_s)
-        self._last_linear_mps = command.linear_mps
+        # Anyone detected is an obstacle, also a box no track took (a person too near to
+        # be seen whole scores low, and a low score never starts a track).
+        tracked = {p.detection.box_tlwh for p in people}
+        untracked = [
+            self.measure(d, frame_bgr.shape[1])
+            for d in detections
+            if d.score >= self.tracking.tracker.low_score and d.box_tlwh not in tracked
+        ]
+        command = self._safe(
+            self._command(target, status, stamp_s), people + untracked, stamp_s, robot_speed_mps
+        )
         t3 = time.perf_counter()
         if target is not None:
             state = "following"
@@ -199,7 +218,13 @@ class Pipeline:
         )
 
     def _process_untracked(
-        self, detections: list[Detection], width_px: int, t0: float, t1: float
+        self,
+        detections: list[Detection],
+        width_px: int,
+        t0: float,
+        t1: float,
+        stamp_s: float,
+        robot_speed_mps: float,
     ) -> FrameResult:
         people = [self.measure(d, width_px) for d in detections]
         target = self.choose(people)
@@ -208,6 +233,7 @@ class Pipeline:
         else:
             command = self.controller.command(target.detection.center_x, target.distance_m)
             state = "following"
+        command = self._safe(command, people, stamp_s, robot_speed_mps)
         t2 = time.perf_counter()
         # The followed person first, as `estimate` prints them.
         people.sort(key=lambda p: p is not target)
@@ -257,6 +283,23 @@ class Pipeline:
                 )
         people.sort(key=lambda p: p is not target)  # the followed person first
         return people, target
+
+    def _safe(
+        self, command: Command, people: list[Person], stamp_s: float, robot_speed_mps: float
+    ) -> Command:
+        """``command`` cut so that it drives at nobody in view (control.safe_command)."""
+        obstacles = self.motion.update(
+            stamp_s,
+            [(p.track_id, p.distance_m, p.lateral_m) for p in people],
+            robot_speed_mps,
+            self._last_angular_rps,
+        )
+        sent = safe_command(command, obstacles, self.safety)
+        if sent is not command:
+            self.controller.applied(sent)
+        self._last_linear_mps = sent.linear_mps
+        self._last_angular_rps = sent.angular_rps
+        return sent
 
     def _raw_m(self, detection: Detection) -> float:
         """Eq. 5 on the box width alone (no filtering), m."""

@@ -18,6 +18,8 @@ Definitions (times are frame stamps, seconds; sums are time-weighted over frames
 - reacquire_s: for every occlusion (the target < HIDDEN_VISIBLE visible for at least
   MIN_HIDDEN_S, then >= SHOWN_VISIBLE again), the time from her showing again to the first
   processed frame in which the node follows her; None if it never did.
+- safety_slow_frames / safety_stop_frames: processed frames in which the node slowed /
+  stopped because someone was in its path (its ~target_state "safety").
 - wrong_person_frames: processed frames in which the node follows a box that best matches
   (IoU) someone other than the target; unmatched_frames: it follows a box that matches
   nobody (IoU < MATCH_IOU with every true box).
@@ -83,6 +85,7 @@ class NodeFrame:
     state: str
     target_id: int = -1
     box_tlwh: tuple[float, float, float, float] | None = None
+    safety: str = ""  # "" | slow | stop: the node cut its command for someone in the path
 
 
 @dataclass
@@ -104,6 +107,8 @@ class Metrics:
     unmatched_frames: int = 0
     following_fraction: float = 0.0
     follow_distance_m: float = 0.0
+    safety_slow_frames: int = 0
+    safety_stop_frames: int = 0
 
     @property
     def reacquire_max_s(self) -> float | None:
@@ -202,6 +207,8 @@ def compute(
     step = weights[-1]
     correct_at: list[float] = []
     for n in node:
+        m.safety_slow_frames += n.safety == "slow"
+        m.safety_stop_frames += n.safety == "stop"
         if n.state != FOLLOWING or n.box_tlwh is None:
             continue
         f = _nearest(truth, n.t_s, 0.5 * step)
@@ -249,7 +256,11 @@ def node_frame(state: dict, people: dict | None) -> NodeFrame:
                 box = tuple(float(v) for v in p["box"])
                 break
     return NodeFrame(
-        state["stamp_ns"] * 1e-9, str(state.get("state", "")), int(state.get("id", -1)), box
+        state["stamp_ns"] * 1e-9,
+        str(state.get("state", "")),
+        int(state.get("id", -1)),
+        box,
+        str(state.get("safety", "")),
     )
 
 

@@ -304,7 +304,7 @@ class FollowSim:
         folder = self.cfg.output_path
         folder.mkdir(parents=True, exist_ok=True)
         if self.cfg.plot:
-            out["plot"] = str(plot_run(self.truth, m, self.camera, folder / f"{tag}.png"))
+            out["plot"] = str(plot_run(self.truth, m, self.camera, folder / f"{tag}.png", nodes))
         (folder / f"{tag}.json").write_text(json.dumps(out, indent=1) + "\n")
         self.metrics_pub.publish(String(data=json.dumps(out)))
         return out

@@ -7,17 +7,30 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..scene import Camera
-from .metrics import Metrics, TruthFrame
+from .metrics import Metrics, NodeFrame, TruthFrame
 
 COLOURS = {"woman_blue": "tab:blue", "woman_red": "tab:red", "man_grey": "0.45"}
 ROBOT_COLOUR = "black"
 TICK_PERIOD_S = 5.0  # time marks along the paths
 FOV_EVERY_S = 5.0  # the camera's field of view drawn this often
 FOV_LENGTH_M = 1.2
+# Where the safety check cut the command (someone in the path): the robot's position then.
+SAFETY_MARKS = {
+    "slow": ("o", "tab:orange", "slowed: someone in its path"),
+    "stop": ("x", "tab:red", "stopped: someone at personal space"),
+}
 
 
-def plot_run(truth: Sequence[TruthFrame], metrics: Metrics, camera: Camera, out: Path) -> Path:
-    """Write the robot's and every person's path, top down (x forward, y left), to ``out``."""
+def plot_run(
+    truth: Sequence[TruthFrame],
+    metrics: Metrics,
+    camera: Camera,
+    out: Path,
+    nodes: Sequence[NodeFrame] = (),
+) -> Path:
+    """Write the robot's and every person's path, top down (x forward, y left), to ``out``;
+    where the node slowed or stopped for someone (``nodes``' safety) is marked on the
+    robot's path."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -43,6 +56,7 @@ def plot_run(truth: Sequence[TruthFrame], metrics: Metrics, camera: Camera, out:
     ax.plot(rx, ry, "-", color=ROBOT_COLOUR, lw=2, label="robot (from wheel speeds)")
     ax.plot(rx[0], ry[0], "o", color=ROBOT_COLOUR)
     _ticks(ax, [f.t_s - t0 for f in truth], rx, ry, ROBOT_COLOUR)
+    _safety_marks(ax, truth, nodes)
     half = math.atan2(camera.cx_px, camera.focal_length_px)
     next_fov = 0.0
     for f in truth:
@@ -62,7 +76,7 @@ def plot_run(truth: Sequence[TruthFrame], metrics: Metrics, camera: Camera, out:
     ax.set_title(
         f"{metrics.scenario} / {metrics.controller}: in view {metrics.in_view_fraction:.1%}, "
         f"RMSE {rmse}, min {metrics.min_distance_target_m:.2f} m, "
-        f"wrong {metrics.wrong_person_frames}",
+        f"wrong {metrics.wrong_person_frames}, min to anyone {metrics.min_distance_any_m:.2f} m",
         fontsize=10,
     )
     ax.set_xlabel("x (m, robot's start heading)")
@@ -92,3 +106,19 @@ def _ticks(ax, ts: list[float], xs: list[float], ys: list[float], colour: str) -
                 textcoords="offset points",
             )
             next_t += TICK_PERIOD_S
+
+
+def _safety_marks(ax, truth: Sequence[TruthFrame], nodes: Sequence[NodeFrame]) -> None:  # noqa: ANN001
+    import bisect
+
+    times = [f.t_s for f in truth]
+    for kind, (marker, colour, label) in SAFETY_MARKS.items():
+        xs, ys = [], []
+        for n in nodes:
+            if n.safety != kind:
+                continue
+            i = min(bisect.bisect_left(times, n.t_s), len(truth) - 1)
+            xs.append(truth[i].robot.x_m)
+            ys.append(truth[i].robot.y_m)
+        if xs:
+            ax.plot(xs, ys, marker, color=colour, ms=5, mew=1.2, ls="none", label=label, zorder=5)

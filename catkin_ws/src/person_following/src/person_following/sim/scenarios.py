@@ -39,6 +39,7 @@ class Scenario:
     actors: tuple[Actor, ...]
     duration_s: float
     crowd: bool = False
+    blocked: bool = False  # someone blocks the robot by design: the RMSE target does not apply
 
     @property
     def target(self) -> Actor:
@@ -144,6 +145,29 @@ def occlusion() -> Scenario:
     )
 
 
+def stop_in_front() -> Scenario:
+    # The target walks 2.5 m, stands 2.75 s, walks on 2.5 m: a robot that follows well
+    # stands ~1.5 m behind her (x ~ 2.5) when she stops.
+    target = _target().go(4.0, 0.0, 0.4).until(12.0).go(6.5, 0.0, 0.4).build()
+    # man_grey walks in from the left and stops right between them, 0.9 m in front of
+    # the robot and 0.35 m left of its axis (inside its path, beside her in the image),
+    # for 4.4 s; she walks on meanwhile. Then he walks back out to the left. The robot
+    # must slow and stop at personal space from him, and drive on after her once he is gone.
+    blocker = WalkBuilder(3.4, 2.45).wait(8.5).go(3.4, 0.35, 1.0).until(15.0).go(3.4, 2.45, 1.0)
+    return Scenario(
+        "stop_in_front",
+        "the target walks away at 0.4 m/s with a stop; man_grey steps in between and stands "
+        "4 s right in front of the robot while she walks on, then leaves",
+        (
+            Actor(TARGET_ID, TARGET, target, True),
+            Actor(3, "man_grey", blocker.build()),
+        ),
+        27.0,
+        crowd=True,
+        blocked=True,
+    )
+
+
 SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "straight_away": straight_away,
     "turn": turn,
@@ -151,6 +175,7 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "stop_and_go": stop_and_go,
     "crossing": crossing,
     "occlusion": occlusion,
+    "stop_in_front": stop_in_front,
 }
 
 

@@ -1,0 +1,142 @@
+"""Everyone is an obstacle: the safety check in the control layer (control.safe_command,
+control.PeopleMotion) and its place in the pipeline, for both controllers. No master."""
+
+import math
+
+import pytest
+from person_following import params
+from person_following.control import (
+    SAFETY_SLOW,
+    SAFETY_STOP,
+    Command,
+    ControlError,
+    Obstacle,
+    PeopleMotion,
+    ProportionalController,
+    RegionController,
+    SafetyConfig,
+    safe_command,
+)
+
+CFG = SafetyConfig()  # 0.8 m personal space, path 0.6 m wide, 1 s ahead
+FORWARD = Command(0.6, 0.0, "forward")
+
+
+def test_someone_far_ahead_does_not_slow_the_robot():
+    assert safe_command(FORWARD, [Obstacle(2.0, 0.0)], CFG) is FORWARD
+
+
+def test_it_slows_before_the_line_and_the_cut_keeps_the_distance():
+    out = safe_command(FORWARD, [Obstacle(1.2, 0.0)], CFG)
+    assert out.safety == SAFETY_SLOW
+    # In one second at this speed it stays at least personal_space_m from her.
+    assert 0.0 < out.linear_mps <= 1.2 - CFG.personal_space_m + 1e-9
+    assert out.linear_mps >= 0.3  # slowed, not stopped: she is 0.4 m beyond the line
+
+
+def test_it_stops_at_the_line_and_still_turns_in_place():
+    want = Command(0.6, 0.4, "forward-left")
+    out = safe_command(want, [Obstacle(0.78, 0.05)], CFG)
+    assert out.linear_mps == 0.0 and out.safety == SAFETY_STOP
+    assert out.angular_rps == 0.4 and out.label == "left"
+
+
+def test_whoever_it_is_the_nearer_the_slower():
+    speeds = [safe_command(FORWARD, [Obstacle(d, 0.0)], CFG).linear_mps for d in (1.4, 1.1, 0.9)]
+    assert speeds[0] > speeds[1] > speeds[2] > 0.0
+
+
+def test_beside_the_path_is_not_in_the_way():
+    assert safe_command(FORWARD, [Obstacle(0.7, 0.9)], CFG) is FORWARD
+    assert safe_command(FORWARD, [Obstacle(0.7, -0.9)], CFG) is FORWARD
+
+
+def test_someone_walking_into_the_path_is_stopped_for_before_she_is_in_it():
+    # 1.2 m ahead, 1 m to the right, walking left at 1 m/s: in the path within a second.
+    crossing = Obstacle(1.0, -1.0, 0.0, 1.0)
+    assert safe_command(FORWARD, [crossing], CFG).linear_mps < 0.3
+    standing = Obstacle(1.0, -1.0)
+    assert safe_command(FORWARD, [standing], CFG) is FORWARD
+
+
+def test_a_turning_path_sees_who_it_turns_toward():
+    # Someone ahead on the left, outside the straight path but on a left arc's.
+    person = [Obstacle(0.85, 0.45)]
+    assert safe_command(FORWARD, person, CFG) is FORWARD
+    assert safe_command(Command(0.6, 0.8, "forward-left"), person, CFG).safety
+
+
+def test_backing_away_and_standing_are_never_cut():
+    back = Command(-0.2, 0.0, "backward")
+    assert safe_command(back, [Obstacle(0.5, 0.0)], CFG) is back
+    turn = Command(0.0, 0.5, "left")
+    assert safe_command(turn, [Obstacle(0.5, 0.0)], CFG) is turn
+
+
+def test_someone_within_turning_reach_stops_the_turn_too():
+    out = safe_command(Command(0.3, 0.5, "forward-left"), [Obstacle(0.3, 0.0)], CFG)
+    assert out.is_stop and out.safety == SAFETY_STOP
+
+
+def test_personal_space_zero_turns_it_off():
+    off = SafetyConfig(personal_space_m=0.0)
+    assert safe_command(FORWARD, [Obstacle(0.5, 0.0)], off) is FORWARD
+
+
+@pytest.mark.parametrize(
+    "field", ["personal_space_m", "robot_width_m", "path_margin_m", "lookahead_s"]
+)
+def test_bad_safety_values_are_refused(field):
+    with pytest.raises(ControlError, match=field):
+        SafetyConfig(**{field: -1.0})
+
+
+@pytest.mark.parametrize(
+    ("name", "value"), [("personal_space_m", -0.5), ("safety_lookahead_s", 0.0)]
+)
+def test_bad_safety_parameters_are_named(name, value):
+    p = params.resolve({name: value})
+    with pytest.raises(params.ParamError, match=name):
+        params.validate(p)
+
+
+def test_the_parameters_reach_the_pipeline():
+    p = params.resolve({"personal_space_m": 1.1, "robot_width_m": 0.4})
+    cfg = params.safety_config(p)
+    assert cfg.personal_space_m == 1.1 and cfg.half_width_m == pytest.approx(0.45)
+
+
+def test_people_motion_takes_the_robot_s_own_motion_out():
+    motion = PeopleMotion(CFG)
+    fps = 15.0
+    out = []
+    for k in range(15):
+        t = k / fps
+        # The robot drives at 0.5 m/s toward a person standing 3 m ahead and someone
+        # walking left at 1 m/s, 2 m ahead.
+        out = motion.update(t, [(1, 3.0 - 0.5 * t, 0.0), (2, 2.0 - 0.5 * t, -1.0 + t)], 0.5, 0.0)
+    standing, walking = out
+    assert math.hypot(standing.forward_mps, standing.lateral_mps) < 0.05
+    assert walking.lateral_mps == pytest.approx(1.0, abs=0.05)
+    assert walking.forward_mps == pytest.approx(0.0, abs=0.05)
+
+
+def test_people_motion_forgets_who_left_and_a_gap():
+    motion = PeopleMotion(CFG)
+    for k in range(10):
+        motion.update(k / 15, [(1, 2.0, 0.1 * k), (2, 1.0, 0.0)], 0.0, 0.0)
+    assert set(motion._seen) == {1, 2}
+    motion.update(10 / 15, [(2, 1.0, 0.0)], 0.0, 0.0)
+    assert set(motion._seen) == {2}
+    (o,) = motion.update(10.0, [(2, 1.0, 0.0)], 0.0, 0.0)  # a long gap: no velocity yet
+    assert o.forward_mps == 0.0 and o.lateral_mps == 0.0
+
+
+def test_both_controllers_remember_what_was_sent():
+    prop = ProportionalController()
+    prop.command(320.0, 3.0, 0.1)
+    prop.applied(Command(0.0, 0.0, "stop", SAFETY_STOP))
+    # Speeding up again starts from the stop, within the acceleration limit.
+    again = prop.command(320.0, 3.0, 0.1)
+    assert again.linear_mps <= prop.cfg.max_linear_accel_mps2 * 0.1 + 1e-9
+    RegionController().applied(FORWARD)  # Table 1 keeps nothing, but has the interface
