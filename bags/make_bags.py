@@ -227,6 +227,45 @@ def distractor_middle(cast: Cast, rng: np.random.Generator) -> list[Frame]:
     return frames
 
 
+# The look-alike: woman_blue's own cut-out mirrored (the other side of her face and bag),
+# drawn this much taller and narrower: another person in the same clothes, not a copy.
+TWIN_HEIGHT_M = 1.74
+TWIN_WIDTH_SCALE = 0.88
+
+
+def twin_of(cutout: Cutout) -> Cutout:
+    """A same-clothes look-alike of ``cutout``: mirrored, narrowed, taller (see above)."""
+    mirrored = cv2.flip(cutout.bgra, 1)
+    h, w = mirrored.shape[:2]
+    narrow = cv2.resize(
+        mirrored, (max(1, round(w * TWIN_WIDTH_SCALE)), h), interpolation=cv2.INTER_AREA
+    )
+    return Cutout(f"{cutout.name}_twin", narrow, TWIN_HEIGHT_M)
+
+
+def lookalike(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    # The target stands at 2.5 m (auto-lock takes her in the first second). Her twin, in
+    # the same clothes, crosses in front of her at 1.6 m right to left (hiding her for
+    # about half a second), walks round out of view, and passes behind her at 4 m left to
+    # right (hidden by her for a moment).
+    twin = twin_of(cast.cutouts[TARGET])
+    keys = [
+        (0.0, -1.6, 1.6),
+        (1.2, -1.6, 1.6),
+        (4.4, 1.6, 1.6),
+        (5.6, 3.2, 4.0),
+        (10.0, -3.2, 4.0),
+        (11.0, -3.2, 4.0),
+    ]
+    frames = []
+    for t in frames_at(11.0):
+        y, d = path(t, keys)
+        frames.append(
+            [cast.person(TARGET, sway(t), 2.5, 1, True), Person(twin, y + sway(t + 0.3), d, 2)]
+        )
+    return frames
+
+
 BAGS: dict[str, Callable[[Cast, np.random.Generator], list[Frame]]] = {
     "distance_sweep": distance_sweep,
     "regions": regions,
@@ -237,6 +276,7 @@ BAGS: dict[str, Callable[[Cast, np.random.Generator], list[Frame]]] = {
     "occlusion": occlusion,
     "reenter": reenter,
     "distractor_middle": distractor_middle,
+    "lookalike": lookalike,  # last: the bags before it keep their seeds
 }
 
 

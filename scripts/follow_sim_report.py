@@ -52,6 +52,9 @@ def verdict(m: dict, crowd: bool, blocked: bool = False) -> str:
     rmse = m["distance_rmse_m"]
     if not blocked and rmse is not None and rmse > RMSE_MAX_M:
         misses.append("RMSE")
+    driving_at = m.get("min_distance_driving_at_m")
+    if driving_at is not None and driving_at < PERSONAL_SPACE_M - SIM_STEP_M:
+        misses.append("drove at someone")
     if m["min_distance_any_m"] < PERSONAL_SPACE_M - SIM_STEP_M:
         misses.append("personal space")
     if m["min_distance_target_m"] < MIN_DISTANCE_M:
@@ -64,9 +67,10 @@ def verdict(m: dict, crowd: bool, blocked: bool = False) -> str:
 def table(runs: list[dict]) -> str:
     head = (
         "| scenario | controller | in view | RMSE (m) | mean d (m) | min d target (m) | "
-        "min d anyone (m) | re-acquire (s) | wrong-person frames | unmatched | "
+        "min d anyone (m) | min d driving at someone (m) | re-acquire (s) | "
+        "wrong-person frames | unmatched | "
         "slowed / stopped for someone (frames) | frames rendered / processed | targets |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     rows = []
     for r in runs:
@@ -76,7 +80,8 @@ def table(runs: list[dict]) -> str:
         rows.append(
             f"| {m['scenario']} | {m['controller']} | {m['in_view_fraction']:.1%} | "
             f"{_fmt(m['distance_rmse_m'])} | {_fmt(m['distance_mean_m'])} | "
-            f"{_fmt(m['min_distance_target_m'])} | {_fmt(m['min_distance_any_m'])} | {reacq} | "
+            f"{_fmt(m['min_distance_target_m'])} | {_fmt(m['min_distance_any_m'])} | "
+            f"{_fmt(m.get('min_distance_driving_at_m'))} | {reacq} | "
             f"{m['wrong_person_frames']} | {m['unmatched_frames']} | "
             f"{m.get('safety_slow_frames', 0)} / {m.get('safety_stop_frames', 0)} | "
             f"{m['frames']} / {m['node_frames']} | {r['verdict']} |"

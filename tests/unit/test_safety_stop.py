@@ -129,7 +129,15 @@ def test_people_motion_forgets_who_left_and_a_gap():
     motion.update(10 / 15, [(2, 1.0, 0.0)], 0.0, 0.0)
     assert set(motion._seen) == {2}
     (o,) = motion.update(10.0, [(2, 1.0, 0.0)], 0.0, 0.0)  # a long gap: no velocity yet
-    assert o.forward_mps == 0.0 and o.lateral_mps == 0.0
+    assert o.forward_mps == 0.0 and o.lateral_mps == 0.0 and not o.moving_known
+
+
+def test_someone_just_seen_at_the_side_may_be_stepping_in():
+    # First sight of someone 0.8 m ahead and 0.7 m to the side: not measured yet, so the
+    # check assumes they walk in; once measured standing, they are out of the way.
+    new = Obstacle(0.8, -0.7, moving_known=False)
+    assert safe_command(FORWARD, [new], CFG).linear_mps == 0.0
+    assert safe_command(FORWARD, [Obstacle(0.8, -0.7)], CFG) is FORWARD
 
 
 def test_both_controllers_remember_what_was_sent():

@@ -343,6 +343,13 @@ class SafetyConfig:
     turn_clearance_m: someone nearer than this (any side in view) stops turning too.
     velocity_window_s: a person's velocity is the slope of their positions over this.
     max_person_speed_mps: velocities are clipped to this (a jumpy box is not a sprinter).
+    unknown_walk_mps: someone just seen is assumed to walk toward the path this fast.
+    memory_s, memory_range_m: someone no longer seen, last seen this near, stays an
+        obstacle this long (the detector misses people nearer than ~0.7 m).
+    camera_height_m, person_height_m: a box cut by the image's side is narrower than the
+        person, so Eq. 5 puts them too far; their head row gives another distance, for a
+        person this tall seen from a lens this high (a taller one reads nearer: the safe
+        side), and the nearer of the two is used. edge_margin_px: what counts as cut.
     """
 
     personal_space_m: float = 0.8
@@ -352,6 +359,12 @@ class SafetyConfig:
     turn_clearance_m: float = 0.35
     velocity_window_s: float = 0.5
     max_person_speed_mps: float = 2.0
+    unknown_walk_mps: float = 1.2
+    memory_s: float = 2.0
+    memory_range_m: float = 1.5
+    camera_height_m: float = 1.4
+    person_height_m: float = 1.55
+    edge_margin_px: float = 4.0
 
     def __post_init__(self) -> None:
         _check("personal_space_m", self.personal_space_m, 0.0, 10.0)
@@ -361,6 +374,12 @@ class SafetyConfig:
         _check("turn_clearance_m", self.turn_clearance_m, 0.0, 5.0)
         _check("velocity_window_s", self.velocity_window_s, 0.05, 5.0)
         _check("max_person_speed_mps", self.max_person_speed_mps, 0.0, 10.0)
+        _check("unknown_walk_mps", self.unknown_walk_mps, 0.0, 10.0)
+        _check("memory_s", self.memory_s, 0.0, 10.0)
+        _check("memory_range_m", self.memory_range_m, 0.0, 10.0)
+        _check("camera_height_m", self.camera_height_m, 0.0, 5.0)
+        _check("person_height_m", self.person_height_m, 0.0, 3.0)
+        _check("edge_margin_px", self.edge_margin_px, 0.0, 100.0)
 
     @property
     def half_width_m(self) -> float:
@@ -370,16 +389,42 @@ class SafetyConfig:
 @dataclass(frozen=True)
 class Obstacle:
     """A person as the safety check sees them: position in the robot's frame (forward,
-    left, m) and their own velocity in that frame (m/s; 0 = standing or not yet known)."""
+    left, m) and their own velocity in that frame (m/s). Someone just seen, whose velocity
+    is not measured yet, may be walking into the path: the check assumes they walk toward
+    the robot's axis at SafetyConfig.unknown_walk_mps (a person stepping in from the side
+    shows up at the image edge already near)."""
 
     forward_m: float
     lateral_m: float
     forward_mps: float = 0.0
     lateral_mps: float = 0.0
+    moving_known: bool = True  # False: just seen, their velocity not measured yet
 
     @property
     def range_m(self) -> float:
         return math.hypot(self.forward_m, self.lateral_m)
+
+
+def obstacle_distance_m(
+    box_tlwh: tuple[float, float, float, float],
+    width_distance_m: float,
+    image_size_px: tuple[int, int],
+    focal_length_px: float,
+    cfg: SafetyConfig,
+) -> float:
+    """A person's distance (m) for the safety check: ``width_distance_m`` (Eq. 5), or
+    nearer when the box is cut by the image's left or right side and the head row (top of
+    a box not cut at the top, above the horizon) says so. image_size_px: (width, height)."""
+    x, y, w, _ = box_tlwh
+    width_px, height_px = image_size_px
+    margin = cfg.edge_margin_px
+    if not (x <= margin or x + w >= width_px - margin):
+        return width_distance_m
+    rise_px = height_px / 2.0 - y  # head above the horizon row, px
+    above_m = cfg.person_height_m - cfg.camera_height_m
+    if y <= margin or rise_px <= 0 or above_m <= 0:
+        return width_distance_m
+    return min(width_distance_m, focal_length_px * above_m / rise_px)
 
 
 def _arc(linear_mps: float, angular_rps: float, t_s: float) -> tuple[float, float, float]:
@@ -401,8 +446,11 @@ def _intrudes(
         x, y, yaw = _arc(linear_mps, angular_rps, t)
         c, s = math.cos(yaw), math.sin(yaw)
         for o in obstacles:
+            vy = o.lateral_mps
+            if not o.moving_known:  # toward the axis, stopping on it
+                vy = -math.copysign(min(cfg.unknown_walk_mps, abs(o.lateral_m) / t), o.lateral_m)
             dx = o.forward_m + o.forward_mps * t - x
-            dy = o.lateral_m + o.lateral_mps * t - y
+            dy = o.lateral_m + vy * t - y
             ahead, left = c * dx + s * dy, -s * dx + c * dy
             if (
                 ahead > 0
@@ -492,19 +540,54 @@ class PeopleMotion:
                 history.popleft()
             if track_id >= 0:
                 seen[track_id] = history
-            vx, vy = self._velocity(history)
-            out.append(Obstacle(forward_m, lateral_m, c * vx + s * vy, -s * vx + c * vy))
+            out.append(self._obstacle(history, stamp_s))
+        # Someone last seen near who is not seen now may still be there: the detector
+        # misses people closer than ~0.7 m (cut by the frame). They stay obstacles, moved
+        # on at their last velocity, for memory_s.
+        for track_id, history in self._seen.items():
+            if track_id in seen or stamp_s - history[-1][0] > self.cfg.memory_s:
+                continue
+            ghost = self._obstacle(history, stamp_s)
+            # Lost from view while near: most likely nearer still (too near to detect),
+            # not gone away; a receding estimate there is a distance that saturated.
+            if ghost.forward_mps > 0:
+                seen_last = self._obstacle(history, history[-1][0])
+                ghost = Obstacle(
+                    min(ghost.forward_m, seen_last.forward_m),
+                    ghost.lateral_m,
+                    0.0,
+                    ghost.lateral_mps,
+                    ghost.moving_known,
+                )
+            if ghost.range_m <= self.cfg.memory_range_m:
+                seen[track_id] = history
+                out.append(ghost)
         self._seen = seen
         return out
 
-    def _velocity(self, history: deque[tuple[float, float, float]]) -> tuple[float, float]:
+    def _obstacle(self, history: deque[tuple[float, float, float]], stamp_s: float) -> Obstacle:
+        """The person of ``history`` at ``stamp_s`` in the robot's current frame."""
+        x, y, yaw = self._pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        t_last, px, py = history[-1]
+        v = self._velocity(history)
+        if v is not None:
+            px, py = px + v[0] * (stamp_s - t_last), py + v[1] * (stamp_s - t_last)
+        dx, dy = px - x, py - y
+        forward, lateral = c * dx + s * dy, -s * dx + c * dy
+        if v is None:
+            return Obstacle(forward, lateral, moving_known=False)
+        return Obstacle(forward, lateral, c * v[0] + s * v[1], -s * v[0] + c * v[1])
+
+    def _velocity(self, history: deque[tuple[float, float, float]]) -> tuple[float, float] | None:
+        """(vx, vy) m/s in the local frame; None until there is enough to say."""
         n = len(history)
         if n < 3 or history[-1][0] - history[0][0] < self.cfg.velocity_window_s / 2:
-            return 0.0, 0.0
+            return None
         t_mean = sum(h[0] for h in history) / n
         stt = sum((h[0] - t_mean) ** 2 for h in history)
         if stt <= 0:
-            return 0.0, 0.0
+            return None
         vs = []
         for axis in (1, 2):
             mean = sum(h[axis] for h in history) / n

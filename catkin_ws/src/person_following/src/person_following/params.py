@@ -37,6 +37,7 @@ _PARAM_OF_FIELD = {
     "turn_time_s": "search_time_s",
     "lost_max_frames": "track_lost_frames",
     "lookahead_s": "safety_lookahead_s",
+    "person_height_m": "safety_person_height_m",
 }
 
 
@@ -218,6 +219,8 @@ def safety_config(p: dict[str, Any]) -> SafetyConfig:
             path_margin_m=p["path_margin_m"],
             lookahead_s=p["safety_lookahead_s"],
             turn_clearance_m=p["turn_clearance_m"],
+            camera_height_m=p["camera_height_m"],
+            person_height_m=p["safety_person_height_m"],
         )
     except ControlError as exc:
         raise _named(exc) from None

@@ -25,6 +25,7 @@ from .control import (
     RegionController,
     SafetyConfig,
     SearchConfig,
+    obstacle_distance_m,
     safe_command,
     search_command,
 )
@@ -116,6 +117,7 @@ class Pipeline:
         self.safety = safety or SafetyConfig()
         self.motion = PeopleMotion(self.safety)
         self._last_angular_rps = 0.0
+        self._height_px = 0
         if tracking is not None:
             self.tracker = Tracker(tracking.tracker)
             self.selector = TargetSelector(tracking.target)
@@ -183,9 +185,10 @@ class Pipeline:
         t1 = time.perf_counter()
         if self.tracking is None:
             return self._process_untracked(
-                detections, frame_bgr.shape[1], t0, t1, stamp_s, robot_speed_mps
+                detections, frame_bgr.shape, t0, t1, stamp_s, robot_speed_mps
             )
         tracks = self.tracker.update(detections, frame_bgr)
+        self._height_px = frame_bgr.shape[0]
         status = self._choose_target(tracks, frame_bgr.shape[1], stamp_s)
         t2 = time.perf_counter()
         people, target = self._people(tracks, status, frame_bgr.shape, stamp_s, robot_speed_mps)
@@ -198,7 +201,11 @@ class Pipeline:
             if d.score >= self.tracking.tracker.low_score and d.box_tlwh not in tracked
         ]
         command = self._safe(
-            self._command(target, status, stamp_s), people + untracked, stamp_s, robot_speed_mps
+            self._command(target, status, stamp_s),
+            people + untracked,
+            stamp_s,
+            robot_speed_mps,
+            frame_bgr.shape,
         )
         t3 = time.perf_counter()
         if target is not None:
@@ -220,20 +227,20 @@ class Pipeline:
     def _process_untracked(
         self,
         detections: list[Detection],
-        width_px: int,
+        frame_bgr_shape: tuple,
         t0: float,
         t1: float,
         stamp_s: float,
         robot_speed_mps: float,
     ) -> FrameResult:
-        people = [self.measure(d, width_px) for d in detections]
+        people = [self.measure(d, frame_bgr_shape[1]) for d in detections]
         target = self.choose(people)
         if target is None:
             command, state = STOP, "no_person"
         else:
             command = self.controller.command(target.detection.center_x, target.distance_m)
             state = "following"
-        command = self._safe(command, people, stamp_s, robot_speed_mps)
+        command = self._safe(command, people, stamp_s, robot_speed_mps, frame_bgr_shape)
         t2 = time.perf_counter()
         # The followed person first, as `estimate` prints them.
         people.sort(key=lambda p: p is not target)
@@ -254,7 +261,9 @@ class Pipeline:
             center = t.detection.center_x
             if self.regions.region(center) == MIDDLE and low <= self._raw_m(t.detection) <= high:
                 eligible[t.track_id] = abs(center - width_px / 2.0)
-        return self.selector.update(tracks, eligible, stamp_s, width_px, self.tracker.relabel)
+        return self.selector.update(
+            tracks, eligible, stamp_s, width_px, self.tracker.relabel, self._height_px
+        )
 
     def _people(
         self,
@@ -285,12 +294,25 @@ class Pipeline:
         return people, target
 
     def _safe(
-        self, command: Command, people: list[Person], stamp_s: float, robot_speed_mps: float
+        self,
+        command: Command,
+        people: list[Person],
+        stamp_s: float,
+        robot_speed_mps: float,
+        shape: tuple,
     ) -> Command:
         """``command`` cut so that it drives at nobody in view (control.safe_command)."""
+        size = (shape[1], shape[0])
+        f = self.calibration.focal_length_px
+        near = []
+        for p in people:
+            d = obstacle_distance_m(p.detection.box_tlwh, p.distance_m, size, f, self.safety)
+            # The lateral offset scales with the distance (offset px x d / f).
+            lateral = p.lateral_m * d / p.distance_m if p.distance_m > 0 else p.lateral_m
+            near.append((p.track_id, d, lateral))
         obstacles = self.motion.update(
             stamp_s,
-            [(p.track_id, p.distance_m, p.lateral_m) for p in people],
+            near,
             robot_speed_mps,
             self._last_angular_rps,
         )

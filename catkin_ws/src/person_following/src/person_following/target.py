@@ -5,6 +5,8 @@
     occluded ──(unseen for occluded_timeout_s)──> searching
     searching ──(search_time_s)──> lost
     occluded | searching | lost ──(re-acquired)──> locked
+    locked | occluded ──(a look-alike in view, and motion and size cannot tell)──> ambiguous
+    ambiguous ──(one track continues her motion and size)──> locked
     any ──(~release)──> idle;  any ──(~select id)──> locked on that track
 
 The target's looks (appearance.py) are learned online, slowly, and only from clean
@@ -14,12 +16,24 @@ someone else in a crossing, so a track whose looks disagree is refused even if i
 carries the target's id, and after an occlusion another track is taken only if it
 looks clearly like the target and clearly more so than anyone else in view.
 
+The look-alike rule. Colour histograms cannot tell two people in one uniform apart.
+While two tracks in view both look like the target (similarity >= lookalike_similarity)
+and for lookalike_memory_s after, appearance only says "one of these two"; who she is comes from
+motion and geometry: her box must continue where her own recent boxes lead (centre
+moving at her measured image speed, within a gate that grows while she is unseen) and
+keep her size (box height, or width when the box is cut at the top or bottom; a person
+nearer or farther than her has another size). Her own track is followed only while it
+does so; another track is taken only if it is the single one that does; appearance alone
+never hands her over. When nobody, or more than one, fits, the robot stops and waits in
+state "ambiguous" (no search turn while a look-alike is in view).
+
 Times come from the caller (frame stamps, seconds), so a replayed bag behaves as live.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -29,7 +43,9 @@ from . import appearance as app
 from .tracker import Track, TrackingError
 
 IDLE, LOCKED, OCCLUDED, SEARCHING, LOST = "idle", "locked", "occluded", "searching", "lost"
-STATES = (IDLE, LOCKED, OCCLUDED, SEARCHING, LOST)
+AMBIGUOUS = "ambiguous"  # a look-alike in view and motion and size cannot tell: wait
+STATES = (IDLE, LOCKED, OCCLUDED, AMBIGUOUS, SEARCHING, LOST)
+GEOMETRY_VIEWS = 30  # the target's recent boxes kept for the look-alike rule
 
 
 @dataclass(frozen=True)
@@ -53,9 +69,26 @@ class TargetConfig:
     update_rate: float = 0.05  # EMA weight of one view (about 20 views to turn the model)
     clean_max_covered: float = 0.05  # learn only if no other box covers more of it
     edge_margin_px: float = 4.0  # a box this near the image side is cut: do not learn
+    lookalike_similarity: float = 0.7  # another track this alike: appearance cannot separate
+    lookalike_memory_s: float = 2.0  # the look-alike rule holds this long after one was seen
+    size_tolerance: float = 0.25  # her size may change by this ratio (1.25x) at most ...
+    position_gate: float = 0.75  # ... and her centre move this many of her box widths from
+    position_gate_per_s: float = 1.5  # where her motion leads, plus this many per second unseen
+    max_position_gate: float = 3.0  # (at most this many)
+    velocity_window_s: float = 0.6  # her image speed: slope of her box centres over this
 
     def __post_init__(self) -> None:
-        for name in ("lock_time_s", "occluded_timeout_s", "search_time_s"):
+        for name in (
+            "lock_time_s",
+            "occluded_timeout_s",
+            "search_time_s",
+            "lookalike_memory_s",
+            "size_tolerance",
+            "position_gate",
+            "position_gate_per_s",
+            "max_position_gate",
+            "velocity_window_s",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise TrackingError(f"{name} must be >= 0, got {value}")
@@ -66,6 +99,7 @@ class TargetConfig:
             "update_similarity",
             "update_rate",
             "clean_max_covered",
+            "lookalike_similarity",
         ):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
@@ -116,6 +150,10 @@ class TargetSelector:
         self._eligible_since: dict[int, float] = {}
         self._reacquire_hits: dict[int, int] = {}
         self._mismatches = 0
+        # (stamp s, centre x px, width px, height px, cut at top or bottom) of her views.
+        self._views: deque[tuple[float, float, float, float, bool]] = deque(maxlen=GEOMETRY_VIEWS)
+        self._lookalike_seen_s = -math.inf
+        self.image_height_px = 0
 
     def select(self, track_id: int) -> None:
         """Follow ``track_id`` from the next update() on (ignored if it is not in view)."""
@@ -129,6 +167,7 @@ class TargetSelector:
         now_s: float,
         image_width_px: int,
         relabel: Callable[[Track, int], None] | None = None,
+        image_height_px: int = 0,
     ) -> TargetStatus:
         """Advance the state machine by one frame.
 
@@ -138,7 +177,9 @@ class TargetSelector:
         now_s: this frame's time, seconds (any epoch, non-decreasing).
         relabel: called as relabel(track, old_id) when the target is re-acquired on a
             new track, so the person keeps the id they were followed by (Tracker.relabel).
+        image_height_px: for telling a box cut at the top or bottom (0 = never cut).
         """
+        self.image_height_px = image_height_px
         visible = {t.track_id: t for t in tracks if t.visible}
         # 1. Operator requests win over everything.
         if self._pending_select is not None:
@@ -151,9 +192,16 @@ class TargetSelector:
         if self.state == IDLE:
             return self._auto_lock(visible, eligible, now_s)
         # 3. The target's own track, if seen and still looking like the target.
+        careful = self._careful(visible, now_s)
         own = visible.get(self._track_id)
         if own is not None:
             sim = app.similarity(self.model, own.features)
+            if careful and sim >= self.cfg.accept_similarity:
+                fits = self._fitting(visible, now_s)
+                if fits != [own]:
+                    # Her id on a box that does not continue her, or two boxes that both
+                    # could: appearance cannot decide, so nobody is followed.
+                    return self._wait(own, fits, now_s)
             if sim >= self.cfg.accept_similarity:
                 self._mismatches = 0
                 self._lock(own, now_s)
@@ -166,7 +214,7 @@ class TargetSelector:
             if self._mismatches >= self.cfg.mismatch_frames:
                 self._track_id = -1
         # 4. Not seen: look for the target among the other tracks.
-        found = self._reacquire(visible)
+        found = self._reacquire_by_motion(visible, now_s) if careful else self._reacquire(visible)
         if found is not None:
             track, sim = found
             if relabel is not None and self.target_id >= 0 and track.track_id != self.target_id:
@@ -176,7 +224,9 @@ class TargetSelector:
             return self._status(track, sim, now_s)
         # 5. Still unseen: occluded -> searching -> lost as time passes.
         since = self._since(now_s)
-        if since <= self.cfg.occluded_timeout_s:
+        if careful and self._lookalike_in_view(visible):
+            self.state = AMBIGUOUS  # stop and wait: a search turn would only guess
+        elif since <= self.cfg.occluded_timeout_s:
             self.state = OCCLUDED
         elif since <= self.cfg.occluded_timeout_s + self.cfg.search_time_s:
             self.state = SEARCHING
@@ -229,14 +279,127 @@ class TargetSelector:
             return best, best_sim
         return None
 
+    # --- the look-alike rule ------------------------------------------------------------
+    def _looks_alike(self, track: Track) -> bool:
+        return (
+            track.confirmed
+            and track.features is not None
+            and app.similarity(self.model, track.features) >= self.cfg.lookalike_similarity
+        )
+
+    def _lookalike_in_view(self, visible: dict[int, Track]) -> bool:
+        return any(self._looks_alike(t) for tid, t in visible.items() if tid != self._track_id)
+
+    def _careful(self, visible: dict[int, Track], now_s: float) -> bool:
+        """Whether the look-alike rule holds in this frame (a look-alike in view or lately)."""
+        if self.model is None:
+            return False
+        # Two in view at once that both look like her (she herself may be one of them):
+        # one alone is her coming back, or someone only she can be told from.
+        if sum(self._looks_alike(t) for t in visible.values()) >= 2:
+            self._lookalike_seen_s = now_s
+        return now_s - self._lookalike_seen_s <= self.cfg.lookalike_memory_s
+
+    def _cut(self, box_tlwh: tuple[float, float, float, float]) -> bool:
+        _, y, _, h = box_tlwh
+        margin = self.cfg.edge_margin_px
+        return self.image_height_px > 0 and (y <= margin or y + h >= self.image_height_px - margin)
+
+    def predicted(self, now_s: float) -> tuple[float, float, float, bool] | None:
+        """Where her motion leads at ``now_s``: (centre x px, width px, height px, cut);
+        None before any view. Width and height are medians of her last five views; the
+        centre moves on at the slope of her centres over velocity_window_s."""
+        if not self._views:
+            return None
+        recent = list(self._views)[-5:]
+        width = float(np.median([v[2] for v in recent]))
+        height = float(np.median([v[3] for v in recent]))
+        t_last, x_last, *_ = self._views[-1]
+        window = [v for v in self._views if v[0] >= t_last - self.cfg.velocity_window_s]
+        speed = 0.0
+        if len(window) >= 3 and window[-1][0] - window[0][0] > 0:
+            ts = np.array([v[0] for v in window])
+            xs = np.array([v[1] for v in window])
+            speed = float(np.polyfit(ts - ts[0], xs, 1)[0])
+        # A hidden person's motion is guesswork past a second: it is not carried further.
+        ahead_s = min(max(0.0, now_s - t_last), 1.0)
+        return x_last + speed * ahead_s, width, height, self._views[-1][4]
+
+    def continues_her(self, track: Track, now_s: float) -> bool:
+        """Whether ``track``'s box is where her motion leads and of her size."""
+        pred = self.predicted(now_s)
+        if pred is None or track.detection is None:
+            return False
+        x_pred, w_pred, h_pred, cut_pred = pred
+        x, _, w, h = track.detection.box_tlwh
+        unseen_s = max(0.0, now_s - self._views[-1][0])
+        gate = min(
+            self.cfg.position_gate + self.cfg.position_gate_per_s * unseen_s,
+            self.cfg.max_position_gate,
+        )
+        if abs(x + w / 2.0 - x_pred) > gate * w_pred:
+            return False
+        # A box cut at the top or bottom has no height to compare: then the width.
+        if cut_pred or self._cut(track.detection.box_tlwh):
+            ratio = w / max(w_pred, 1.0)
+        else:
+            ratio = h / max(h_pred, 1.0)
+        limit = 1.0 + self.cfg.size_tolerance
+        return 1.0 / limit <= ratio <= limit
+
+    def _fitting(self, visible: dict[int, Track], now_s: float) -> list[Track]:
+        """The tracks that look like her and continue her motion and size."""
+        return [
+            t
+            for t in visible.values()
+            if t.features is not None
+            and app.similarity(self.model, t.features) >= self.cfg.accept_similarity
+            and self.continues_her(t, now_s)
+        ]
+
+    def _wait(self, own: Track, fits: list[Track], now_s: float) -> TargetStatus:
+        """Her id is on a box that may not be her: follow nobody, keep her id."""
+        if own not in fits:
+            self._mismatches += 1
+            if self._mismatches >= self.cfg.mismatch_frames:
+                self._track_id = -1  # the id went to someone else: stop trusting it
+        self.state = AMBIGUOUS
+        return self._status(None, 0.0, now_s)
+
+    def _reacquire_by_motion(
+        self, visible: dict[int, Track], now_s: float
+    ) -> tuple[Track, float] | None:
+        """Re-acquisition while a look-alike is about: the one track (looking like her,
+        >= reacquire_similarity, without the margin two twins never have) that continues
+        her motion and size, on reacquire_frames frames running."""
+        fits = [
+            t
+            for t in self._fitting(visible, now_s)
+            if t.confirmed
+            and app.similarity(self.model, t.features) >= self.cfg.reacquire_similarity
+        ]
+        best = fits[0] if len(fits) == 1 else None
+        hits = self._reacquire_hits.get(best.track_id, 0) + 1 if best is not None else 0
+        self._reacquire_hits = {best.track_id: hits} if best is not None else {}
+        if best is not None and hits >= self.cfg.reacquire_frames:
+            self._reacquire_hits = {}
+            return best, app.similarity(self.model, best.features)
+        return None
+
     def _lock(self, track: Track, now_s: float, fresh_model: bool = False) -> None:
         if fresh_model or self.model is None:
             looks = track.descriptor if track.descriptor is not None else track.features
             self.model = None if looks is None else looks.copy()
             self._eligible_since = {}
+        if fresh_model:
+            self._views.clear()  # another person: her boxes are not ours
         self.state = LOCKED
         self.target_id = self._track_id = track.track_id
         self.last_seen_s = now_s
+        x, _, w, h = track.detection.box_tlwh
+        self._views.append(
+            (now_s, x + w / 2.0, float(w), float(h), self._cut(track.detection.box_tlwh))
+        )
         self._mismatches = 0
         self._reacquire_hits = {}
         x, _, w, _ = track.detection.box_tlwh

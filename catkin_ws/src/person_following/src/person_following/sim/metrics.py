@@ -14,7 +14,10 @@ Definitions (times are frame stamps, seconds; sums are time-weighted over frames
 - distance_rmse_m: RMS of (robot-to-target range - follow_distance_m) while the target
   walks (her true speed > WALKING_MPS). Range is centre to centre on the floor.
 - min_distance_target_m / min_distance_any_m: the closest the robot came to the target /
-  to anyone.
+  to anyone (also someone walking into it from outside the camera's view).
+- min_distance_driving_at_m: the closest it came to anyone in its path (ahead, centre
+  within PATH_HALF_WIDTH_M of its axis) while it drove forward: what the safety stop
+  (never drive at anyone nearer than personal space) is about.
 - reacquire_s: for every occlusion (the target < HIDDEN_VISIBLE visible for at least
   MIN_HIDDEN_S, then >= SHOWN_VISIBLE again), the time from her showing again to the first
   processed frame in which the node follows her; None if it never did.
@@ -42,6 +45,10 @@ HIDDEN_VISIBLE = 0.2
 SHOWN_VISIBLE = 0.5
 MIN_HIDDEN_S = 0.3
 MATCH_IOU = 0.3
+# The robot's path as the follower's safety check sees it by default (robot_width_m 0.3 +
+# 2 x path_margin_m 0.25): someone whose centre is this near the robot's axis is in it.
+PATH_HALF_WIDTH_M = 0.4
+DRIVING_MPS = 0.05  # the robot drives forward when its centre moves faster than this
 FOLLOWING = "locked"  # the node's target_state while it follows a seen target
 
 
@@ -100,6 +107,7 @@ class Metrics:
     distance_mean_m: float | None = None
     min_distance_target_m: float = math.inf
     min_distance_any_m: float = math.inf
+    min_distance_driving_at_m: float = math.inf
     final_distance_m: float = math.nan
     occlusions: int = 0
     reacquire_s: list[float | None] = field(default_factory=list)
@@ -183,10 +191,21 @@ def compute(
         seen_s += w if in_view(rel, camera) else 0.0
         rng = rel.range_m
         m.min_distance_target_m = min(m.min_distance_target_m, rng)
+        driving = False
+        if k + 1 < len(truth):
+            nxt_robot, dt_s = truth[k + 1].robot, times[k + 1] - times[k]
+            if dt_s > 0:
+                ahead_m = (nxt_robot.x_m - f.robot.x_m) * math.cos(f.robot.yaw_rad) + (
+                    nxt_robot.y_m - f.robot.y_m
+                ) * math.sin(f.robot.yaw_rad)
+                driving = ahead_m / dt_s > DRIVING_MPS
         for p in f.people:
             m.min_distance_any_m = min(
                 m.min_distance_any_m, math.hypot(p.x_m - f.robot.x_m, p.y_m - f.robot.y_m)
             )
+            pr = relative(f.robot, p.x_m, p.y_m)
+            if driving and pr.forward_m > 0 and abs(pr.lateral_m) <= PATH_HALF_WIDTH_M:
+                m.min_distance_driving_at_m = min(m.min_distance_driving_at_m, pr.range_m)
         if k + 1 < len(truth):
             nxt = truth[k + 1].target
             dt = times[k + 1] - times[k]

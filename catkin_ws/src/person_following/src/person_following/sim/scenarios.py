@@ -146,21 +146,22 @@ def occlusion() -> Scenario:
 
 
 def stop_in_front() -> Scenario:
-    # The target walks 2.5 m, stands 2.75 s, walks on 2.5 m: a robot that follows well
-    # stands ~1.5 m behind her (x ~ 2.5) when she stops.
+    # The target walks 2.5 m, stands 2.75 s, walks on 2.5 m (0.4 m/s).
     target = _target().go(4.0, 0.0, 0.4).until(12.0).go(6.5, 0.0, 0.4).build()
-    # man_grey walks in from the left and stops right between them, 0.9 m in front of
-    # the robot and 0.35 m left of its axis (inside its path, beside her in the image),
-    # for 4.4 s; she walks on meanwhile. Then he walks back out to the left. The robot
-    # must slow and stop at personal space from him, and drive on after her once he is gone.
-    blocker = WalkBuilder(3.4, 2.45).wait(8.5).go(3.4, 0.35, 1.0).until(15.0).go(3.4, 2.45, 1.0)
+    # woman_red (YOLO sees her down to ~0.75 m; man_grey it loses nearer than ~1 m) walks
+    # in from the left and at t = 8.6 s stops right between them, 0.35 m left of the
+    # robot's axis (inside its path, beside the target in the image), ~1 m in front of
+    # either controller's robot then (both lag the walking target by ~1.5 m). She stands
+    # 6.4 s while the target stops and walks on, then walks back out to the left. The
+    # robot must slow and stop at personal space from her, and drive on once she is gone.
+    blocker = WalkBuilder(3.2, 2.45).wait(6.5).go(3.2, 0.35, 1.0).until(15.0).go(3.2, 2.45, 1.0)
     return Scenario(
         "stop_in_front",
-        "the target walks away at 0.4 m/s with a stop; man_grey steps in between and stands "
-        "4 s right in front of the robot while she walks on, then leaves",
+        "the target walks away at 0.4 m/s with a stop; woman_red steps in between and stands "
+        "6 s right in front of the robot, then leaves",
         (
             Actor(TARGET_ID, TARGET, target, True),
-            Actor(3, "man_grey", blocker.build()),
+            Actor(2, "woman_red", blocker.build()),
         ),
         27.0,
         crowd=True,
