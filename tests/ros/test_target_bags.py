@@ -187,3 +187,34 @@ def test_operator_select_beats_a_distractor_in_the_middle(ros, recorders):
     # She stands in the left region: the robot turns left toward her, not at the distractor.
     assert counts["steered"] > 0, counts
     assert locked >= stamp
+
+
+def _side_by_side(a: list | None, b: list | None) -> bool:
+    """Two boxes (tlwh) share image columns: one may hide the other."""
+    return bool(a and b) and a[0] < b[0] + b[2] and b[0] < a[0] + a[2]
+
+
+def test_a_look_alike_crossing_in_front_and_behind_is_never_followed(ros, recorders):
+    """bags/lookalike.bag: her twin, in the same clothes, crosses in front of her and then
+    passes behind her. Not one processed frame follows the twin (check_frames), and each
+    time the twin clears her the robot follows her again within 1 s."""
+    bag = BAGS / "lookalike.bag"
+    truths = truth_by_stamp(bag)
+    start_node(ros)
+    play(ros, bag)
+    counts = check_frames(truths, recorders)
+    assert counts["on_target"] > 0.5 * counts["processed"], counts
+    clear_at = []
+    was_hidden = False
+    for stamp, truth in sorted(truths.items()):
+        gt = next(p for p in truth["people"] if p["target"])
+        twin = next(p for p in truth["people"] if not p["target"])
+        hidden = _side_by_side(gt["box_tlwh"], twin["box_tlwh"])
+        if was_hidden and not hidden:
+            clear_at.append(stamp)
+        was_hidden = hidden
+    assert len(clear_at) == 2, clear_at  # once in front of her, once behind
+    locked = sorted(s for s, st in recorders["state"].snapshot().items() if st["state"] == "locked")
+    for stamp in clear_at:
+        back = next((s for s in locked if s >= stamp), None)
+        assert back is not None and back - stamp <= 1_000_000_000, (stamp, back)
