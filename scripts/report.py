@@ -32,7 +32,14 @@ from person_following.detector import PersonDetector  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"
-TRACKING_BAGS = ["crossing_front", "crossing_behind", "occlusion", "reenter", "distractor_middle"]
+TRACKING_BAGS = [
+    "crossing_front",
+    "crossing_behind",
+    "occlusion",
+    "reenter",
+    "distractor_middle",
+    "lookalike",
+]
 # The paper's published summary of its Table 2 (0.9-3.3 m): worst error 0.10 m,
 # every reading above 95 % accurate.
 PAPER_WORST_ERROR_M = 0.10

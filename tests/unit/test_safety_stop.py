@@ -148,3 +148,12 @@ def test_both_controllers_remember_what_was_sent():
     again = prop.command(320.0, 3.0, 0.1)
     assert again.linear_mps <= prop.cfg.max_linear_accel_mps2 * 0.1 + 1e-9
     RegionController().applied(FORWARD)  # Table 1 keeps nothing, but has the interface
+
+
+def test_the_robot_s_own_reaction_time_is_driven_first():
+    # 1.2 m ahead: at rest it may drive 0.4 m/s; already driving 0.6 m/s it drives on
+    # ~0.18 m before a cut acts, so it must slow more.
+    at_rest = safe_command(FORWARD, [Obstacle(1.2, 0.0)], CFG, robot_speed_mps=0.0)
+    moving = safe_command(FORWARD, [Obstacle(1.2, 0.0)], CFG, robot_speed_mps=0.6)
+    assert moving.linear_mps < at_rest.linear_mps
+    assert moving.linear_mps <= 1.2 - 0.6 * CFG.reaction_s - CFG.personal_space_m + 1e-9

@@ -13,6 +13,11 @@ camera_rate_hz: 15.0        # frames per second, 10..30
 jpeg_quality: 76            # as the bags
 brightness_jitter: 0.03     # +- relative gain per frame (auto-exposure flicker), as the bags
 background_blur_px: 1.6     # Gaussian sigma of the background's webcam softness, as the bags
+pan_background: true        # true = the background photo hangs as a wall 10 m around the start (4 copies,
+                            # every other mirrored) seen from the robot's pose: it pans as the robot turns
+                            # and grows as it drives on; false = the fixed photo behind every frame
+back_views: true            # true = people walking away from the camera are drawn from behind (their
+                            # front cut-out mirrored and darkened, the head darker: not a real back photo)
 seed: 20240                 # flicker and noise draws; equal seeds give equal frames for equal poses
 
 # --- files ("" = the repository's own) ---

@@ -350,6 +350,8 @@ class SafetyConfig:
         person, so Eq. 5 puts them too far; their head row gives another distance, for a
         person this tall seen from a lens this high (a taller one reads nearer: the safe
         side), and the nearer of the two is used. edge_margin_px: what counts as cut.
+    reaction_s: frame to wheels: before a cut takes effect the robot drives on this long at
+        its measured speed (camera, detector, serial line, motor PID), so the path starts there.
     """
 
     personal_space_m: float = 0.8
@@ -364,6 +366,7 @@ class SafetyConfig:
     memory_range_m: float = 1.5
     camera_height_m: float = 1.4
     person_height_m: float = 1.55
+    reaction_s: float = 0.3
     edge_margin_px: float = 4.0
 
     def __post_init__(self) -> None:
@@ -380,6 +383,7 @@ class SafetyConfig:
         _check("camera_height_m", self.camera_height_m, 0.0, 5.0)
         _check("person_height_m", self.person_height_m, 0.0, 3.0)
         _check("edge_margin_px", self.edge_margin_px, 0.0, 100.0)
+        _check("reaction_s", self.reaction_s, 0.0, 2.0)
 
     @property
     def half_width_m(self) -> float:
@@ -461,12 +465,23 @@ def _intrudes(
     return False
 
 
-def safe_command(want: Command, obstacles: list[Obstacle], cfg: SafetyConfig) -> Command:
+def safe_command(
+    want: Command, obstacles: list[Obstacle], cfg: SafetyConfig, robot_speed_mps: float = 0.0
+) -> Command:
     """``want`` with its forward speed cut so that nobody in the path comes nearer than
     personal_space_m over the next lookahead_s (see above); ``safety`` says whether it was
-    slowed or stopped. A turn is kept unless someone is within turn_clearance_m."""
+    slowed or stopped. A turn is kept unless someone is within turn_clearance_m.
+    robot_speed_mps: the measured forward speed, driven on for reaction_s first."""
     if cfg.personal_space_m <= 0 or want.linear_mps <= 0 or not obstacles:
         return want
+    drift_m = max(0.0, robot_speed_mps) * cfg.reaction_s if math.isfinite(robot_speed_mps) else 0
+    if drift_m > 0:
+        obstacles = [
+            Obstacle(
+                o.forward_m - drift_m, o.lateral_m, o.forward_mps, o.lateral_mps, o.moving_known
+            )
+            for o in obstacles
+        ]
     linear = want.linear_mps
     if _intrudes(obstacles, linear, want.angular_rps, cfg):
         linear = 0.0

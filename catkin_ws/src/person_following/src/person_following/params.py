@@ -38,6 +38,7 @@ _PARAM_OF_FIELD = {
     "lost_max_frames": "track_lost_frames",
     "lookahead_s": "safety_lookahead_s",
     "person_height_m": "safety_person_height_m",
+    "reaction_s": "safety_reaction_s",
 }
 
 
@@ -221,6 +222,7 @@ def safety_config(p: dict[str, Any]) -> SafetyConfig:
             turn_clearance_m=p["turn_clearance_m"],
             camera_height_m=p["camera_height_m"],
             person_height_m=p["safety_person_height_m"],
+            reaction_s=p["safety_reaction_s"],
         )
     except ControlError as exc:
         raise _named(exc) from None

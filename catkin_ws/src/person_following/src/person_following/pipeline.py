@@ -316,7 +316,7 @@ class Pipeline:
             robot_speed_mps,
             self._last_angular_rps,
         )
-        sent = safe_command(command, obstacles, self.safety)
+        sent = safe_command(command, obstacles, self.safety, robot_speed_mps)
         if sent is not command:
             self.controller.applied(sent)
         self._last_linear_mps = sent.linear_mps

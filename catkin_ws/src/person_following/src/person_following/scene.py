@@ -35,6 +35,10 @@ DEFAULT_FOCAL_LENGTH_PX = 600.0  # a typical 640x480 webcam (about 56 deg horizo
 DEFAULT_CAMERA_HEIGHT_M = 0.9
 MIN_DISTANCE_M = 0.05  # nearer than this the projection is meaningless
 CACHE_LIMIT = 256  # scaled cut-outs kept (bounded: the walk changes size every frame)
+# A back view from a front one (Cutout.back_view): gains, and the head's share of the height.
+BACK_GAIN = 0.8
+BACK_HEAD_GAIN = 0.35
+BACK_HEAD_FRACTION = 0.13
 NOISE_BANK_SIZE = 4  # pre-drawn noise frames; drawing fresh noise costs more than a frame
 
 
@@ -110,6 +114,17 @@ class Cutout:
             raise SceneError(f"cut-out {self.name}: height_m must be > 0")
         if image[0].max(axis=0)[3] == 0 or image[-1].max(axis=0)[3] == 0:
             raise SceneError(f"cut-out {self.name} is not cropped to its alpha mask")
+
+    def back_view(self) -> Cutout:
+        """The person from behind, made from the front view (no real back photo installs
+        offline): mirrored left to right, darkened to BACK_GAIN (no lit face, shirt front
+        or logos facing the camera), and the head to BACK_HEAD_GAIN (hair, not a face)."""
+        bgra = cv2.flip(self.bgra, 1).copy()
+        bgr = bgra[..., :3].astype(np.float32) * BACK_GAIN
+        head_rows = max(1, round(BACK_HEAD_FRACTION * bgra.shape[0]))
+        bgr[:head_rows] *= BACK_HEAD_GAIN / BACK_GAIN
+        bgra[..., :3] = np.clip(bgr + 0.5, 0, 255).astype(np.uint8)
+        return Cutout(f"{self.name}_back", bgra, self.height_m, self.width_m)
 
     @classmethod
     def load(
@@ -276,14 +291,26 @@ class SceneRenderer:
         )
 
     def render(
-        self, people: Sequence[Person], frame_seed: int | None = None
+        self,
+        people: Sequence[Person],
+        frame_seed: int | None = None,
+        background_bgr: np.ndarray | None = None,
     ) -> tuple[np.ndarray, list[PersonTruth]]:
         """Composite ``people`` and return (HxWx3 uint8 BGR frame, truth in input order).
 
         frame_seed: picks this frame's noise and brightness (None = none); equal seeds
-        give equal frames.
+        give equal frames. background_bgr: this frame's background (HxWx3 uint8 of the
+        camera's size, e.g. a view of a panorama from the robot's pose); None = the
+        renderer's own.
         """
-        frame = self._background.copy()
+        if background_bgr is None:
+            frame = self._background.copy()
+        else:
+            if background_bgr.shape != self._background.shape:
+                raise SceneError(
+                    f"background_bgr must be {self._background.shape}, got {background_bgr.shape}"
+                )
+            frame = background_bgr.astype(np.float32)
         layouts = [self._layout(p) for p in people]
         order = sorted(range(len(people)), key=lambda i: people[i].distance_m)
         # Visibility: walk near to far through the light that nearer people let pass.

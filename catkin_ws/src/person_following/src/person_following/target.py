@@ -9,8 +9,9 @@
     ambiguous ──(one track continues her motion and size)──> locked
     any ──(~release)──> idle;  any ──(~select id)──> locked on that track
 
-The target's looks (appearance.py) are learned online, slowly, and only from clean
-views: a confident match, not overlapped by another box, not cut by the image edge.
+The target's looks (appearance.py) are learned online, slowly, as up to max_views views
+(a robot that follows sees her back most of the time, not the front it locked on), and
+only from clean views: a confident match, not overlapped by another box, not cut by the image edge.
 They are what keeps the lock honest: the tracker may hand the target's id to
 someone else in a crossing, so a track whose looks disagree is refused even if it
 carries the target's id, and after an occlusion another track is taken only if it
@@ -76,6 +77,8 @@ class TargetConfig:
     position_gate_per_s: float = 1.5  # where her motion leads, plus this many per second unseen
     max_position_gate: float = 3.0  # (at most this many)
     velocity_window_s: float = 0.6  # her image speed: slope of her box centres over this
+    new_view_frames: int = 5  # a clean view unlike her others this often running: a new view
+    max_views: int = 3  # views of her kept (front, back, ...): bounded
 
     def __post_init__(self) -> None:
         for name in (
@@ -106,6 +109,8 @@ class TargetConfig:
                 raise TrackingError(f"{name} must be in [0, 1], got {value}")
         if self.reacquire_similarity < self.accept_similarity:
             raise TrackingError("reacquire_similarity must be >= accept_similarity")
+        if self.new_view_frames < 1 or self.max_views < 1:
+            raise TrackingError("new_view_frames and max_views must be >= 1")
         if self.reacquire_frames < 1 or self.mismatch_frames < 1:
             raise TrackingError("reacquire_frames and mismatch_frames must be >= 1")
 
@@ -135,6 +140,7 @@ class TargetSelector:
     def __init__(self, cfg: TargetConfig | None = None) -> None:
         self.cfg = cfg or TargetConfig()
         self.model: np.ndarray | None = None  # the target's looks, (parts, bins)
+        self.other_views: list[np.ndarray] = []  # her other sides (from behind), bounded
         self.release()
 
     # --- operator requests -------------------------------------------------------
@@ -144,6 +150,8 @@ class TargetSelector:
         self.target_id = -1  # the track last followed, as published; kept while unseen
         self._track_id = -1  # the track trusted to be the target; -1 after a refusal
         self.model = None
+        self.other_views = []
+        self._new_view_frames = 0
         self.last_seen_s = math.nan
         self.last_center_x_px = math.nan
         self._pending_select: int | None = None
@@ -195,7 +203,7 @@ class TargetSelector:
         careful = self._careful(visible, now_s)
         own = visible.get(self._track_id)
         if own is not None:
-            sim = app.similarity(self.model, own.features)
+            sim = self._sim(own.features)
             if careful and sim >= self.cfg.accept_similarity:
                 fits = self._fitting(visible, now_s)
                 if fits != [own]:
@@ -205,7 +213,7 @@ class TargetSelector:
             if sim >= self.cfg.accept_similarity:
                 self._mismatches = 0
                 self._lock(own, now_s)
-                self._learn(own, sim, image_width_px)
+                self._learn(own, sim, image_width_px, careful)
                 return self._status(own, sim, now_s)
             # Someone else wears the target's id (a swap in a crossing), or the view is
             # mostly an occluder: either way do not follow it, and after a few such frames
@@ -220,7 +228,7 @@ class TargetSelector:
             if relabel is not None and self.target_id >= 0 and track.track_id != self.target_id:
                 relabel(track, self.target_id)
             self._lock(track, now_s)
-            self._learn(track, sim, image_width_px)
+            self._learn(track, sim, image_width_px, careful=True)
             return self._status(track, sim, now_s)
         # 5. Still unseen: occluded -> searching -> lost as time passes.
         since = self._since(now_s)
@@ -258,7 +266,7 @@ class TargetSelector:
     def _reacquire(self, visible: dict[int, Track]) -> tuple[Track, float] | None:
         scored = sorted(
             (
-                (app.similarity(self.model, t.features), t)
+                (self._sim(t.features), t)
                 for t in visible.values()
                 if t.confirmed and t.features is not None
             ),
@@ -284,7 +292,7 @@ class TargetSelector:
         return (
             track.confirmed
             and track.features is not None
-            and app.similarity(self.model, track.features) >= self.cfg.lookalike_similarity
+            and self._sim(track.features) >= self.cfg.lookalike_similarity
         )
 
     def _lookalike_in_view(self, visible: dict[int, Track]) -> bool:
@@ -353,7 +361,7 @@ class TargetSelector:
             t
             for t in visible.values()
             if t.features is not None
-            and app.similarity(self.model, t.features) >= self.cfg.accept_similarity
+            and self._sim(t.features) >= self.cfg.accept_similarity
             and self.continues_her(t, now_s)
         ]
 
@@ -375,21 +383,22 @@ class TargetSelector:
         fits = [
             t
             for t in self._fitting(visible, now_s)
-            if t.confirmed
-            and app.similarity(self.model, t.features) >= self.cfg.reacquire_similarity
+            if t.confirmed and self._sim(t.features) >= self.cfg.reacquire_similarity
         ]
         best = fits[0] if len(fits) == 1 else None
         hits = self._reacquire_hits.get(best.track_id, 0) + 1 if best is not None else 0
         self._reacquire_hits = {best.track_id: hits} if best is not None else {}
         if best is not None and hits >= self.cfg.reacquire_frames:
             self._reacquire_hits = {}
-            return best, app.similarity(self.model, best.features)
+            return best, self._sim(best.features)
         return None
 
     def _lock(self, track: Track, now_s: float, fresh_model: bool = False) -> None:
         if fresh_model or self.model is None:
             looks = track.descriptor if track.descriptor is not None else track.features
             self.model = None if looks is None else looks.copy()
+            self.other_views = []
+            self._new_view_frames = 0
             self._eligible_since = {}
         if fresh_model:
             self._views.clear()  # another person: her boxes are not ours
@@ -405,18 +414,44 @@ class TargetSelector:
         x, _, w, _ = track.detection.box_tlwh
         self.last_center_x_px = x + w / 2.0
 
-    def _learn(self, track: Track, sim: float, image_width_px: int) -> None:
+    def _sim(self, features: np.ndarray | None) -> float:
+        """Similarity of ``features`` to her looks: the best of the views learned."""
+        best = app.similarity(self.model, features)
+        for view in self.other_views:
+            best = max(best, app.similarity(view, features))
+        return best
+
+    def _learn(self, track: Track, sim: float, image_width_px: int, careful: bool = False) -> None:
+        """Learn from a clean view of her: blend it into the view it matches best; a view
+        that matches none well (her back, once she turns away), seen new_view_frames
+        running on her own track while no look-alike is about, becomes a view of its own."""
         cfg = self.cfg
         det = track.detection
         x, _, w, _ = det.box_tlwh
         clean = (
-            sim >= cfg.update_similarity
-            and track.covered <= cfg.clean_max_covered
+            track.covered <= cfg.clean_max_covered
             and x >= cfg.edge_margin_px
             and x + w <= image_width_px - cfg.edge_margin_px
+            and track.features is not None
         )
-        if clean and track.features is not None:
-            self.model = app.blend(self.model, track.features, cfg.update_rate)
+        if not clean:
+            self._new_view_frames = 0
+            return
+        views = [self.model, *self.other_views]
+        sims = [app.similarity(v, track.features) for v in views]
+        best = int(np.argmax(sims))
+        if sims[best] >= cfg.update_similarity:
+            self._new_view_frames = 0
+            blended = app.blend(views[best], track.features, cfg.update_rate)
+            if best == 0:
+                self.model = blended
+            else:
+                self.other_views[best - 1] = blended
+            return
+        self._new_view_frames = self._new_view_frames + 1 if not careful else 0
+        if self._new_view_frames >= cfg.new_view_frames and len(views) < cfg.max_views:
+            self.other_views.append(track.features.copy())
+            self._new_view_frames = 0
 
     def _since(self, now_s: float) -> float:
         # A stamp going backwards (a bag restarted) must not make the target look fresh.

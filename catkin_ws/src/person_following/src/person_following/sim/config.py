@@ -35,6 +35,8 @@ class SimConfig:
     jpeg_quality: int
     brightness_jitter: float
     background_blur_px: float
+    pan_background: bool
+    back_views: bool
     seed: int
     people_yaml: str
     background: str
@@ -103,8 +105,9 @@ def resolve(given: dict[str, Any]) -> SimConfig:
         raise ConfigError(
             f"~scenario must be one of {', '.join(scenarios.SCENARIOS)}, got {raw['scenario']!r}"
         )
-    if not isinstance(raw["plot"], bool):
-        raise ConfigError(f"~plot must be true or false, got {raw['plot']!r}")
+    for flag in ("plot", "pan_background", "back_views"):
+        if not isinstance(raw[flag], bool):
+            raise ConfigError(f"~{flag} must be true or false, got {raw[flag]!r}")
     duration = _number("duration_s", raw["duration_s"], 0.0, MAX_DURATION_S)
     return SimConfig(
         scenario=raw["scenario"],
@@ -114,6 +117,8 @@ def resolve(given: dict[str, Any]) -> SimConfig:
         jpeg_quality=_integer("jpeg_quality", raw["jpeg_quality"], 10, 100),
         brightness_jitter=_number("brightness_jitter", raw["brightness_jitter"], 0.0, 0.5),
         background_blur_px=_number("background_blur_px", raw["background_blur_px"], 0.0, 20.0),
+        pan_background=raw["pan_background"],
+        back_views=raw["back_views"],
         seed=_integer("seed", raw["seed"], 0, 2**31 - 1),
         people_yaml=_existing("people_yaml", _text("people_yaml", raw["people_yaml"])),
         background=_existing("background", _text("background", raw["background"])),

@@ -35,9 +35,10 @@ from sensor_msgs.msg import CompressedImage
 from std_msgs.msg import String
 
 from .. import params as follower_params
-from ..scene import Camera, Person, SceneError, SceneRenderer, load_cast
+from ..scene import Camera, Cutout, Person, SceneError, SceneRenderer, load_cast
 from . import config as sim_config
 from . import scenarios
+from .backdrop import Panorama
 from .metrics import MetricsError, NodeFrame, PersonSample, TruthFrame, compute, node_frame
 from .plot import plot_run
 from .world import WheelRobot, WorldError, drawable, in_view, people_at
@@ -46,6 +47,8 @@ NODE_NAME = "follow_sim"
 WORLD_FRAME = "world"
 STARTUP_FRAME_PERIOD_S = 0.1  # frames of the opening scene while the chain comes up
 LATCH_GRACE_S = 0.5  # let latched results reach subscribers before the node exits
+BACK_MIN_SPEED_MPS = 0.1  # walking faster than this decides which side the camera sees
+BACK_MIN_COSINE = 0.5  # ... if within 60 deg of straight away from (or toward) the camera
 
 
 def _quaternion_z(yaw_rad: float) -> tuple[float, float]:
@@ -90,7 +93,10 @@ class FollowSim:
         self.renderer = SceneRenderer(
             background, self.camera, brightness_jitter=cfg.brightness_jitter, seed=cfg.seed
         )
+        self.panorama = Panorama(background, self.camera) if cfg.pan_background else None
         self.robot = WheelRobot(_track_width_m(cfg.navbot_node))
+        self._from_behind: dict[int, bool] = {}  # actor id -> seen from behind (bounded: cast)
+        self._backs: dict[str, Cutout] = {}
         self._lock = threading.Lock()
         # Bounded by the run: at most duration x rate frames (duration_s <= MAX_DURATION_S).
         limit = int((cfg.duration_s + cfg.startup_timeout_s) * cfg.camera_rate_hz) + 100
@@ -138,6 +144,22 @@ class FollowSim:
         return callback
 
     # --- the camera ----------------------------------------------------------------------
+    def _looks(self, state, pose) -> Cutout:  # noqa: ANN001 - PersonState, Pose2D
+        """Front or back cut-out: from behind while walking away from the camera (and
+        after, standing, until they walk toward it again)."""
+        name = state.actor.name
+        if self.cfg.back_views and state.speed_mps > BACK_MIN_SPEED_MPS:
+            ray_x, ray_y = state.x_m - pose.x_m, state.y_m - pose.y_m
+            ray = math.hypot(ray_x, ray_y) or 1.0
+            away = (state.vx_mps * ray_x + state.vy_mps * ray_y) / (ray * state.speed_mps)
+            if abs(away) >= BACK_MIN_COSINE:
+                self._from_behind[state.actor.id] = away > 0
+        if not self._from_behind.get(state.actor.id, False):
+            return self.cast[name]
+        if name not in self._backs:
+            self._backs[name] = self.cast[name].back_view()
+        return self._backs[name]
+
     def render(self, t_s: float, stamp: rospy.Time, record: bool) -> None:
         """Render, publish and (if ``record``) keep the frame of scenario time ``t_s``."""
         with self._lock:
@@ -146,7 +168,7 @@ class FollowSim:
         drawn = [s for s in states if drawable(s.rel, self.camera)]
         scene = [
             Person(
-                self.cast[s.actor.name],
+                self._looks(s, pose),
                 s.rel.lateral_m,
                 s.rel.forward_m,
                 s.actor.id,
@@ -155,7 +177,8 @@ class FollowSim:
             for s in drawn
         ]
         self.frame_index += 1
-        image, truths = self.renderer.render(scene, frame_seed=self.frame_index)
+        backdrop = self.panorama.view(pose) if self.panorama is not None else None
+        image, truths = self.renderer.render(scene, self.frame_index, backdrop)
         ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, self.cfg.jpeg_quality])
         if not ok:
             raise SceneError("JPEG encoding failed")
