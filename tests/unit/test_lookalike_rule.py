@@ -99,3 +99,38 @@ def test_without_a_look_alike_nothing_changes():
         run.step([])
     statuses = [run.step([person(4, 420, 230)]) for _ in range(3)]
     assert statuses[-1].state == LOCKED and statuses[-1].track.track_id == 4
+
+
+BACK = np.zeros((3, BINS), np.float32)
+BACK[0, 5] = BACK[1, 2] = BACK[2, 3] = 1.0  # her back: another top, the same trousers
+
+
+def test_her_back_becomes_a_view_of_its_own():
+    """Locked on her front; she turns away and her own track shows another look (0.67
+    alike: still accepted, not enough to blend into the front). After new_view_frames it
+    is a view of hers, so a new track showing her back is taken as her."""
+    run = Run()
+    locked(run)
+    back = person(1, 320, 200)
+    back.features = BACK.copy()
+    for _ in range(CFG.new_view_frames + 1):
+        status = run.step([back])
+    assert status.state == LOCKED
+    assert len(run.sel.other_views) == 1
+    assert run.sel._sim(BACK) > 0.99  # her back now matches a view outright
+    for _ in range(10):
+        run.step([])  # gone a moment
+    again = person(8, 330, 200)
+    again.features = BACK.copy()
+    statuses = [run.step([again]) for _ in range(3)]
+    assert statuses[-1].state == LOCKED and statuses[-1].track.track_id == 8
+
+
+def test_no_new_view_is_learned_while_a_look_alike_is_about():
+    run = Run()
+    locked(run)
+    back = person(1, 320, 200)
+    back.features = BACK.copy()
+    for k in range(CFG.new_view_frames + 3):
+        run.step([back, person(6, 80 + 3 * k, 120)])  # a twin farther away, in view
+    assert run.sel.other_views == []

@@ -72,7 +72,7 @@ turn_clearance_m: 0.35
 camera_height_m: 1.4        # lens above the floor; with safety_person_height_m, a box cut by the image's
 safety_person_height_m: 1.55  # side (Eq. 5 reads it too far) also gets a distance from its top row; the
                             # nearer one counts (a taller person reads nearer: the safe side)
-safety_reaction_s: 0.3      # frame to wheels (detector, serial, motor PID): the robot drives on this long
+safety_reaction_s: 0.5      # frame to wheels (detector, serial, motor PID): the robot drives on this long
                             # at its measured speed before a cut acts, so the check starts from there
 
 # --- tracking and the target ---

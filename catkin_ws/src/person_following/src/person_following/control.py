@@ -345,7 +345,9 @@ class SafetyConfig:
     max_person_speed_mps: velocities are clipped to this (a jumpy box is not a sprinter).
     unknown_walk_mps: someone just seen is assumed to walk toward the path this fast.
     memory_s, memory_range_m: someone no longer seen, last seen this near, stays an
-        obstacle this long (the detector misses people nearer than ~0.7 m).
+        obstacle this long (the detector misses people nearer than ~0.7 m) ...
+    blind_range_m, blind_memory_s: ... and this long if they are (predicted) this near,
+        where the camera cannot tell whether they are still there.
     camera_height_m, person_height_m: a box cut by the image's side is narrower than the
         person, so Eq. 5 puts them too far; their head row gives another distance, for a
         person this tall seen from a lens this high (a taller one reads nearer: the safe
@@ -364,9 +366,11 @@ class SafetyConfig:
     unknown_walk_mps: float = 1.2
     memory_s: float = 2.0
     memory_range_m: float = 1.5
+    blind_range_m: float = 0.9
+    blind_memory_s: float = 10.0
     camera_height_m: float = 1.4
     person_height_m: float = 1.55
-    reaction_s: float = 0.3
+    reaction_s: float = 0.5
     edge_margin_px: float = 4.0
 
     def __post_init__(self) -> None:
@@ -380,6 +384,8 @@ class SafetyConfig:
         _check("unknown_walk_mps", self.unknown_walk_mps, 0.0, 10.0)
         _check("memory_s", self.memory_s, 0.0, 10.0)
         _check("memory_range_m", self.memory_range_m, 0.0, 10.0)
+        _check("blind_range_m", self.blind_range_m, 0.0, 10.0)
+        _check("blind_memory_s", self.blind_memory_s, 0.0, 60.0)
         _check("camera_height_m", self.camera_height_m, 0.0, 5.0)
         _check("person_height_m", self.person_height_m, 0.0, 3.0)
         _check("edge_margin_px", self.edge_margin_px, 0.0, 100.0)
@@ -511,6 +517,7 @@ class PeopleMotion:
     """
 
     MAX_SAMPLES = 32
+    MAX_GHOSTS = 16  # people kept in all (seen plus remembered)
 
     def __init__(self, cfg: SafetyConfig | None = None) -> None:
         self.cfg = cfg or SafetyConfig()
@@ -560,9 +567,15 @@ class PeopleMotion:
         # misses people closer than ~0.7 m (cut by the frame). They stay obstacles, moved
         # on at their last velocity, for memory_s.
         for track_id, history in self._seen.items():
-            if track_id in seen or stamp_s - history[-1][0] > self.cfg.memory_s:
+            if track_id in seen or len(seen) >= self.MAX_GHOSTS:
                 continue
             ghost = self._obstacle(history, stamp_s)
+            unseen_s = stamp_s - history[-1][0]
+            # Nearer than the detector sees, their absence is no evidence that they left:
+            # they are kept longer (still bounded) than someone the camera could see.
+            blind = ghost.range_m <= self.cfg.blind_range_m
+            if unseen_s > (self.cfg.blind_memory_s if blind else self.cfg.memory_s):
+                continue
             # Lost from view while near: most likely nearer still (too near to detect),
             # not gone away; a receding estimate there is a distance that saturated.
             if ghost.forward_mps > 0:

@@ -213,7 +213,9 @@ class TargetSelector:
             if sim >= self.cfg.accept_similarity:
                 self._mismatches = 0
                 self._lock(own, now_s)
-                self._learn(own, sim, image_width_px, careful)
+                # Another in view who looks like her: a new look on her track may be a swap.
+                about = careful or self._lookalike_in_view(visible)
+                self._learn(own, sim, image_width_px, about)
                 return self._status(own, sim, now_s)
             # Someone else wears the target's id (a swap in a crossing), or the view is
             # mostly an occluder: either way do not follow it, and after a few such frames
