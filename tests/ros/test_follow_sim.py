@@ -35,6 +35,8 @@ from person_following.sim import rig
 from person_following.sim.metrics import compute, load_bag
 
 pytestmark = pytest.mark.ros
+PERSONAL_SPACE_M = 0.8  # the follower's ~personal_space_m default
+SIM_STEP_M = 0.08  # one frame of the fastest walker (1.2 m/s at 15 Hz)
 
 
 class Last:
@@ -109,8 +111,31 @@ def test_crossing_proportional_never_follows_the_distractors(ros: RosEnv, tmp_pa
     assert m["in_view_fraction"] >= 0.99
     assert m["distance_rmse_m"] is not None and m["distance_rmse_m"] <= 0.3  # measured 0.10-0.14
     assert m["min_distance_target_m"] >= 1.0  # measured 1.31-1.37
-    assert m["min_distance_any_m"] >= 0.45  # measured 0.51-0.53: the scenario's geometry
+    # Everyone is an obstacle: it never drove at anyone nearer than personal space less
+    # the sim's step (0.8 - 0.08 m; measured 0.94-0.96). woman_red enters the camera's
+    # view only ~0.7 m ahead of a robot that follows closely (see the README), so this
+    # also rests on the robot's lag; before the safety stop it was 0.51-0.53.
+    assert m["min_distance_driving_at_m"] >= PERSONAL_SPACE_M - SIM_STEP_M
     assert m["following_fraction"] >= 0.6  # measured 0.94-0.95
+
+
+def test_someone_stopping_in_front_stops_the_robot_at_personal_space(ros: RosEnv, tmp_path) -> None:
+    """stop_in_front: woman_red steps in between robot and target and stands there 6 s
+    while the target walks on. The robot slows, stops short of her and waits (not
+    driving at her, not following her), then follows the target again once she left."""
+    from geometry_msgs.msg import PoseStamped
+
+    pose = Last("/sim/robot_pose", PoseStamped)
+    m = rig.run(ros, "stop_in_front", "proportional", output_dir=tmp_path)
+    print("stop_in_front / proportional:", m)
+    assert m["min_distance_driving_at_m"] >= PERSONAL_SPACE_M - SIM_STEP_M  # measured 0.76
+    assert m["min_distance_any_m"] >= PERSONAL_SPACE_M - SIM_STEP_M
+    assert m["safety_stop_frames"] >= 10 and m["safety_slow_frames"] >= 1  # measured 59 / 10
+    assert m["wrong_person_frames"] == 0 and m["in_view_fraction"] >= 0.99
+    # It drove on after her when the way was clear: past where woman_red stood (x 3.2).
+    assert pose.msg is not None and pose.msg.pose.position.x > 3.6
+    assert m["final_distance_m"] < 2.5
+    pose.sub.unregister()
 
 
 def test_straight_away_region_controller(ros: RosEnv, tmp_path) -> None:
