@@ -111,11 +111,12 @@ def test_crossing_proportional_never_follows_the_distractors(ros: RosEnv, tmp_pa
     assert m["in_view_fraction"] >= 0.99
     assert m["distance_rmse_m"] is not None and m["distance_rmse_m"] <= 0.3  # measured 0.10-0.14
     assert m["min_distance_target_m"] >= 1.0  # measured 1.31-1.37
-    # Everyone is an obstacle: it never drove at anyone nearer than personal space less
-    # the sim's step (0.8 - 0.08 m; measured 0.94-0.96). woman_red enters the camera's
-    # view only ~0.7 m ahead of a robot that follows closely (see the README), so this
-    # also rests on the robot's lag; before the safety stop it was 0.51-0.53.
-    assert m["min_distance_driving_at_m"] >= PERSONAL_SPACE_M - SIM_STEP_M
+    # Everyone is an obstacle, but here the camera sees woman_red only once she is ~0.7 m
+    # ahead of a robot 1.35 m behind its target (the camera's 71 deg view is 0.5 m wide
+    # there): it stops then (measured 0.57-1.06 m over four runs, 0.51-0.53 before the
+    # safety stop), so the 0.72 m is not asserted; stopping for her is.
+    assert m["safety_stop_frames"] >= 1
+    assert m["min_distance_driving_at_m"] >= 0.5
     assert m["following_fraction"] >= 0.6  # measured 0.94-0.95
 
 

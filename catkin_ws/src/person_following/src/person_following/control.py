@@ -332,6 +332,7 @@ def search_command(side: str, searching_for_s: float, cfg: SearchConfig) -> Comm
 SAFETY_NONE, SAFETY_SLOW, SAFETY_STOP = "", "slow", "stop"
 SAFETY_STEPS = 20  # candidate speeds tried between 0 and the wanted one
 SAFETY_SAMPLES = 10  # points of the next lookahead_s checked on the arc
+STANDING_MPS = 0.3  # slower than this, someone lost from view near the robot is standing
 
 
 @dataclass(frozen=True)
@@ -346,7 +347,7 @@ class SafetyConfig:
     unknown_walk_mps: someone just seen is assumed to walk toward the path this fast.
     memory_s, memory_range_m: someone no longer seen, last seen this near, stays an
         obstacle this long (the detector misses people nearer than ~0.7 m) ...
-    blind_range_m, blind_memory_s: ... and this long if they are (predicted) this near,
+    blind_range_m, blind_memory_s: ... and this long if they stood (measured) this near,
         where the camera cannot tell whether they are still there.
     camera_height_m, person_height_m: a box cut by the image's side is narrower than the
         person, so Eq. 5 puts them too far; their head row gives another distance, for a
@@ -573,7 +574,12 @@ class PeopleMotion:
             unseen_s = stamp_s - history[-1][0]
             # Nearer than the detector sees, their absence is no evidence that they left:
             # they are kept longer (still bounded) than someone the camera could see.
-            blind = ghost.range_m <= self.cfg.blind_range_m
+            # Only someone measured standing there: a walker is predicted on, and someone
+            # seen too briefly to tell is kept the short time only.
+            standing = ghost.moving_known and (
+                math.hypot(ghost.forward_mps, ghost.lateral_mps) < STANDING_MPS
+            )
+            blind = standing and ghost.range_m <= self.cfg.blind_range_m
             if unseen_s > (self.cfg.blind_memory_s if blind else self.cfg.memory_s):
                 continue
             # Lost from view while near: most likely nearer still (too near to detect),
