@@ -5,20 +5,23 @@ simulated Mega) + `rosrun navbot navbot` + `rosrun person_following people_and_d
 + `rosrun person_following follow_sim`. The robot moves only by the wheel speeds the
 firmware reports, so what is asserted is what the robot did, not what it was told.
 
-Three scenarios in real time (~35 s each with start-up); all of them with both
+Four scenarios in real time (~35 s each with start-up); all of them with both
 controllers are `make follow-sim`. The bounds are measured values with margin, from runs
 on this 2-core machine while other suites ran (results/follow_sim/metrics.md), with the
-proportional controller's feed-forward of the target's speed (control.py, follow.py):
+proportional controller's feed-forward of the target's speed (control.py, follow.py), the
+safety stop (control.safe_command), the panned background and people seen from behind,
+and the follower calibrated on those frames (sim/rig.py):
 
-straight_away, proportional: in view 100 %, RMSE 0.07-0.09 m, min 1.30-1.34 m, 0 wrong,
-    following 96 %; asserted in view >= 99 %, RMSE <= 0.25 m (the issue's 0.2 m plus room
-    for a loaded machine), min >= 1.0 m, 0 wrong, following >= 80 %.
-crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.10-0.14 m, min to the
-    target 1.31-1.37 m, to anyone 0.51-0.53 m (woman_red crossing between them: a robot
-    1.5 m behind its target is ~0.55 m from her path; the issue's 0.5 m holds, thinly),
-    following 94-95 %; asserted 0 wrong, in view >= 99 %, RMSE <= 0.3 m, min to the target
-    >= 1.0 m, to anyone >= 0.45 m, following >= 60 %, and the bag's offline metrics equal
-    the live ones.
+straight_away, proportional: in view 100 %, RMSE 0.13-0.14 m, min 1.12-1.14 m, 0 wrong;
+    asserted in view >= 99 %, RMSE <= 0.25 m (the issue's 0.2 m plus room for a loaded
+    machine), min >= 1.0 m, 0 wrong, following >= 80 %.
+crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.13-0.19 m, min to the
+    target 1.06-1.23 m; woman_red, seen only ~0.7 m ahead, is stopped for (12-16 frames)
+    and passes 0.57-1.06 m from the robot; asserted 0 wrong, in view >= 99 %, RMSE <= 0.3 m,
+    min to the target >= 1.0 m, a safety stop, >= 0.5 m while driving at anyone,
+    following >= 60 %, and the bag's offline metrics equal the live ones.
+stop_in_front, proportional: closest while driving at her 0.76-0.82 m, 59-103 stop frames;
+    asserted >= 0.72 m (personal space less the sim's step), a stop, and that it went on.
 straight_away, region: in view 100 %, RMSE 0.49-0.58 m, min 0.79-0.86 m;
     asserted in view >= 95 %, RMSE <= 0.8 m, min >= 0.5 m. The paper's bang-bang
     controller is kept as it is: it does not meet the RMSE target, and is not asked to.
