@@ -332,6 +332,7 @@ def search_command(side: str, searching_for_s: float, cfg: SearchConfig) -> Comm
 SAFETY_NONE, SAFETY_SLOW, SAFETY_STOP = "", "slow", "stop"
 SAFETY_STEPS = 20  # candidate speeds tried between 0 and the wanted one
 SAFETY_SAMPLES = 10  # points of the next lookahead_s checked on the arc
+NEAR_M = 1.2  # Eq. 5 nearer than this, on a box cut at the bottom: the top row is checked
 STANDING_MPS = 0.3  # slower than this, someone lost from view near the robot is standing
 
 
@@ -424,12 +425,16 @@ def obstacle_distance_m(
     cfg: SafetyConfig,
 ) -> float:
     """A person's distance (m) for the safety check: ``width_distance_m`` (Eq. 5), or
-    nearer when the box is cut by the image's left or right side and the head row (top of
-    a box not cut at the top, above the horizon) says so. image_size_px: (width, height)."""
-    x, y, w, _ = box_tlwh
+    nearer when the box is cut by the image's left or right side (or, nearer than NEAR_M,
+    at the bottom) and the head row (top of a box not cut at the top, above the horizon)
+    says so. image_size_px: (width, height)."""
+    x, y, w, h = box_tlwh
     width_px, height_px = image_size_px
     margin = cfg.edge_margin_px
-    if not (x <= margin or x + w >= width_px - margin):
+    cut_side = x <= margin or x + w >= width_px - margin
+    # Near, YOLO's box of a person cut at the bottom is narrower than they are too.
+    near_cut = y + h >= height_px - margin and width_distance_m <= NEAR_M
+    if not (cut_side or near_cut):
         return width_distance_m
     rise_px = height_px / 2.0 - y  # head above the horizon row, px
     above_m = cfg.person_height_m - cfg.camera_height_m
