@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 from person_following.bagio import read_frames
 from person_following.boxes import iou_tlwh
-from person_following.detector import Detection, PersonDetector
+from person_following.detection import Detection, Detector, make_detector
 from person_following.distance import distance_m, focal_length_px
 
 HERE = Path(__file__).resolve().parent
@@ -52,7 +52,7 @@ def target_of(truth: dict) -> dict | None:
     return next((p for p in truth["people"] if p["target"]), None)
 
 
-def calibrate(detector: PersonDetector, people: dict) -> float:
+def calibrate(detector: Detector, people: dict) -> float:
     target = people["people"][people["target"]]
     widths = []
     for path in sorted((HERE / "calibration").glob("*.jpg")):
@@ -79,7 +79,7 @@ def calibrate(detector: PersonDetector, people: dict) -> float:
     return f_px
 
 
-def sweep_table(detector: PersonDetector, f_px: float, width_m: float) -> None:
+def sweep_table(detector: Detector, f_px: float, width_m: float) -> None:
     rows: dict[float, list] = defaultdict(list)
     for frame, truth in read_bag(HERE / "distance_sweep.bag"):
         person = target_of(truth)
@@ -104,7 +104,7 @@ def sweep_table(detector: PersonDetector, f_px: float, width_m: float) -> None:
         print(f"mean |error| {statistics.mean(errors):.3f} m over {len(errors)} distances")
 
 
-def bag_summary(detector: PersonDetector, path: Path) -> None:
+def bag_summary(detector: Detector, path: Path) -> None:
     seen = found = empty_fp = empty = 0
     for frame, truth in read_bag(path):
         dets = detector.detect(frame)
@@ -126,7 +126,7 @@ def main() -> int:
     parser.add_argument("--sweep-only", action="store_true")
     args = parser.parse_args()
     people = yaml.safe_load((HERE / "people" / "people.yaml").read_text())
-    detector = PersonDetector()
+    detector = make_detector()
     print("calibration:")
     f_px = calibrate(detector, people)
     print("\ndistance_sweep.bag:")

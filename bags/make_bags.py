@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 from person_following.bagio import CAMERA_TOPIC as IMAGE_TOPIC
 from person_following.bagio import TRUTH_TOPIC
-from person_following.detector import PersonDetector
+from person_following.detection import Detector, make_detector
 from person_following.distance import PAPER_REFERENCE_DISTANCE_M
 from person_following.scene import Camera, Cutout, Person, SceneRenderer, truths_to_dicts
 from rosbags.rosbag1 import Writer
@@ -289,7 +289,7 @@ def write_bag(
             writer.write(truth_conn, stamp_ns, store.serialize_ros1(text, string_t.__msgtype__))
 
 
-def calibrate_people(renderer: SceneRenderer, cast: Cast, detector: PersonDetector) -> dict:
+def calibrate_people(renderer: SceneRenderer, cast: Cast, detector: Detector) -> dict:
     """people.yaml content: each person's width_m from YOLO at the reference distance.
 
     width_m = Bx * d_ref / f: the real width that YOLO's box width stands for, from one
@@ -357,7 +357,7 @@ def main() -> int:
         }
     )
     print("people.yaml (YOLO width at the reference distance):")
-    people = calibrate_people(renderer, cast, PersonDetector())
+    people = calibrate_people(renderer, cast, make_detector())
     header = (
         "# Written by bags/make_bags.py. width_m = YOLO box width (px) at the reference\n"
         "# distance * reference_distance_m / focal_length_px: the person's real width\n"

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from person_following.detector import PersonDetector
+from person_following.detection import Detector, make_detector
 
 HERE = Path(__file__).resolve().parent
 DARKNET_DATA = Path("/usr/share/darknet/data")
@@ -85,7 +85,7 @@ def load_photo(spec: str, opencv_doc_root: Path) -> np.ndarray:
     return image
 
 
-def person_box(image: np.ndarray, detector: PersonDetector, pick_x: int) -> tuple[int, ...]:
+def person_box(image: np.ndarray, detector: Detector, pick_x: int) -> tuple[int, ...]:
     for det in detector.detect(image):
         x, y, w, h = det.box_tlwh
         if x <= pick_x <= x + w:
@@ -152,7 +152,7 @@ def main() -> int:
     parser.add_argument("--out", type=Path, default=HERE / "people")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    detector = PersonDetector()
+    detector = make_detector()
     cutouts = {}
     for src in SOURCES:
         image = load_photo(src.photo, args.opencv_doc_root)

@@ -45,7 +45,7 @@ WARMUP_S = 2.0
 
 def load_jpegs(paths: list[str]) -> list[bytes]:
     import cv2
-    from person_following.bench import load_frames
+    from person_following.framesets import load_frames
 
     if not paths:
         if DEFAULT_BAG.is_file():

@@ -28,7 +28,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from person_following import evaluate, params  # noqa: E402
 from person_following.bagio import read_frames  # noqa: E402
-from person_following.detector import PersonDetector  # noqa: E402
+from person_following.detection import Detector, make_detector  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"
@@ -44,12 +44,12 @@ def paper_params(p: dict) -> dict:
     return dict(p, controller="region", target_policy="nearest")
 
 
-def paper_pipeline(p: dict, detector: PersonDetector):  # noqa: ANN201
+def paper_pipeline(p: dict, detector: Detector):  # noqa: ANN201
     q = paper_params(p)
     return params.pipeline(q, detector, params.calibration(q))
 
 
-def sweep(p: dict, detector: PersonDetector) -> list[dict]:
+def sweep(p: dict, detector: Detector) -> list[dict]:
     """Per actual distance: detection rate, confidence and Eq. 5 estimates."""
     pipe = paper_pipeline(p, detector)
     rows: dict[float, dict] = defaultdict(lambda: {"frames": 0, "scores": [], "est": []})
@@ -82,7 +82,7 @@ def sweep(p: dict, detector: PersonDetector) -> list[dict]:
     return out
 
 
-def regions(p: dict, detector: PersonDetector) -> dict[str, dict[str, int]]:
+def regions(p: dict, detector: Detector) -> dict[str, dict[str, int]]:
     """Commands given per true region (the paper's Figure 10), paper policy."""
     pipe = paper_pipeline(p, detector)
     table: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
@@ -93,7 +93,7 @@ def regions(p: dict, detector: PersonDetector) -> dict[str, dict[str, int]]:
     return table
 
 
-def latency(p: dict, detector: PersonDetector) -> dict[str, dict[str, float]]:
+def latency(p: dict, detector: Detector) -> dict[str, dict[str, float]]:
     """Per-stage milliseconds of the node's default pipeline over every bag's frames."""
     stages: dict[str, list[float]] = defaultdict(list)
     for bag in sorted(BAGS.glob("*.bag")):
@@ -175,8 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     sections = []
     # One model each: the paper's (detector at confidence 0.4) and the node's (tracking's
     # low threshold); every part below runs on one of these two.
-    paper_detector = PersonDetector(params.detector_config(paper_params(p)))
-    detector = PersonDetector(params.detector_config(p))
+    paper_detector = make_detector(params.detector_config(paper_params(p)))
+    detector = make_detector(params.detector_config(p))
 
     print("[report] distance sweep (Table 2, Fig. 7-9) ...", file=sys.stderr, flush=True)
     rows = sweep(p, paper_detector)

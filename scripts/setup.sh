@@ -39,11 +39,11 @@ if [ ! -x .venv/bin/python ] || [ "$(cat "$STAMP" 2>/dev/null)" != "$want" ]; th
 else
   say "venv: requirements current"
 fi
-PYTHONPATH=catkin_ws/src/person_following/src .venv/bin/python -m person_following.detector
-# 2b. ONNX exports of the checked weights for the onnxruntime backends (fp32 and int8),
-#     derived here, never downloaded; cached under .venv/share keyed by the weights' and
-#     cfg's sha256, so this is a quick no-op when current.
-PYTHONPATH=catkin_ws/src/person_following/src .venv/bin/python -m person_following.onnx_backend
+# 2b. Every detector's model checked by sha256, and what is derived from it (never
+#     downloaded): YOLO's ONNX exports (fp32, int8) for onnxruntime and the SSDLite text
+#     graph for cv2.dnn; cached under .venv/share keyed by the sources' sha256, so this
+#     is a quick no-op when current.
+PYTHONPATH=catkin_ws/src/person_following/src .venv/bin/python -m person_following.detection
 
 # 3. catkin workspace, built with the venv's python (Debian's + our pins), never pyenv's:
 #    the relays rosrun finds in devel/lib carry this interpreter in their shebang.

@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from person_following import bagio, bench
+from person_following import bagio, bench, framesets
 
 PHOTO = Path("/usr/share/darknet/data/person.jpg")
 KEYS = {"fps", "p50_ms", "p95_ms", "rss_mb", "frames", "backend", "input"}
@@ -72,10 +72,10 @@ def test_paper_run_and_parameters(capsys):
 
 def test_bag_with_compressed_and_raw_frames(tmp_path, frame, capsys):
     write_bag(tmp_path / "t.bag", [frame, np.roll(frame, 100, axis=1)])
-    frames = bench.load_frames([str(tmp_path / "t.bag")])
+    frames = framesets.load_frames([str(tmp_path / "t.bag")])
     assert len(frames) == 4 and {bool(f.encoding) for f in frames} == {True, False}
     assert all(f.decode().shape == (480, 640, 3) for f in frames)
-    assert len(bench.load_frames([str(tmp_path / "t.bag")], "/camera/image_raw")) == 2
+    assert len(framesets.load_frames([str(tmp_path / "t.bag")], "/camera/image_raw")) == 2
     # No /ground_truth in a robot's own recording: frames come without truth.
     camera = list(bagio.read_frames(tmp_path / "t.bag"))
     assert len(camera) == 2 and all(f.truth is None for f in camera)

@@ -5,15 +5,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from person_following import detector as det
-from person_following.detector import DetectorConfig, DetectorError, PersonDetector
+from person_following.detection import DetectorConfig, DetectorError, make_detector
+from person_following.detection import prepare as det
 
 PHOTOS = Path("/usr/share/darknet/data")
 
 
 @pytest.fixture(scope="module")
 def yolo():
-    return PersonDetector()
+    return make_detector()
 
 
 def test_finds_the_woman_in_person_jpg(yolo):
@@ -54,26 +54,26 @@ def test_corrupt_model_names_the_setup_command(tmp_path, monkeypatch):
     (tmp_path / weights.name).write_bytes(weights.read_bytes()[:1000])
     monkeypatch.setattr(det, "default_model_dir", lambda: tmp_path)
     with pytest.raises(DetectorError, match="corrupt.*make setup"):
-        PersonDetector()
+        make_detector()
 
 
 def test_missing_model_names_the_setup_command(tmp_path, monkeypatch):
     monkeypatch.setattr(det, "default_model_dir", lambda: tmp_path)
     with pytest.raises(DetectorError, match="missing.*make setup"):
-        PersonDetector()
+        make_detector()
 
 
 def test_other_darknet_files_go_through_the_same_path(tmp_path):
     weights, cfg = det.default_model_paths()
     with pytest.raises(DetectorError, match="cfg not found"):
-        PersonDetector(DetectorConfig(model=str(weights), config=str(tmp_path / "none.cfg")))
-    yolo = PersonDetector(DetectorConfig(model=str(weights), config=str(cfg), input_size_px=320))
+        make_detector(DetectorConfig(model=str(weights), config=str(tmp_path / "none.cfg")))
+    yolo = make_detector(DetectorConfig(model=str(weights), config=str(cfg), input_size_px=320))
     assert yolo.detect(cv2.imread(str(PHOTOS / "person.jpg")))
     bad = tmp_path / "garbage.weights"
     bad.write_bytes(b"\0" * 100)
     (tmp_path / "garbage.cfg").write_text("[net]\nwidth=416\n")
     with pytest.raises(DetectorError, match="cannot load model"):
-        PersonDetector(DetectorConfig(model=str(bad)))
+        make_detector(DetectorConfig(model=str(bad)))
 
 
 @pytest.mark.parametrize(
@@ -87,4 +87,4 @@ def test_other_darknet_files_go_through_the_same_path(tmp_path):
 )
 def test_bad_detector_config(cfg, match):
     with pytest.raises(DetectorError, match=match):
-        PersonDetector(DetectorConfig(**cfg))
+        make_detector(DetectorConfig(**cfg))

@@ -7,8 +7,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from person_following import onnx_backend as ob
-from person_following.detector import DetectorConfig, DetectorError, PersonDetector
+from person_following.detection import DetectorConfig, DetectorError, files, make_detector, prepare
+from person_following.detection import yolo_onnx as ob
 from person_following.quality import edge_diff_px, match
 
 PHOTOS = Path("/usr/share/darknet/data")
@@ -31,13 +31,11 @@ def frames() -> list[np.ndarray]:
 
 @pytest.fixture(scope="module")
 def ref():
-    return PersonDetector(DetectorConfig(threads=2))
+    return make_detector(DetectorConfig(threads=2))
 
 
-def _detector(backend: str, letterbox: bool) -> PersonDetector:
-    return PersonDetector(
-        DetectorConfig(backend=backend, threads=2, extra={"letterbox": letterbox})
-    )
+def _detector(backend: str, letterbox: bool):
+    return make_detector(DetectorConfig(backend=backend, threads=2, extra={"letterbox": letterbox}))
 
 
 @pytest.mark.parametrize(
@@ -64,7 +62,7 @@ def test_same_people_as_opencv(ref, backend, letterbox, tol_px):
 
 
 def test_woman_in_person_jpg_as_the_reference_sees_her():
-    det = PersonDetector(DetectorConfig(backend="onnxruntime"))
+    det = make_detector(DetectorConfig(backend="onnxruntime"))
     found = det.detect(cv2.imread(str(PHOTOS / "person.jpg")))
     assert len(found) == 1 and found[0].score > 0.9
     x, y, w, h = found[0].box_tlwh
@@ -74,7 +72,7 @@ def test_woman_in_person_jpg_as_the_reference_sees_her():
 
 @pytest.mark.skipif(not (BAGS / "walk.bag").is_file(), reason="bags/walk.bag not built")
 def test_bag_frames_agree(ref):
-    from person_following.bench import read_bag
+    from person_following.framesets import read_bag
 
     det = _detector("onnxruntime", letterbox=False)
     for f in read_bag(BAGS / "walk.bag")[::15]:
@@ -86,10 +84,8 @@ def test_bag_frames_agree(ref):
 
 
 def test_letterbox_geometry_and_bounded_cache():
-    det = PersonDetector(
-        DetectorConfig(backend="onnxruntime", threads=1, extra={"letterbox": True})
-    )
-    yolo = det._onnx
+    det = make_detector(DetectorConfig(backend="onnxruntime", threads=1, extra={"letterbox": True}))
+    yolo = det
     assert yolo.net_size(640, 480) == (416, 320)
     assert yolo.net_size(480, 640) == (320, 416)
     assert yolo.net_size(640, 424) == (416, 288)
@@ -99,12 +95,12 @@ def test_letterbox_geometry_and_bounded_cache():
 
 
 def test_hot_path_reuses_its_buffers():
-    det = PersonDetector(DetectorConfig(backend="onnxruntime", threads=1))
+    det = make_detector(DetectorConfig(backend="onnxruntime", threads=1))
     frame = cv2.imread(str(PHOTOS / "person.jpg"))
-    geo = det._onnx.infer(frame)
+    geo = det.infer(frame)
     blob, outs = geo.blob.ctypes.data, [o.ctypes.data for o in geo.outputs]
     first = [o.copy() for o in geo.outputs]
-    geo2 = det._onnx.infer(frame)
+    geo2 = det.infer(frame)
     assert geo2.blob.ctypes.data == blob and [o.ctypes.data for o in geo2.outputs] == outs
     for a, b in zip(first, geo2.outputs, strict=True):
         np.testing.assert_array_equal(a, b)  # outputs land in the bound buffers
@@ -118,18 +114,16 @@ def test_nms_keeps_best_and_drops_overlaps():
 
 
 def test_cache_is_keyed_by_the_files(tmp_path, monkeypatch):
-    monkeypatch.setenv(ob.CACHE_ENV, str(tmp_path / "cache"))
-    from person_following.detector import default_model_paths
-
-    weights, cfg = default_model_paths()
-    path = ob.prepare_model(weights, cfg, "fp32")
+    monkeypatch.setenv(files.CACHE_ENV, str(tmp_path / "cache"))
+    weights, cfg = prepare.default_model_paths()
+    path = prepare.prepare_model(weights, cfg, "fp32")
     assert path.parent == tmp_path / "cache" and path.is_file()
-    assert ob.prepare_model(weights, cfg, "fp32") == path  # second call: no re-export
+    assert prepare.prepare_model(weights, cfg, "fp32") == path  # second call: no re-export
     copy = tmp_path / "other.weights"
     copy.write_bytes(weights.read_bytes()[:-4] + b"\0\0\0\0")
-    assert ob.derived_model_path(copy, cfg) != path
+    assert prepare.derived_model_path(copy, cfg) != path
     with pytest.raises(DetectorError, match="precision"):
-        ob.derived_model_path(weights, cfg, "fp16")
+        prepare.derived_model_path(weights, cfg, "fp16")
 
 
 def test_onnx_without_our_metadata_is_refused(tmp_path):
@@ -143,19 +137,19 @@ def test_onnx_without_our_metadata_is_refused(tmp_path):
     model.ir_version = 8
     onnx.save(model, str(tmp_path / "foreign.onnx"))
     with pytest.raises(DetectorError, match="metadata"):
-        PersonDetector(DetectorConfig(model=str(tmp_path / "foreign.onnx"), backend="onnxruntime"))
+        make_detector(DetectorConfig(model=str(tmp_path / "foreign.onnx"), backend="onnxruntime"))
     with pytest.raises(DetectorError, match="int8"):
-        PersonDetector(
+        make_detector(
             DetectorConfig(model=str(tmp_path / "foreign.onnx"), backend="onnxruntime-int8")
         )
 
 
 def test_bad_backend_is_named():
     with pytest.raises(DetectorError, match="backend"):
-        PersonDetector(DetectorConfig(backend="tensorrt"))
+        make_detector(DetectorConfig(backend="tensorrt"))
 
 
 @pytest.mark.parametrize("frame", [np.zeros((0, 0, 3), np.uint8), np.zeros((480, 640), np.uint8)])
 def test_unusable_frames_raise(frame):
     with pytest.raises(DetectorError):
-        PersonDetector(DetectorConfig(backend="onnxruntime")).detect(frame)
+        make_detector(DetectorConfig(backend="onnxruntime")).detect(frame)

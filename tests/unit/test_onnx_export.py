@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import onnxruntime as ort
 import pytest
-from person_following import darknet_onnx as dx
-from person_following.detector import default_model_paths
+from person_following.detection import darknet_export as dx
+from person_following.detection.prepare import default_model_paths
 
 # A small network with every layer kind yolov3-tiny and yolov4-tiny use: route
 # groups/group_id (v4-tiny's CSP split), darknet's stride-1 maxpool (asymmetric

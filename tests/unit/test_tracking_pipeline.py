@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 from person_following.control import ProportionalConfig, ProportionalController, RegionController
-from person_following.detector import Detection
+from person_following.detection import Detection
 from person_following.distance import Calibration
 from person_following.pipeline import Pipeline, TrackingConfig
 from person_following.scene import Camera, Cutout, Person, SceneRenderer

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from person_following.appearance import AppearanceConfig
 from person_following.boxes import tlwh_to_xyah
-from person_following.detector import Detection
+from person_following.detection import Detection
 from person_following.kalman import KalmanFilter
 from person_following.target import (
     IDLE,

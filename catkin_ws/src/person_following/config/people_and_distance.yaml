@@ -11,7 +11,10 @@ camera_width_px: 640        # requested capture size when camera is set
 camera_height_px: 480
 stale_timeout_s: 0.5        # no new frame for this long -> publish a zero Twist (and again each period)
 
-# --- detector: a COCO YOLO through OpenCV DNN (the paper's settings) ---
+# --- detector (README "Detectors": what each measures, licences, where the weights come from) ---
+detector: yolo              # yolo = the paper's COCO YOLO (backend below); ssdlite = a one-class pedestrian
+                            # SSDLite-MobileNetV2 (cv2.dnn); hog = OpenCV's HOG people detector
+# --- yolo only: the paper's settings ---
 model: ""                   # "" = the bundled YOLOv3-tiny; or a darknet .weights (the paper's yolov4-tiny) or .onnx
 model_config: ""            # darknet .cfg of `model`; "" = model path with .cfg
 input_size_px: 416          # network input (multiple of 32)

@@ -12,7 +12,7 @@ import cv2
 
 from . import params
 from .control import RegionController
-from .detector import DetectorConfig, DetectorError, PersonDetector
+from .detection import DETECTORS, Detector, DetectorConfig, DetectorError, make_detector
 from .distance import (
     PAPER_PERSON_WIDTH_M,
     PAPER_REFERENCE_DISTANCE_M,
@@ -28,6 +28,11 @@ class CliError(RuntimeError):
 
 
 def _add_model_args(ap: argparse.ArgumentParser) -> None:
+    # Calibrate with the detector the node runs: each family draws its own box width.
+    default = params.defaults()["detector"]
+    ap.add_argument(
+        "--detector", default=default, choices=DETECTORS, help=f"model family ({default})"
+    )
     ap.add_argument("--model", default="", help="darknet .weights or .onnx (default: bundled)")
     ap.add_argument("--model-config", default="", help="darknet .cfg of --model")
     ap.add_argument("--input-size", type=int, default=416, help="network input px (416)")
@@ -35,9 +40,10 @@ def _add_model_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--nms", type=float, default=0.3)
 
 
-def _detector(args: argparse.Namespace) -> PersonDetector:
-    return PersonDetector(
+def _detector(args: argparse.Namespace) -> Detector:
+    return make_detector(
         DetectorConfig(
+            detector=args.detector,
             model=args.model,
             config=args.model_config,
             input_size_px=args.input_size,
@@ -66,7 +72,7 @@ def calibrate(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="calibrate",
         description="Focal length f = a*d/h (paper Eq. 4) from reference images of a person "
-        "of known width at a known distance; a = the median YOLO box width.",
+        "of known width at a known distance; a = the median detector box width.",
     )
     ap.add_argument("images", nargs="+", help="reference images, one person in each")
     ap.add_argument(

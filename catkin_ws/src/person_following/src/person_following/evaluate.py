@@ -31,7 +31,7 @@ import numpy as np
 from . import params
 from .bagio import read_frames
 from .boxes import iou_matrix
-from .detector import DetectorError, PersonDetector
+from .detection import Detector, DetectorError, make_detector
 from .frames import FrameError
 from .pipeline import FrameResult, Pipeline
 
@@ -143,7 +143,7 @@ def score_frame(score: BagScore, index: int, result: FrameResult, truth: dict, s
 
 
 def evaluate_bag(
-    bag: Path, detector: PersonDetector, overrides: dict | None = None, select: bool = False
+    bag: Path, detector: Detector, overrides: dict | None = None, select: bool = False
 ) -> BagScore:
     """Score the node's Pipeline on every frame of ``bag`` (see the module docstring)."""
     p = params.resolve(overrides or {})
@@ -196,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         overrides = dict(kv.split("=", 1) for kv in args.param)
-        detector = PersonDetector(params.detector_config(params.resolve(overrides)))
+        detector = make_detector(params.detector_config(params.resolve(overrides)))
         scores = []
         for bag in args.bags:
             scores.append(evaluate_bag(bag, detector, overrides, args.select))

@@ -35,7 +35,7 @@ from std_msgs.msg import Empty, Int32, String
 from . import params
 from .annotate import annotate
 from .control import STOP, Command
-from .detector import DetectorError, PersonDetector
+from .detection import DetectorError, make_detector
 from .follow import RobotTravel
 from .frames import FrameError, decode_compressed, decode_raw
 from .pipeline import FrameResult
@@ -80,7 +80,7 @@ class PeopleAndDistance:
     def __init__(self, p: dict) -> None:
         self.p = p
         self.calibration = params.calibration(p)
-        self.detector = PersonDetector(params.detector_config(p))
+        self.detector = make_detector(params.detector_config(p))
         self.pipeline = params.pipeline(p, self.detector, self.calibration)
         self.regions = self.pipeline.regions.cfg  # drawn on ~annotated
         self.cmd_pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)

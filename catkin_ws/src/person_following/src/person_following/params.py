@@ -19,7 +19,8 @@ from .control import (
     RegionController,
     SearchConfig,
 )
-from .detector import DetectorConfig, DetectorError, PersonDetector
+from .detection import Detector, DetectorConfig, DetectorError
+from .detection import validate as validate_detector
 from .distance import Calibration, CalibrationError
 from .follow import DistanceFilterConfig
 from .pipeline import Pipeline, TrackingConfig
@@ -99,6 +100,7 @@ def resolve(overrides: dict[str, Any]) -> dict[str, Any]:
 def detector_config(p: dict[str, Any]) -> DetectorConfig:
     # The detector runs at the low threshold: low-score boxes may continue a track.
     return DetectorConfig(
+        detector=p["detector"],
         model=p["model"],
         config=p["model_config"],
         input_size_px=p["input_size_px"],
@@ -208,7 +210,7 @@ def tracking_config(p: dict[str, Any]) -> TrackingConfig:
         raise _named(exc) from None
 
 
-def pipeline(p: dict[str, Any], detector: PersonDetector, calibration: Calibration) -> Pipeline:
+def pipeline(p: dict[str, Any], detector: Detector, calibration: Calibration) -> Pipeline:
     """The node's Pipeline: tracking on, the controller ~controller names."""
     regions = RegionController(region_config(p, calibration.image_width_px))
     if p["controller"] == "region":
@@ -255,8 +257,6 @@ def validate(p: dict[str, Any]) -> None:
     if p["camera_width_px"] <= 0 or p["camera_height_px"] <= 0:
         raise ParamError("parameters ~camera_width_px/~camera_height_px must be > 0")
     try:
-        from .detector import validate as validate_detector
-
         validate_detector(detector_config(p))
     except DetectorError as exc:
         raise ParamError(f"parameter ~{exc}") from None

@@ -25,7 +25,7 @@ from .control import (
     SearchConfig,
     search_command,
 )
-from .detector import Detection, PersonDetector
+from .detection import Detection, Detector
 from .distance import Calibration, lateral_offset_m
 from .follow import DistanceFilter, DistanceFilterConfig
 from .target import IDLE, LOCKED, SEARCHING, TargetConfig, TargetSelector, TargetStatus
@@ -94,7 +94,7 @@ class Pipeline:
 
     def __init__(
         self,
-        detector: PersonDetector,
+        detector: Detector,
         calibration: Calibration,
         controller,  # noqa: ANN001 - RegionController or ProportionalController
         tracking: TrackingConfig | None = None,

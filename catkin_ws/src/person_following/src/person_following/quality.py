@@ -21,7 +21,8 @@ import numpy as np
 
 from . import params
 from .boxes import iou_tlwh
-from .detector import Detection, DetectorConfig, PersonDetector
+from .detection import Detection, Detector, DetectorConfig, make_detector
+from .framesets import load_frames
 
 MATCH_IOU = 0.5  # same person, same box (a different person overlaps far less)
 TRUTH_IOU = 0.3  # as bags/check_bags.py counts a ground-truth hit
@@ -73,7 +74,7 @@ def evaluate(
     images: list[np.ndarray],
     truths: list[dict | None],
     ref_dets: list[list[Detection]],
-    det: PersonDetector,
+    det: Detector,
 ) -> dict:
     """One candidate's row; ``ref_dets`` are the reference's detections per image."""
     frames_found = ref_found = matched = missed = extra = 0
@@ -113,18 +114,18 @@ def evaluate(
 
 def compare_backends(paths: list[str], p: dict, candidates=CANDIDATES) -> int:  # noqa: ANN001
     """Print one row per candidate backend against the reference; last line JSON."""
-    from .bench import load_frames
-
     frames = load_frames(paths)
     images = [f.decode() for f in frames]
     truths = [f.truth for f in frames]
     base = params.detector_config(p)
-    ref = PersonDetector(replace(base, backend="opencv"))
+    ref = make_detector(replace(base, detector="yolo", backend="opencv"))
     ref_dets = [ref.detect(img) for img in images]
     rows = []
     for backend, letterbox in candidates:
-        cfg: DetectorConfig = replace(base, backend=backend, extra={"letterbox": letterbox})
-        rows.append(evaluate(images, truths, ref_dets, PersonDetector(cfg)))
+        cfg: DetectorConfig = replace(
+            base, detector="yolo", backend=backend, extra={"letterbox": letterbox}
+        )
+        rows.append(evaluate(images, truths, ref_dets, make_detector(cfg)))
     print(f"== detection quality vs {ref.backend} on {len(images)} frames")
     print(
         f"  {'backend':<66}{'person':>7}{'ref':>6}{'miss':>6}{'extra':>6}"

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import appearance as app
 from .boxes import covered_fraction, tlwh_to_xyah, xyah_to_tlwh
-from .detector import Detection
+from .detection import Detection
 from .kalman import KalmanConfig, KalmanFilter
 from .matching import INFEASIBLE, fuse_appearance, iou_cost, linear_assignment
 

@@ -21,73 +21,27 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from . import darknet_onnx
-from .detector import PERSON_CLASS_ID, Detection, DetectorError, sha256_file
+from .base import Detection, DetectorConfig, DetectorError, check_frame
+from .darknet_export import META_KEY
+from .prepare import PERSON_CLASS_ID, prepare_model, resolve_model
+from .yolo_opencv import validate_yolo
 
-CACHE_ENV = "PERSON_FOLLOWING_MODEL_CACHE"
 LETTERBOX_PAD = 127  # darknet letterboxes with 0.5 grey
 MAX_GEOMETRIES = 4  # frame sizes kept prepared (bounded; a node sees one)
-QUANT_VERSION = 2  # bump when calibration or quantization settings change
-PRECISIONS = ("fp32", "int8")
-
-
-def cache_dir() -> Path:
-    """Where derived models live: $PERSON_FOLLOWING_MODEL_CACHE or <venv>/share/person_following.
-
-    The venv is the project's (set up by scripts/setup.sh, gitignored), so the
-    export sits next to the weights it is derived from and never in git.
-    """
-    override = os.environ.get(CACHE_ENV)
-    if override:
-        return Path(override)
-    return Path(sys.prefix) / "share" / "person_following" / "models"
-
-
-def derived_model_path(weights: Path, cfg: Path, precision: str = "fp32") -> Path:
-    """Cache path of the ONNX derived from a darknet pair: keyed by both files' sha256."""
-    if precision not in PRECISIONS:
-        raise DetectorError(f"precision must be one of {PRECISIONS}, got {precision!r}")
-    key = sha256_file(weights)[:12] + sha256_file(cfg)[:8]
-    tag = f"v{darknet_onnx.EXPORTER_VERSION}"
-    if precision == "int8":
-        tag += f"-int8q{QUANT_VERSION}"
-    return cache_dir() / f"{weights.stem}-{key}-{tag}.onnx"
-
-
-def prepare_model(weights: Path, cfg: Path, precision: str = "fp32") -> Path:
-    """The derived ONNX for a darknet pair, exported (and quantized) on first use."""
-    out = derived_model_path(weights, cfg, precision)
-    if out.is_file():
-        return out
-    fp32 = derived_model_path(weights, cfg, "fp32")
-    if not fp32.is_file():
-        try:
-            darknet_onnx.export_files(cfg, weights, fp32)
-        except darknet_onnx.ExportError as exc:
-            raise DetectorError(f"cannot export {weights.name} to ONNX: {exc}") from None
-        except ImportError:
-            raise DetectorError("the onnx package is missing; run `make setup`") from None
-    if precision == "int8":
-        from .quantize import quantize_model
-
-        quantize_model(fp32, out)
-    return out
 
 
 def model_meta(session) -> dict:  # noqa: ANN001 - onnxruntime.InferenceSession
-    meta = session.get_modelmeta().custom_metadata_map.get(darknet_onnx.META_KEY)
+    meta = session.get_modelmeta().custom_metadata_map.get(META_KEY)
     if meta is None:
         raise DetectorError(
             "ONNX model lacks person_following metadata (export it with "
-            "python -m person_following.darknet_onnx)"
+            "python -m person_following.detection.darknet_export)"
         )
     return json.loads(meta)
 
@@ -161,6 +115,36 @@ class OnnxYolo:
         self._obj_logit_min = math.log(conf / (1.0 - conf))
         self._anchors = [np.asarray(h["anchors_px"], np.float32) for h in self.heads]
         self._geometries: dict[tuple[int, int], _Geometry] = {}
+        self.precision = "fp32"
+
+    @classmethod
+    def from_config(cls, cfg: DetectorConfig) -> OnnxYolo:
+        """The detector a config names: darknet files are exported (and quantized) first."""
+        validate_yolo(cfg)
+        model, darknet_cfg = resolve_model(cfg)
+        int8 = cfg.backend.endswith("int8")
+        if darknet_cfg is not None:
+            model = prepare_model(model, darknet_cfg, "int8" if int8 else "fp32")
+        elif int8:
+            raise DetectorError(
+                "backend onnxruntime-int8 needs darknet weights (it quantizes them)"
+            )
+        det = cls(
+            model,
+            input_size_px=cfg.input_size_px,
+            confidence=cfg.confidence,
+            nms=cfg.nms,
+            threads=cfg.threads,
+            letterbox=bool(cfg.extra.get("letterbox", False)),
+        )
+        det.precision = "int8" if int8 else "fp32"
+        return det
+
+    @property
+    def backend(self) -> str:
+        shape = "letterbox" if self.letterbox else "square"
+        runtime = "onnxruntime-int8" if self.precision == "int8" else "onnxruntime"
+        return f"{runtime}:{self.model_path.name}@{self.input_size_px}/{shape}"
 
     # --- geometry ---------------------------------------------------------------
     def _round_up(self, v: float) -> int:
@@ -234,6 +218,7 @@ class OnnxYolo:
 
     def detect(self, frame_bgr: np.ndarray) -> list[Detection]:
         """People in ``frame_bgr`` (HxWx3 uint8 BGR), highest score first."""
+        check_frame(frame_bgr)
         geo = self.infer(frame_bgr)
         frame_h, frame_w = frame_bgr.shape[:2]
         boxes, scores = [], []
@@ -313,23 +298,3 @@ def nms_tlwh(boxes_tlwh: np.ndarray, scores: np.ndarray, iou_max: float) -> list
         np.asarray(boxes_tlwh).tolist(), np.asarray(scores, float).tolist(), 0.0, iou_max
     )
     return [int(i) for i in np.ravel(kept)]
-
-
-def main() -> int:
-    """`python -m person_following.onnx_backend`: derive the default model's exports (set-up)."""
-    from .detector import default_model_paths
-
-    try:
-        weights, cfg = default_model_paths()
-        for precision in PRECISIONS:
-            path = prepare_model(weights, cfg, precision)
-            OnnxYolo(path, threads=1)  # loads and carries the metadata the decoder needs
-            print(f"onnx {precision} ok: {path}")
-    except DetectorError as exc:
-        print(f"onnx export FAILED: {exc}")
-        return 1
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

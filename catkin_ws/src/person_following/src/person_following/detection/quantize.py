@@ -24,8 +24,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from . import darknet_onnx
-from .detector import DetectorError
+from . import darknet_export
+from .base import DetectorError
 
 CALIBRATION_DIR = Path("/usr/share/darknet/data")
 CALIBRATION_PHOTOS = (
@@ -72,7 +72,7 @@ def quantize_model(fp32_path: Path, out_path: Path) -> Path:
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
 
     model = onnx.load(str(fp32_path))
-    meta = darknet_onnx.read_meta(fp32_path)
+    meta = darknet_export.read_meta(fp32_path)
     heads = {h["output"] for h in meta["heads"]}
     # The yolo outputs are Identity(conv): keep those convs in float.
     feeding = {
@@ -102,7 +102,7 @@ def quantize_model(fp32_path: Path, out_path: Path) -> Path:
         "percentile": CALIBRATION_PERCENTILE,
     }
     del quant.metadata_props[:]
-    helper.set_model_props(quant, {darknet_onnx.META_KEY: json.dumps(meta)})
+    helper.set_model_props(quant, {darknet_export.META_KEY: json.dumps(meta)})
     onnx.save(quant, str(tmp))
     tmp.replace(out_path)  # atomic: a crash never leaves a half-written cache entry
     return out_path

@@ -14,7 +14,7 @@ The graph differs from darknet's own input convention on purpose:
     fold because 0 maps to 0.
   * H and W are symbolic (any multiple of 32), so one file serves any letterbox.
   * each yolo layer's input (the raw logits, N x A*(5+C) x H/s x W/s) is a graph
-    output; the decode (sigmoid, anchors, NMS) is onnx_backend's job, which
+    output; the decode (sigmoid, anchors, NMS) is yolo_onnx's job, which
     reads the anchors, masks and strides from the model's metadata (JSON under
     META_KEY), so no constant is retyped between exporter and decoder.
 """
@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .files import sha256_file, write_atomic
 
 META_KEY = "person_following.yolo"
 EXPORTER_VERSION = 1  # bump when the graph changes, so cached exports are rebuilt
@@ -400,13 +402,11 @@ def read_meta(model_path: Path) -> dict:
     for prop in model.metadata_props:
         if prop.key == META_KEY:
             return json.loads(prop.value)
-    raise ExportError(f"{model_path} was not exported by person_following.darknet_onnx")
+    raise ExportError(f"{model_path} was not exported by person_following.detection.darknet_export")
 
 
 def export_files(cfg_path: Path, weights_path: Path, out_path: Path) -> dict:
     """Export a cfg/weights pair to ``out_path`` (written atomically); returns the metadata."""
-    from .detector import sha256_file
-
     source = {
         "cfg": cfg_path.name,
         "cfg_sha256": sha256_file(cfg_path),
@@ -414,16 +414,13 @@ def export_files(cfg_path: Path, weights_path: Path, out_path: Path) -> dict:
         "weights_sha256": sha256_file(weights_path),
     }
     blob, meta = export(cfg_path.read_text(), weights_path.read_bytes(), source)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_path.with_suffix(out_path.suffix + ".tmp")
-    tmp.write_bytes(blob)
-    tmp.replace(out_path)  # a crash mid-write must not leave a truncated cache entry
+    write_atomic(out_path, blob)
     return meta
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="python -m person_following.darknet_onnx",
+        prog="python -m person_following.detection.darknet_export",
         description="Export a darknet YOLO cfg + weights to ONNX (BGR 0..255 input, raw heads).",
     )
     ap.add_argument("cfg", type=Path)
