@@ -2,7 +2,7 @@
 SHELL := /bin/bash
 ENV   := source scripts/env.sh &&
 
-.PHONY: help setup demo test lint firmware bench report follow-sim clean
+.PHONY: help setup demo test lint firmware bench report compare follow-sim clean
 help:        ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/' | column -t -s $$'\t'
 
@@ -18,6 +18,9 @@ test: setup  ## lint, then the whole test suite (unit, ROS, firmware)
 
 report: setup ## the paper's experiments from the bags: Table 2, Fig. 7-10, tracking; results/report/
 	@$(ENV) python scripts/report.py
+
+compare: setup ## every detector on the same frames (sweep, recall/FP, close-range, ms): results/compare/, docs/
+	@$(ENV) python -m person_following.compare --docs docs
 
 lint: setup  ## ruff only
 	@$(ENV) ruff check . && ruff format --check .

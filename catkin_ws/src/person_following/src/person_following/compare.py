@@ -1,0 +1,317 @@
+"""`make compare`: every detector on the same frames, against the paper's YOLO.
+
+    python -m person_following.compare [--detectors yolo,ssdlite,...] [-o results/compare]
+
+Per detector (each at the node's ~confidence and ~nms, 2 threads):
+  * calibration: f = a*d/h (paper Eq. 4) with a = the median of its own widest box
+    on bags/calibration/ (the target at 1.143 m), h = the target's width_m; every
+    detector draws its own box, so each is calibrated with it, as a user would;
+  * distance_sweep: Eq. 5 on the widest box of each frame, 0.9 to 3.3 m: the worst
+    error of a distance's mean, the worst single frame, the mean relative error;
+  * recall and false positives on every bag with ground truth: a person at least
+    MIN_VISIBLE visible counts as found when a detection overlaps its box by
+    IoU >= MATCH_IOU (one-to-one); a detection matching no person (at any visibility)
+    is a false positive;
+  * the real close-range set (tests/data/closerange, real photos): people found, and
+    the spread of the box width over one person's frames at one distance as her
+    pose and the board she holds change (std / median; lower is steadier);
+  * ms per frame: detect() on the sweep's frames, median and p95.
+
+Writes compare.md (a Markdown table) and compare.png into the output folder and,
+with --docs, the PNG into docs/. Nothing here is used by the node: it reads the
+detectors and the bags, never the other way round.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+
+from . import params
+from .bagio import read_frames
+from .boxes import iou_tlwh
+from .detection import Detection, Detector, DetectorConfig, DetectorError, make_detector
+from .distance import Calibration, CalibrationError, focal_length_px
+
+ROOT = Path(__file__).resolve().parents[5]
+BAGS = ROOT / "bags"
+CLOSE_RANGE = ROOT / "tests" / "data" / "closerange"
+REFERENCE_DISTANCE_M = 1.143
+MIN_VISIBLE = 0.6  # the issue's "at least 60 % visible"
+MATCH_IOU = 0.3  # as bags/check_bags.py counts a hit
+THREADS = 2
+
+# name -> how it differs from the node's detector parameters. "yolo" is the paper's.
+VARIANTS: dict[str, dict] = {
+    "yolo": {"detector": "yolo", "backend": "opencv", "input_size_px": 416},
+    "yolo-320": {"detector": "yolo", "backend": "opencv", "input_size_px": 320},
+    "ssdlite": {"detector": "ssdlite"},
+    "hog": {"detector": "hog"},
+}
+
+
+class CompareError(RuntimeError):
+    """Missing bags or calibration frames; the message says which."""
+
+
+@dataclass
+class Row:
+    """One detector's figures (see the module docstring)."""
+
+    name: str
+    backend: str = ""
+    focal_length_px: float = float("nan")
+    sweep_detected: str = ""
+    sweep_worst_mean_error_m: float = float("nan")
+    sweep_worst_frame_error_m: float = float("nan")
+    sweep_mean_rel_error_pct: float = float("nan")
+    recall_pct: float = float("nan")
+    persons: int = 0
+    fp_per_100_frames: float = float("nan")
+    frames: int = 0
+    close_found: str = ""
+    close_width_spread_pct: float = float("nan")
+    ms_p50: float = float("nan")
+    ms_p95: float = float("nan")
+    per_distance: list[dict] = field(default_factory=list)
+
+
+def detector_config(name: str, p: dict) -> DetectorConfig:
+    if name not in VARIANTS:
+        raise CompareError(f"unknown detector {name!r}; known: {', '.join(VARIANTS)}")
+    base = params.detector_config(dict(p, target_policy="nearest"))  # at ~confidence
+    return replace(base, threads=THREADS, **VARIANTS[name])
+
+
+def widest(dets: list[Detection]) -> Detection | None:
+    return max(dets, key=lambda d: d.box_tlwh[2], default=None)
+
+
+def calibrate(det: Detector, width_m: float) -> Calibration:
+    widths = []
+    paths = sorted((BAGS / "calibration").glob("*.jpg"))
+    if not paths:
+        raise CompareError(f"no calibration frames in {BAGS / 'calibration'}")
+    for path in paths:
+        best = widest(det.detect(cv2.imread(str(path))))
+        if best is not None:
+            widths.append(best.box_tlwh[2])
+    if not widths:
+        raise CompareError(f"{det.backend} finds nobody in the calibration frames")
+    try:
+        f_px = focal_length_px(statistics.median(widths), REFERENCE_DISTANCE_M, width_m)
+        return Calibration(f_px, width_m, REFERENCE_DISTANCE_M)
+    except CalibrationError as exc:
+        raise CompareError(str(exc)) from None
+
+
+def sweep(det: Detector, cal: Calibration, row: Row, times_ms: list[float]) -> None:
+    per: dict[float, list[float]] = {}
+    frames = found = 0
+    for frame in read_frames(BAGS / "distance_sweep.bag"):
+        actual = round(frame.truth["people"][0]["distance_m"], 2)
+        t0 = time.perf_counter()
+        best = widest(det.detect(frame.frame_bgr))
+        times_ms.append((time.perf_counter() - t0) * 1e3)
+        frames += 1
+        per.setdefault(actual, [])
+        if best is not None:
+            found += 1
+            per[actual].append(cal.distance_m(best.box_tlwh[2]))
+    row.sweep_detected = f"{found}/{frames}"
+    rel, worst_mean, worst_frame = [], 0.0, 0.0
+    for actual, est in sorted(per.items()):
+        if not est:
+            worst_mean = worst_frame = float("inf")
+            row.per_distance.append({"actual_m": actual, "estimated_m": float("nan")})
+            continue
+        mean = statistics.fmean(est)
+        worst_mean = max(worst_mean, abs(mean - actual))
+        worst_frame = max(worst_frame, *(abs(e - actual) for e in est))
+        rel += [abs(e - actual) / actual for e in est]
+        row.per_distance.append({"actual_m": actual, "estimated_m": mean})
+    row.sweep_worst_mean_error_m = worst_mean
+    row.sweep_worst_frame_error_m = worst_frame
+    row.sweep_mean_rel_error_pct = 100.0 * statistics.fmean(rel) if rel else float("nan")
+
+
+def match_people(dets: list[Detection], people: list[dict]) -> tuple[set[int], int]:
+    """(indices of ``people`` found, detections matching nobody), greedy one-to-one by IoU."""
+    pairs = sorted(
+        (
+            (iou_tlwh(d.box_tlwh, p["box_tlwh"]), i, j)
+            for i, d in enumerate(dets)
+            for j, p in enumerate(people)
+            if p.get("box_tlwh")
+        ),
+        reverse=True,
+    )
+    used_d, found = set(), set()
+    for iou, i, j in pairs:
+        if iou >= MATCH_IOU and i not in used_d and j not in found:
+            used_d.add(i)
+            found.add(j)
+    return found, len(dets) - len(used_d)
+
+
+def recall(det: Detector, row: Row, bags: list[Path]) -> None:
+    persons = hits = fps = frames = 0
+    for bag in bags:
+        for frame in read_frames(bag):
+            if frame.truth is None:
+                continue
+            people = [p for p in frame.truth["people"] if p.get("box_tlwh")]
+            found, extra = match_people(det.detect(frame.frame_bgr), people)
+            frames += 1
+            fps += extra
+            for j, p in enumerate(people):
+                if p.get("visible", 1.0) >= MIN_VISIBLE:
+                    persons += 1
+                    hits += j in found
+    row.persons, row.frames = persons, frames
+    row.recall_pct = 100.0 * hits / persons if persons else float("nan")
+    row.fp_per_100_frames = 100.0 * fps / frames if frames else float("nan")
+
+
+def close_range(det: Detector, row: Row) -> None:
+    """Found / annotated people on the real close-range set, and the width spread per series."""
+    index = CLOSE_RANGE / "set.yaml"
+    if not index.is_file():
+        row.close_found = "n/a"
+        return
+    spec = yaml.safe_load(index.read_text())
+    persons = hits = 0
+    series: dict[str, list[int]] = {}
+    for item in spec["images"]:
+        img = cv2.imread(str(CLOSE_RANGE / item["file"]))
+        if img is None:
+            raise CompareError(f"{item['file']}: not a readable image")
+        people = [{"box_tlwh": b} for b in item["people"]]
+        dets = det.detect(img)
+        found, _ = match_people(dets, people)
+        persons += len(people)
+        hits += len(found)
+        if item.get("series") and 0 in found:
+            best = max(dets, key=lambda d: iou_tlwh(d.box_tlwh, people[0]["box_tlwh"]))
+            series.setdefault(item["series"], []).append(best.box_tlwh[2])
+    row.close_found = f"{hits}/{persons}"
+    spreads = [float(np.std(w)) / statistics.median(w) for w in series.values() if len(w) >= 3]
+    row.close_width_spread_pct = 100.0 * max(spreads) if spreads else float("nan")
+
+
+def measure(name: str, p: dict, width_m: float, bags: list[Path]) -> Row:
+    det = make_detector(detector_config(name, p))
+    row = Row(name, det.backend)
+    cal = calibrate(det, width_m)
+    row.focal_length_px = cal.focal_length_px
+    times: list[float] = []
+    sweep(det, cal, row, times)
+    row.ms_p50 = float(np.percentile(times[3:], 50))  # the first frames warm the caches
+    row.ms_p95 = float(np.percentile(times[3:], 95))
+    recall(det, row, bags)
+    close_range(det, row)
+    return row
+
+
+COLUMNS = (
+    ("detector", "name", "{}"),
+    ("sweep found", "sweep_detected", "{}"),
+    ("worst mean err (m)", "sweep_worst_mean_error_m", "{:.3f}"),
+    ("worst frame err (m)", "sweep_worst_frame_error_m", "{:.3f}"),
+    ("mean rel err %", "sweep_mean_rel_error_pct", "{:.1f}"),
+    ("recall %", "recall_pct", "{:.1f}"),
+    ("FP / 100 frames", "fp_per_100_frames", "{:.2f}"),
+    ("close-range found", "close_found", "{}"),
+    ("width spread %", "close_width_spread_pct", "{:.1f}"),
+    ("ms p50", "ms_p50", "{:.1f}"),
+    ("ms p95", "ms_p95", "{:.1f}"),
+)
+
+
+def markdown(rows: list[Row]) -> str:
+    lines = ["| " + " | ".join(c for c, _, _ in COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for r in rows:
+        lines.append("| " + " | ".join(f.format(getattr(r, a)) for _, a, f in COLUMNS) + " |")
+    persons, frames = rows[0].persons, rows[0].frames
+    lines += [
+        "",
+        f"Recall over {persons} people at least {MIN_VISIBLE:.0%} visible in {frames} bag "
+        f"frames (IoU >= {MATCH_IOU}); FP = detections matching nobody. Sweep: Eq. 5 on the "
+        "widest box, each detector calibrated on its own box in bags/calibration/. "
+        "Width spread: std/median of the box width over one person's close-range series. "
+        f"ms: detect() alone, {THREADS} threads, 640x480.",
+        "",
+        "Backends: " + "; ".join(f"{r.name} = `{r.backend}`" for r in rows) + ".",
+    ]
+    return "\n".join(lines)
+
+
+def plot(rows: list[Row], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    ax = axes[0]
+    for r in rows:
+        actual = [d["actual_m"] for d in r.per_distance]
+        err = [d["estimated_m"] - d["actual_m"] for d in r.per_distance]
+        ax.plot(actual, err, "o-", ms=3, label=r.name)
+    ax.axhspan(-0.05, 0.05, color="green", alpha=0.1, label="target +-0.05 m")
+    ax.set(xlabel="actual distance (m)", ylabel="mean error (m)", title="distance_sweep")
+    ax.set_ylim(-0.5, 0.5)
+    ax.legend(fontsize=7)
+    names = [r.name for r in rows]
+    axes[1].bar(names, [r.recall_pct for r in rows], color="tab:blue")
+    axes[1].set(ylabel="recall % (bags)", ylim=(0, 100), title="people found")
+    for i, r in enumerate(rows):
+        axes[1].text(i, 2, f"FP {r.fp_per_100_frames:.1f}/100", ha="center", fontsize=7)
+    axes[2].bar(names, [r.ms_p50 for r in rows], color="tab:orange")
+    axes[2].set(ylabel="ms per frame (p50)", title=f"detect(), {THREADS} threads")
+    for ax in axes[1:]:
+        ax.tick_params(axis="x", labelsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="compare", description=__doc__.splitlines()[0])
+    ap.add_argument("--detectors", default=",".join(VARIANTS), help="comma-separated")
+    ap.add_argument("-o", "--output", type=Path, default=ROOT / "results" / "compare")
+    ap.add_argument("--docs", type=Path, help="also write the plot here (docs/)")
+    args = ap.parse_args(argv)
+    try:
+        p = params.resolve({})
+        params.validate(p)
+        people = yaml.safe_load((BAGS / "people" / "people.yaml").read_text())
+        width_m = people["people"][people["target"]]["width_m"]
+        bags = [b for b in sorted(BAGS.glob("*.bag")) if b.stem != "distance_sweep"]
+        rows = []
+        for name in args.detectors.split(","):
+            print(f"[compare] {name} ...", file=sys.stderr, flush=True)
+            rows.append(measure(name.strip(), p, width_m, bags))
+    except (CompareError, DetectorError, params.ParamError, OSError) as exc:
+        print(f"compare: {exc}", file=sys.stderr)
+        return 2
+    args.output.mkdir(parents=True, exist_ok=True)
+    text = markdown(rows)
+    (args.output / "compare.md").write_text(text + "\n")
+    plot(rows, args.output / "compare.png")
+    if args.docs:
+        plot(rows, args.docs / "detector_comparison.png")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
