@@ -12,8 +12,9 @@ camera_height_px: 480
 stale_timeout_s: 0.5        # no new frame for this long -> publish a zero Twist (and again each period)
 
 # --- detector (README "Detectors": what each measures, licences, where the weights come from) ---
-detector: yolo              # yolo = the paper's COCO YOLO (backend below); ssdlite = a one-class pedestrian
-                            # SSDLite-MobileNetV2 (cv2.dnn); hog = OpenCV's HOG people detector
+detector: ssdlite           # ssdlite = a one-class pedestrian SSDLite-MobileNetV2 (onnxruntime), the best
+                            # in `make compare`; yolo = the paper's COCO YOLO (backend below: opencv is
+                            # the paper's exactly); hog = OpenCV's HOG people detector (baseline)
 # --- yolo only: the paper's settings ---
 model: ""                   # "" = the bundled YOLOv3-tiny; or a darknet .weights (the paper's yolov4-tiny) or .onnx
 model_config: ""            # darknet .cfg of `model`; "" = model path with .cfg
@@ -29,7 +30,8 @@ letterbox: false            # onnxruntime only: true = keep the aspect (640x480 
                             # faster, boxes shift a few px); false = stretch to square as cv2.dnn does
 
 # --- distance: d* = w*f/Bx (paper Eq. 5) ---
-calibration: ""             # calibration YAML written by `calibrate`; "" = config/calibration.yaml
+calibration: ""             # calibration YAML written by `calibrate`; "" = the detector's own:
+                            # config/calibration.yaml (yolo), config/calibration_<detector>.yaml
 focal_length_px: 0.0        # > 0 overrides the calibration file's value
 person_width_m: 0.0         # > 0 overrides the calibration file's person width
 

@@ -13,8 +13,8 @@ Per detector (each at the node's ~confidence and ~nms, 2 threads):
     IoU >= MATCH_IOU (one-to-one); a detection matching no person (at any visibility)
     is a false positive;
   * the real close-range set (tests/data/closerange, real photos): people found, and
-    the spread of the box width over one person's frames at one distance as her
-    pose and the board she holds change (std / median; lower is steadier);
+    how much one person's box width changes between two poses at one distance
+    (max/min - 1; lower is steadier);
   * ms per frame: detect() on the sweep's frames, median and p95.
 
 Writes compare.md (a Markdown table) and compare.png into the output folder and,
@@ -113,7 +113,8 @@ def calibrate(det: Detector, width_m: float) -> Calibration:
         raise CompareError(str(exc)) from None
 
 
-def sweep(det: Detector, cal: Calibration, row: Row, times_ms: list[float]) -> None:
+def sweep(det: Detector, cal: Calibration | None, row: Row, times_ms: list[float]) -> None:
+    """Eq. 5 on each sweep frame's widest box (``cal`` None: only found and timed)."""
     per: dict[float, list[float]] = {}
     frames = found = 0
     for frame in read_frames(BAGS / "distance_sweep.bag"):
@@ -125,7 +126,11 @@ def sweep(det: Detector, cal: Calibration, row: Row, times_ms: list[float]) -> N
         per.setdefault(actual, [])
         if best is not None:
             found += 1
-            per[actual].append(cal.distance_m(best.box_tlwh[2]))
+            if cal is not None:
+                per[actual].append(cal.distance_m(best.box_tlwh[2]))
+    if cal is None:
+        row.sweep_detected = f"{found}/{frames}"
+        return
     row.sweep_detected = f"{found}/{frames}"
     rel, worst_mean, worst_frame = [], 0.0, 0.0
     for actual, est in sorted(per.items()):
@@ -199,20 +204,29 @@ def close_range(det: Detector, row: Row) -> None:
         found, _ = match_people(dets, people)
         persons += len(people)
         hits += len(found)
-        if item.get("series") and 0 in found:
-            best = max(dets, key=lambda d: iou_tlwh(d.box_tlwh, people[0]["box_tlwh"]))
-            series.setdefault(item["series"], []).append(best.box_tlwh[2])
+        for j, name in enumerate(item.get("series", [])):
+            box = people[j]["box_tlwh"]
+            best = max(dets, key=lambda d: iou_tlwh(d.box_tlwh, box), default=None)
+            if j in found and best is not None:
+                series.setdefault(name, []).append(best.box_tlwh[2])
     row.close_found = f"{hits}/{persons}"
-    spreads = [float(np.std(w)) / statistics.median(w) for w in series.values() if len(w) >= 3]
-    row.close_width_spread_pct = 100.0 * max(spreads) if spreads else float("nan")
+    # A person missed in one pose has no ratio: that counts as the worst.
+    ratios = [max(w) / min(w) - 1.0 if len(w) >= 2 else float("inf") for w in series.values()]
+    row.close_width_spread_pct = 100.0 * max(ratios) if ratios else float("nan")
 
 
 def measure(name: str, p: dict, width_m: float, bags: list[Path]) -> Row:
     det = make_detector(detector_config(name, p))
     row = Row(name, det.backend)
-    cal = calibrate(det, width_m)
-    row.focal_length_px = cal.focal_length_px
+    try:
+        cal = calibrate(det, width_m)
+    except CompareError as exc:
+        # No box to calibrate on, no distance: the rest is still measured.
+        print(f"[compare] {name}: {exc}; no distance figures", file=sys.stderr)
+        cal = None
     times: list[float] = []
+    if cal is not None:
+        row.focal_length_px = cal.focal_length_px
     sweep(det, cal, row, times)
     row.ms_p50 = float(np.percentile(times[3:], 50))  # the first frames warm the caches
     row.ms_p95 = float(np.percentile(times[3:], 95))
@@ -230,7 +244,7 @@ COLUMNS = (
     ("recall %", "recall_pct", "{:.1f}"),
     ("FP / 100 frames", "fp_per_100_frames", "{:.2f}"),
     ("close-range found", "close_found", "{}"),
-    ("width spread %", "close_width_spread_pct", "{:.1f}"),
+    ("pose width change %", "close_width_spread_pct", "{:.1f}"),
     ("ms p50", "ms_p50", "{:.1f}"),
     ("ms p95", "ms_p95", "{:.1f}"),
 )
@@ -246,7 +260,8 @@ def markdown(rows: list[Row]) -> str:
         f"Recall over {persons} people at least {MIN_VISIBLE:.0%} visible in {frames} bag "
         f"frames (IoU >= {MATCH_IOU}); FP = detections matching nobody. Sweep: Eq. 5 on the "
         "widest box, each detector calibrated on its own box in bags/calibration/. "
-        "Width spread: std/median of the box width over one person's close-range series. "
+        "Pose width change: the largest max/min - 1 of one person's box width between "
+        "two poses at one distance in the close-range set. "
         f"ms: detect() alone, {THREADS} threads, 640x480.",
         "",
         "Backends: " + "; ".join(f"{r.name} = `{r.backend}`" for r in rows) + ".",

@@ -116,8 +116,16 @@ def detector_config(p: dict[str, Any]) -> DetectorConfig:
     )
 
 
+def default_calibration(detector: str) -> Path:
+    """The shipped calibration for a detector family: each draws its own box width, so
+    each was calibrated on its own boxes (`calibrate --detector NAME`, bags/calibration/)."""
+    if detector == "yolo":
+        return DEFAULT_CALIBRATION
+    return CONFIG_DIR / f"calibration_{detector}.yaml"
+
+
 def calibration(p: dict[str, Any]) -> Calibration:
-    path = Path(p["calibration"]) if p["calibration"] else DEFAULT_CALIBRATION
+    path = Path(p["calibration"]) if p["calibration"] else default_calibration(p["detector"])
     try:
         cal = Calibration.load(path)
         if p["focal_length_px"] or p["person_width_m"]:

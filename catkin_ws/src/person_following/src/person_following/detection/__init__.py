@@ -6,7 +6,8 @@ Families (DetectorConfig.detector, the node's ~detector):
   * yolo: a darknet YOLO, the paper's detector. backend "opencv" runs it in cv2.dnn
     exactly as the paper (yolo_opencv); "onnxruntime"/"onnxruntime-int8" run this
     project's ONNX export of the same network (yolo_onnx, darknet_export, quantize).
-  * ssdlite: a one-class pedestrian SSDLite-MobileNetV2 (ssdlite, ssdlite_graph).
+  * ssdlite: a one-class pedestrian SSDLite-MobileNetV2 in onnxruntime
+    (ssdlite, its ONNX export by ssdlite_export and tf_graph, no TensorFlow).
   * hog: OpenCV's pretrained HOG + linear SVM people detector (hog).
 Model files come from pinned packages, checked by sha256; prepare derives the rest.
 """

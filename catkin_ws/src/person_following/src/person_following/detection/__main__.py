@@ -17,8 +17,7 @@ def main() -> int:
         print(f"yolo ok: {weights.name} + {cfg.name} (sha256 verified) in {weights.parent}")
         for precision in PRECISIONS:
             print(f"yolo onnx {precision} ok: {prepare_model(weights, cfg, precision)}")
-        graph, text = prepare_ssdlite()
-        print(f"ssdlite ok: {graph} (sha256 verified), text graph {text}")
+        print(f"ssdlite ok: frozen graph sha256 verified, onnx {prepare_ssdlite()}")
         for name in DETECTORS:
             make_detector(DetectorConfig(detector=name, threads=1))  # each one loads
     except DetectorError as exc:

@@ -4,8 +4,8 @@
 model file the detectors use and derives, once, into the cache:
   * YOLO: the ONNX export of the darknet weights (darknet_export) and its int8
     quantization (quantize), for the onnxruntime backends;
-  * SSDLite: the text graph description that lets cv2.dnn run the package's frozen
-    TensorFlow graph (ssdlite_graph), without TensorFlow.
+  * SSDLite: the ONNX export of the package's frozen TensorFlow graph
+    (ssdlite_export, tf_graph), without TensorFlow.
 Derived files are keyed by their sources' sha256, so a changed source is re-derived
 and an unchanged one is a quick no-op.
 """
@@ -103,12 +103,15 @@ def ssdlite_graph_path(verify: bool = True) -> Path:
     return checked(folder / SSDLITE_GRAPH, SSDLITE_SHA256, verify)
 
 
-def prepare_ssdlite(verify: bool = True) -> tuple[Path, Path]:
-    """(frozen graph, text graph for cv2.dnn); the text graph is derived on first use."""
-    from . import ssdlite_graph
+def prepare_ssdlite(verify: bool = True) -> Path:
+    """The ONNX derived from the package's frozen graph, exported on first use."""
+    from . import ssdlite_export
 
     graph = ssdlite_graph_path(verify)
-    out = cache_dir() / f"ssdlite-{SSDLITE_SHA256[:12]}-v{ssdlite_graph.VERSION}.pbtxt"
+    out = cache_dir() / f"ssdlite-{SSDLITE_SHA256[:12]}-v{ssdlite_export.EXPORTER_VERSION}.onnx"
     if not out.is_file():
-        ssdlite_graph.write_text_graph(graph, out)
-    return graph, out
+        try:
+            ssdlite_export.export_file(graph, out)
+        except ImportError:
+            raise DetectorError(f"the onnx package is missing; {SETUP_HINT}") from None
+    return out

@@ -1,0 +1,109 @@
+"""Every detector family behind the one interface, on real photos that install offline."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from person_following.detection import (
+    DETECTORS,
+    Detection,
+    DetectorConfig,
+    DetectorError,
+    make_detector,
+    prepare,
+    ssdlite,
+    tf_graph,
+)
+
+PHOTOS = Path("/usr/share/darknet/data")
+
+
+@pytest.fixture(scope="module", params=DETECTORS)
+def family(request):
+    return make_detector(DetectorConfig(detector=request.param, threads=2))
+
+
+def test_each_family_finds_the_woman_and_only_her(family):
+    found = family.detect(cv2.imread(str(PHOTOS / "person.jpg")))
+    assert len(found) == 1 and isinstance(found[0], Detection), family.backend
+    x, y, w, h = found[0].box_tlwh
+    # She stands left of centre, 250-330 px tall (the dog and the horse are not people).
+    assert 140 < x < 230 and 240 < h < 340 and w < h / 1.5, family.backend
+    for photo in ("dog.jpg", "giraffe.jpg", "horses.jpg", "eagle.jpg"):
+        assert family.detect(cv2.imread(str(PHOTOS / photo))) == [], (family.backend, photo)
+    assert family.detect(np.zeros((480, 640, 3), np.uint8)) == []
+
+
+@pytest.mark.parametrize("frame", [np.zeros((0, 0, 3), np.uint8), np.zeros((480, 640), np.uint8)])
+def test_each_family_refuses_unusable_frames(family, frame):
+    with pytest.raises(DetectorError):
+        family.detect(frame)
+
+
+def test_ssdlite_matches_the_papers_yolo_box_on_person_jpg():
+    photo = cv2.imread(str(PHOTOS / "person.jpg"))
+    yolo = make_detector(DetectorConfig(detector="yolo"))
+    ssd = make_detector(DetectorConfig(detector="ssdlite", threads=1))
+    (a,), (b,) = yolo.detect(photo), ssd.detect(photo)
+    assert b.score > 0.9
+    assert max(abs(p - q) for p, q in zip(a.box_tlwh, b.box_tlwh, strict=True)) < 12
+
+
+def test_ssdlite_anchors_fit_its_predictors():
+    anchors = ssdlite.anchors_cyxhw()
+    # 19x19x3 + (10x10 + 5x5 + 3x3 + 2x2 + 1x1) x 6, the SSD layout the graph's heads have.
+    assert anchors.shape == (1917, 4)
+    assert np.all((anchors[:, :2] > 0) & (anchors[:, :2] < 1)) and np.all(anchors[:, 2:] > 0)
+
+
+def test_confidence_threshold_is_honoured():
+    photo = cv2.imread(str(PHOTOS / "person.jpg"))
+    for name in DETECTORS:
+        strict = make_detector(DetectorConfig(detector=name, confidence=0.999, threads=1))
+        assert all(d.score >= 0.999 for d in strict.detect(photo)), name
+
+
+def test_corrupt_or_missing_ssdlite_graph_names_the_setup(tmp_path, monkeypatch):
+    monkeypatch.setattr(prepare, "package_dir", lambda *_: tmp_path)
+    with pytest.raises(DetectorError, match="missing.*make setup"):
+        make_detector(DetectorConfig(detector="ssdlite"))
+    (tmp_path / prepare.SSDLITE_GRAPH).write_bytes(b"\x0a\x03abc")
+    with pytest.raises(DetectorError, match="corrupt.*make setup"):
+        make_detector(DetectorConfig(detector="ssdlite"))
+
+
+def test_graph_reader_refuses_garbage():
+    with pytest.raises(DetectorError):
+        tf_graph.read_graph(b"\xff\xff\xff")
+    with pytest.raises(DetectorError):
+        tf_graph.read_graph(b"")
+
+
+def test_graph_reader_decodes_a_constant():
+    # A one-node GraphDef written by hand in the wire format: Const "c" = float32 [2] {1, 2}.
+    content = np.array([1.0, 2.0], "<f4").tobytes()
+    shape = b"\x12\x02\x08\x02"  # TensorShapeProto{dim {size: 2}}
+    tensor = b"\x08\x01" + b"\x12" + bytes([len(shape)]) + shape + b"\x22\x08" + content
+    attr_value = b"\x42" + bytes([len(tensor)]) + tensor
+    entry = b"\x0a\x05value" + b"\x12" + bytes([len(attr_value)]) + attr_value
+    node = b"\x0a\x01c" + b"\x12\x05Const" + b"\x2a" + bytes([len(entry)]) + entry
+    graph = tf_graph.read_graph(b"\x0a" + bytes([len(node)]) + node)
+    assert graph["c"].op == "Const"
+    np.testing.assert_array_equal(graph["c"].value(), [1.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    ("cfg", "match"),
+    [
+        ({"detector": "mediapipe"}, "detector must be one of"),
+        ({"detector": "ssdlite", "confidence": 2.0}, "confidence"),
+        ({"detector": "hog", "nms": -0.1}, "nms"),
+        ({"threads": -1}, "threads"),
+    ],
+)
+def test_bad_config_is_named(cfg, match):
+    with pytest.raises(DetectorError, match=match):
+        make_detector(DetectorConfig(**cfg))
