@@ -2,8 +2,9 @@
 """`make report`: the paper's experiments (section 3) regenerated from the bags.
 
 - Table 2 and Figures 7, 8, 9 from bags/distance_sweep.bag: detection confidence,
-  estimated against actual distance, error and accuracy, 0.9 to 3.3 m. The
-  estimate is the paper's: Eq. 5 on the widest box of each frame.
+  estimated against actual distance, error and accuracy, 0.9 to 3.3 m, for the
+  node's default detector and, beside it, the paper's YOLO (cv2.dnn), each with its
+  own calibration. The estimate is the paper's: Eq. 5 on the widest box of each frame.
 - Figure 10 from bags/regions.bag: the command in each region (Table 1).
 - Per-frame time of the node's pipeline (detect, track, control) on every bag.
 - Following the chosen person (person_following.evaluate) on the multi-person bags.
@@ -44,13 +45,19 @@ def paper_params(p: dict) -> dict:
     return dict(p, controller="region", target_policy="nearest")
 
 
+def paper_yolo_params(p: dict) -> dict:
+    """The paper's detector too: the darknet YOLO in cv2.dnn, with its own calibration."""
+    return dict(paper_params(p), detector="yolo", backend="opencv")
+
+
 def paper_pipeline(p: dict, detector: Detector):  # noqa: ANN201
     q = paper_params(p)
     return params.pipeline(q, detector, params.calibration(q))
 
 
 def sweep(p: dict, detector: Detector) -> list[dict]:
-    """Per actual distance: detection rate, confidence and Eq. 5 estimates."""
+    """Per actual distance: detection rate, confidence and Eq. 5 estimates (``p``'s
+    calibration, the paper's choice of the widest box)."""
     pipe = paper_pipeline(p, detector)
     rows: dict[float, dict] = defaultdict(lambda: {"frames": 0, "scores": [], "est": []})
     for frame in read_frames(BAGS / "distance_sweep.bag"):
@@ -109,12 +116,14 @@ def latency(p: dict, detector: Detector) -> dict[str, dict[str, float]]:
     }
 
 
-def plot_sweep(rows: list[dict], out: Path) -> list[Path]:
-    actual = [r["actual_m"] for r in rows]
+def plot_sweep(runs: dict[str, list[dict]], out: Path) -> list[Path]:
+    """Figures 7-9 with one series per detector (``runs``: label -> sweep rows)."""
     paths = []
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(actual, [r["score"] for r in rows], "o-", label="mean")
-    ax.plot(actual, [r["score_min"] for r in rows], "v--", label="lowest", alpha=0.6)
+    for name, rows in runs.items():
+        actual = [r["actual_m"] for r in rows]
+        ax.plot(actual, [r["score"] for r in rows], "o-", label=f"{name} mean")
+        ax.plot(actual, [r["score_min"] for r in rows], "v--", label=f"{name} lowest", alpha=0.6)
     ax.axhline(0.4, color="grey", lw=0.8, ls=":", label="threshold 0.4")
     ax.set(
         xlabel="actual distance (m)",
@@ -130,7 +139,9 @@ def plot_sweep(rows: list[dict], out: Path) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(5, 4.5))
     ax.plot([0.8, 3.4], [0.8, 3.4], color="grey", lw=0.8, label="ideal")
-    ax.plot(actual, [r["estimated_m"] for r in rows], "o", label="estimated (mean)")
+    for name, rows in runs.items():
+        actual = [r["actual_m"] for r in rows]
+        ax.plot(actual, [r["estimated_m"] for r in rows], "o", label=f"{name} (mean)")
     ax.set(
         xlabel="actual distance (m)",
         ylabel="estimated distance d* (m)",
@@ -143,8 +154,11 @@ def plot_sweep(rows: list[dict], out: Path) -> list[Path]:
     plt.close(fig)
 
     fig, ax1 = plt.subplots(figsize=(6, 3.5))
-    ax1.bar(actual, [r["error_m"] for r in rows], width=0.12, label="error of the mean")
-    ax1.plot(actual, [r["worst_error_m"] for r in rows], "kx", label="worst frame")
+    bar_w = 0.16 / max(1, len(runs))
+    for i, (name, rows) in enumerate(runs.items()):
+        actual = np.array([r["actual_m"] for r in rows]) + (i - (len(runs) - 1) / 2) * bar_w
+        ax1.bar(actual, [r["error_m"] for r in rows], width=bar_w, label=f"{name}: error of mean")
+        ax1.plot(actual, [r["worst_error_m"] for r in rows], "x", label=f"{name}: worst frame")
     ax1.axhline(PAPER_WORST_ERROR_M, color="red", lw=0.8, ls="--", label="paper's worst")
     ax1.set(xlabel="actual distance (m)", ylabel="error (m)", title="Fig. 9: distance error")
     ax1.legend(loc="upper left")
@@ -167,6 +181,9 @@ def md_table(header: list[str], rows: list[list]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", default=str(ROOT / "results/report"))
+    ap.add_argument(
+        "--sweep-only", action="store_true", help="Table 2 and Figures 7-9 only (~1 min)"
+    )
     args = ap.parse_args(argv)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -176,19 +193,25 @@ def main(argv: list[str] | None = None) -> int:
     # One model each: the paper's (detector at confidence 0.4) and the node's (tracking's
     # low threshold); every part below runs on one of these two.
     paper_detector = make_detector(params.detector_config(paper_params(p)))
+    yolo_detector = make_detector(params.detector_config(paper_yolo_params(p)))
     detector = make_detector(params.detector_config(p))
 
     print("[report] distance sweep (Table 2, Fig. 7-9) ...", file=sys.stderr, flush=True)
     rows = sweep(p, paper_detector)
+    yolo_rows = sweep(paper_yolo_params(p), yolo_detector)
+    name = p["detector"]
     table2 = md_table(
         [
             "actual (m)",
-            "detected",
+            f"{name}: detected",
             "confidence",
             "estimated (m)",
             "error (m)",
             "worst frame (m)",
             "accuracy %",
+            "paper's YOLO: estimated (m)",
+            "error (m)",
+            "worst frame (m)",
         ],
         [
             [
@@ -199,19 +222,27 @@ def main(argv: list[str] | None = None) -> int:
                 r["error_m"],
                 r["worst_error_m"],
                 f"{r['accuracy_pct']:.1f}",
+                y["estimated_m"],
+                y["error_m"],
+                y["worst_error_m"],
             ]
-            for r in rows
+            for r, y in zip(rows, yolo_rows, strict=True)
         ],
     )
-    worst = max(r["worst_error_m"] for r in rows)
-    low_acc = min(r["accuracy_pct"] for r in rows)
-    summary = (
-        f"Worst single-frame error {worst:.2f} m (paper: {PAPER_WORST_ERROR_M:.2f} m); "
-        f"lowest accuracy of a distance's mean {low_acc:.1f} % "
-        f"(paper: every reading above {PAPER_MIN_ACCURACY_PCT:.0f} %)."
+    summary = " ".join(
+        f"{label}: worst single-frame error {max(r['worst_error_m'] for r in rs):.2f} m, "
+        f"worst error of a distance's mean {max(r['error_m'] for r in rs):.2f} m, "
+        f"lowest accuracy {min(r['accuracy_pct'] for r in rs):.1f} %."
+        for label, rs in ((name, rows), ("The paper's YOLO", yolo_rows))
+    )
+    summary += (
+        f" (The paper: worst error {PAPER_WORST_ERROR_M:.2f} m, every reading above "
+        f"{PAPER_MIN_ACCURACY_PCT:.0f} %.)"
     )
     sections.append(f"## Table 2: estimated against actual distance\n\n{table2}\n\n{summary}")
-    figures = plot_sweep(rows, out)
+    figures = plot_sweep({name: rows, "paper's YOLO": yolo_rows}, out)
+    if args.sweep_only:
+        return finish(out, sections, figures)
 
     print("[report] regions (Fig. 10) ...", file=sys.stderr, flush=True)
     reg = regions(p, paper_detector)
@@ -226,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     print("[report] per-frame time on every bag ...", file=sys.stderr, flush=True)
     lat = latency(p, detector)
     sections.append(
-        f"## Per-frame time of the node's pipeline (backend {p['backend']}, all bags)\n\n"
+        f"## Per-frame time of the node's pipeline ({detector.backend}, all bags)\n\n"
         + md_table(
             ["stage", "p50 ms", "p95 ms", "frames"],
             [[k, v["p50"], v["p95"], v["n"]] for k, v in lat.items()],
@@ -243,6 +274,10 @@ def main(argv: list[str] | None = None) -> int:
             f"## Following one person ({how})\n\n```\n" + evaluate.format_table(scores) + "\n```"
         )
 
+    return finish(out, sections, figures)
+
+
+def finish(out: Path, sections: list[str], figures: list[Path]) -> int:
     text = "# Experiments report\n\nRegenerate with `make report`.\n\n" + "\n\n".join(sections)
     (out / "report.md").write_text(text + "\n")
     print(text)

@@ -64,7 +64,8 @@ def test_project_run_prints_stages_and_json(capsys):
 def test_paper_run_and_parameters(capsys):
     assert bench.main([str(PHOTO), "--paper", "--warmup", "0", "--min-frames", "2"]) == 0
     assert _last_json(capsys.readouterr().out)["backend"].startswith("paper:")
-    argv = [str(PHOTO), "_backend:=opencv", "--no-annotate", "--warmup", "0", "--min-frames", "2"]
+    argv = [str(PHOTO), "_detector:=yolo", "_backend:=opencv", "--no-annotate"]
+    argv += ["--warmup", "0", "--min-frames", "2"]
     assert bench.main(argv) == 0
     out = capsys.readouterr().out
     assert _last_json(out)["backend"].startswith("opencv-dnn") and "annotate" not in out
