@@ -107,3 +107,15 @@ def test_graph_reader_decodes_a_constant():
 def test_bad_config_is_named(cfg, match):
     with pytest.raises(DetectorError, match=match):
         make_detector(DetectorConfig(**cfg))
+
+
+def test_node_parameter_names_the_detector_and_its_calibration():
+    from person_following import params
+
+    with pytest.raises(params.ParamError, match=r"~detector must be one of"):
+        params.validate(params.resolve({"detector": "mediapipe"}))
+    # Each family ranges with its own calibration: its boxes are its own.
+    yolo = params.calibration(params.resolve({"detector": "yolo"}))
+    ssd = params.calibration(params.resolve({"detector": "ssdlite"}))
+    assert yolo.focal_length_px != ssd.focal_length_px
+    assert params.defaults()["detector"] in DETECTORS
