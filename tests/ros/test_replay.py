@@ -103,7 +103,17 @@ def replay(ros, bag: str, *node_args: str) -> Answers:
 
 def test_regions_bag_gives_table1_for_every_frame_with_a_person(ros):
     truth = truth_by_stamp(BAGS / "regions.bag")
-    answers = replay(ros, "regions.bag", "_controller:=region", "_target_policy:=nearest")
+    # The paper's Figure 10 experiment, with the paper's network (in onnxruntime: the same
+    # boxes as cv2.dnn, fast enough to answer every frame): the default (SSDLite)
+    # reads the 6 m frames as 4.7 m (its box is ~12 px wider than the silhouette at any
+    # range: too near, the safe side), so Table 1's "stop beyond 5 m" would not hold.
+    answers = replay(
+        ros,
+        "regions.bag",
+        "_controller:=region",
+        "_target_policy:=nearest",
+        "_detector:=yolo",
+    )
     assert len(answers.cmds) >= 0.9 * len(truth), "frames went unanswered"
     checked = {"left": 0, "middle": 0, "right": 0, "nobody": 0}
     for stamp, cmd in answers.cmds.items():
