@@ -151,30 +151,22 @@ def _conv_attrs(node: Node) -> dict:
 def _convert(node: Node, name: str, src, const_of, init, helper) -> list:  # noqa: ANN001
     """ONNX nodes for one TensorFlow node (weights go in as initializers)."""
     op = node.op
-    if op == "Conv2D":
-        w = const_of(node.inputs[1]).transpose(3, 2, 0, 1)  # HWIO -> OIHW
+    if op in ("Conv2D", "DepthwiseConv2dNative"):
+        k = const_of(node.inputs[1])
+        if op == "Conv2D":
+            w, group = k.transpose(3, 2, 0, 1), 1  # HWIO -> OIHW
+        else:
+            h, w_, c, m = k.shape  # H x W x C x multiplier -> (C*M) x 1 x H x W, group C
+            w, group = k.transpose(2, 3, 0, 1).reshape(c * m, 1, h, w_), c
+        conv_in = [src(node.inputs[0]), init(f"{name}/W", w)]
         return [
             helper.make_node(
                 "Conv",
-                [src(node.inputs[0]), init(f"{name}/W", w)],
+                conv_in,
                 [name],
                 name=name,
                 kernel_shape=list(w.shape[2:]),
-                **_conv_attrs(node),
-            )  # fmt: skip
-        ]
-    if op == "DepthwiseConv2dNative":
-        k = const_of(node.inputs[1])  # H x W x C x M
-        h, w_, c, m = k.shape
-        w = k.transpose(2, 3, 0, 1).reshape(c * m, 1, h, w_)
-        return [
-            helper.make_node(
-                "Conv",
-                [src(node.inputs[0]), init(f"{name}/W", w)],
-                [name],
-                name=name,
-                kernel_shape=[h, w_],
-                group=c,
+                group=group,
                 **_conv_attrs(node),
             )  # fmt: skip
         ]
