@@ -119,3 +119,13 @@ def test_node_parameter_names_the_detector_and_its_calibration():
     ssd = params.calibration(params.resolve({"detector": "ssdlite"}))
     assert yolo.focal_length_px != ssd.focal_length_px
     assert params.defaults()["detector"] in DETECTORS
+
+
+def test_a_yolo_file_given_to_another_family_is_refused():
+    from person_following import params
+
+    weights, _ = prepare.default_model_paths()
+    with pytest.raises(params.ParamError, match=r"~model .*detector to yolo"):
+        params.validate(params.resolve({"detector": "ssdlite", "model": str(weights)}))
+    # The paper's own files drop in with the paper's detector.
+    params.validate(params.resolve({"detector": "yolo", "model": str(weights)}))

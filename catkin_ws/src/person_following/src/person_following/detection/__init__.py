@@ -39,6 +39,11 @@ __all__ = [
 def validate(cfg: DetectorConfig) -> None:
     """Raise DetectorError naming the first bad value of ``cfg``."""
     validate_common(cfg)
+    if cfg.detector != "yolo" and (cfg.model or cfg.config):
+        # A darknet/ONNX file given to another family would be silently ignored.
+        raise DetectorError(
+            f"model (and model_config) are YOLO files: set detector to yolo, not {cfg.detector!r}"
+        )
     if cfg.detector == "yolo":
         from .yolo_opencv import validate_yolo
 
