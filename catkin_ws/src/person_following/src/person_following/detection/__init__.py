@@ -41,6 +41,9 @@ def validate(cfg: DetectorConfig) -> None:
     validate_common(cfg)
     if cfg.detector != "yolo" and (cfg.model or cfg.config):
         # A darknet/ONNX file given to another family would be silently ignored.
+        from .prepare import resolve_model
+
+        resolve_model(cfg)  # a path that does not exist is named as such first
         raise DetectorError(
             f"model (and model_config) are YOLO files: set detector to yolo, not {cfg.detector!r}"
         )

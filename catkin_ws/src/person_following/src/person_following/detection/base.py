@@ -86,6 +86,11 @@ def validate_common(cfg: DetectorConfig) -> None:
         value = getattr(cfg, name)
         if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
             raise DetectorError(f"{name} must be in [0, 1], got {value!r}")
+    # Only YOLO's input is configurable, but a bad value is an error whichever runs.
+    if not (32 <= cfg.input_size_px <= 1024 and cfg.input_size_px % 32 == 0):
+        raise DetectorError(
+            f"input_size_px must be a multiple of 32 in [32, 1024], got {cfg.input_size_px}"
+        )
     if not isinstance(cfg.threads, int) or cfg.threads < 0:
         raise DetectorError(f"threads must be an int >= 0, got {cfg.threads!r}")
 

@@ -14,7 +14,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .base import Detection, DetectorConfig, DetectorError, check_frame, sorted_by_score
+from .base import (
+    Detection,
+    DetectorConfig,
+    DetectorError,
+    check_frame,
+    sorted_by_score,
+    validate_common,
+)
 from .prepare import PERSON_CLASS_ID, resolve_model
 
 # How a YOLO runs: cv2.dnn (the paper's); onnxruntime on this project's ONNX export of
@@ -24,10 +31,7 @@ BACKENDS = ("opencv", "onnxruntime", "onnxruntime-int8")
 
 def validate_yolo(cfg: DetectorConfig) -> None:
     """Raise DetectorError naming the first bad YOLO value."""
-    if not (32 <= cfg.input_size_px <= 1024 and cfg.input_size_px % 32 == 0):
-        raise DetectorError(
-            f"input_size_px must be a multiple of 32 in [32, 1024], got {cfg.input_size_px}"
-        )
+    validate_common(cfg)
     if cfg.backend not in BACKENDS:
         raise DetectorError(f"backend must be one of {', '.join(BACKENDS)}, got {cfg.backend!r}")
 
