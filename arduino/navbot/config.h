@@ -33,6 +33,15 @@
 #define CMD_VEL_TOPIC_NAME "cmd_vel"
 #define CMD_VEL_MSG_TYPE "geometry_msgs/Twist"
 #define CMD_VEL_MSG_MD5 "9f195f881246fdfa2798d1d3eebca84a"
+/* Bring-up diagnostic (rosrun navbot selftest): what "speed" cannot show, the
+ * raw encoder counts and the duty the PID applies, so a dead encoder (duty
+ * high, no counts) and a runaway loop (duty saturating) are seen from the
+ * host. data = [left ticks, right ticks, left duty, right duty], duty signed
+ * -PWM_MAX..PWM_MAX, positive = forward; published with "speed". */
+#define TOPIC_ID_WHEEL_DIAG 102 /* publisher "wheel_diag" std_msgs/Int32MultiArray */
+#define WHEEL_DIAG_TOPIC_NAME "wheel_diag"
+#define WHEEL_DIAG_MSG_TYPE "std_msgs/Int32MultiArray"
+#define WHEEL_DIAG_MSG_MD5 "1d99f79f8b325b44fee908053e9c945b"
 
 /* ---- Timing (all compared wrap-safe: (uint32_t)(now - last) >= period) --- */
 #define CONTROL_PERIOD_MS 10UL       /* PID loop, as the paper */

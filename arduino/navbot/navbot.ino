@@ -77,6 +77,10 @@ static void announce_topics() {
   send(wire::kTopicPublisher,
        wire::encode_topic_info(p, room, TOPIC_ID_SPEED, SPEED_TOPIC_NAME, SPEED_MSG_TYPE,
                                SPEED_MSG_MD5, WIRE_TX_BUFFER - wire::kOverhead));
+  send(wire::kTopicPublisher,
+       wire::encode_topic_info(p, room, TOPIC_ID_WHEEL_DIAG, WHEEL_DIAG_TOPIC_NAME,
+                               WHEEL_DIAG_MSG_TYPE, WHEEL_DIAG_MSG_MD5,
+                               WIRE_TX_BUFFER - wire::kOverhead));
   send(wire::kTopicSubscriber,
        wire::encode_topic_info(p, room, TOPIC_ID_CMD_VEL, CMD_VEL_TOPIC_NAME, CMD_VEL_MSG_TYPE,
                                CMD_VEL_MSG_MD5, WIRE_MAX_PAYLOAD));
@@ -95,6 +99,9 @@ static void publish_speed(uint32_t now_ms) {
        wire::encode_vector3_stamped(p, sizeof tx - wire::kOverhead, speed_seq++, sec, nsec,
                                     SPEED_FRAME_ID, speed_mps[WHEEL_LEFT],
                                     speed_mps[WHEEL_RIGHT], control_period_s));
+  const int32_t diag[4] = {encoder_read(WHEEL_LEFT), encoder_read(WHEEL_RIGHT),
+                           motor_duty(WHEEL_LEFT), motor_duty(WHEEL_RIGHT)};
+  send(TOPIC_ID_WHEEL_DIAG, wire::encode_int32_array(p, sizeof tx - wire::kOverhead, diag, 4));
 }
 
 // ---- Motion ----------------------------------------------------------------

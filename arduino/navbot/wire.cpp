@@ -293,4 +293,13 @@ uint16_t encode_vector3_stamped(uint8_t* out, uint16_t cap, uint32_t seq, uint32
   return w.ok() ? w.size() : 0;
 }
 
+uint16_t encode_int32_array(uint8_t* out, uint16_t cap, const int32_t* values, uint8_t count) {
+  Writer w(out, cap);
+  w.u32(0);  // layout.dim: no dimensions
+  w.u32(0);  // layout.data_offset
+  w.u32(count);
+  for (uint8_t i = 0; i < count; ++i) w.i32(values[i]);
+  return w.ok() ? w.size() : 0;
+}
+
 }  // namespace wire

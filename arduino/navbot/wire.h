@@ -151,6 +151,10 @@ uint16_t encode_topic_info(uint8_t* out, uint16_t cap, uint16_t topic_id, const 
 uint16_t encode_vector3_stamped(uint8_t* out, uint16_t cap, uint32_t seq, uint32_t sec,
                                 uint32_t nsec, const char* frame_id, float x, float y, float z);
 
+// std_msgs/Int32MultiArray with an empty layout {dim: [], data_offset: 0} and
+// data = values[0..count).
+uint16_t encode_int32_array(uint8_t* out, uint16_t cap, const int32_t* values, uint8_t count);
+
 }  // namespace wire
 
 #endif  // NAVBOT_WIRE_H

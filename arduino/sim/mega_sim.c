@@ -3,19 +3,29 @@
  * 16 MHz, with UART0 on a pty and a DC motor + quadrature encoder model per
  * wheel, so the firmware's PID loop is closed exactly as on the robot.
  *
- *   mega_sim --elf build/navbot.elf [--link PATH] [--fast] [--status-hz N]
+ *   mega_sim --elf build/navbot.elf [--link PATH] [--fast] [--status-hz N] [faults]
+ *
+ * Wiring faults, so that `rosrun navbot selftest` can be tested (all off by
+ * default; each names the wheel it affects, as the robot's builder would):
+ *   --invert-motor left|right    that motor's leads swapped (turns backward)
+ *   --swap-encoder-ab left|right that encoder's A and B wires swapped
+ *   --swap-encoders              left encoder wired to the right pins and back
+ *   --swap-motors                left PWM/DIR drive the right motor and back
+ *   --drop-encoder left|right    that encoder gives no edges (unplugged)
+ *   --ticks-scale K              encoders give K x TICKS_PER_M per metre
  *
  * stdout: simavr's own "Loaded ..." lines, then exactly one line
  *   READY <pty-slave-path>
  * once the pty (and the --link symlink) exist, then one JSON object per line
  * at --status-hz (sim time; 0 = none):
  *   {"t_s": 1.250, "left": {"pwm": 87, "dir": 1, "speed_mps": 0.3261,
- *    "ticks": 1530}, "right": {...}, "rx_bytes": 512, "tx_bytes": 2031,
- *    "last_rx_t_s": 1.201}
+ *    "ticks": 1530, "travel_m": 0.3859}, "right": {...}, "rx_bytes": 512,
+ *    "tx_bytes": 2031, "last_rx_t_s": 1.201}
  * pwm 0..255 and dir 0|1 are what the firmware drives on the pins; speed_mps
  * is the model's true wheel speed, forward positive for both wheels (DIR at
  * DIR_FORWARD_LEVEL, config.h, is forward); ticks is the model's encoder
- * count; last_rx_t_s is the sim time the last host byte reached the UART
+ * count; travel_m the wheel's true travel since start (what a tape measure on
+ * the floor would give); left/right are the physical wheels; last_rx_t_s is the sim time the last host byte reached the UART
  * (-1 before any), so a test can time the firmware's watchdog in sim time.
  * Diagnostics go to stderr. SIGINT/SIGTERM stop it cleanly (symlink removed).
  *
@@ -98,9 +108,14 @@ typedef struct {
   const mega_pin *pwm, *dir, *enc_a, *enc_b;
   avr_irq_t *irq_a, *irq_b;
   double speed_mps;   /* true wheel speed, forward positive */
+  double travel_m;    /* true travel since start */
   double pos_ticks;   /* continuous encoder position */
   long ticks;         /* whole edges generated */
   int level_a, level_b;
+  /* Wiring faults (see the header comment). */
+  double motor_sign;  /* -1: motor leads swapped */
+  int swap_ab;
+  int dropped;
 } wheel_t;
 
 typedef struct {
@@ -124,6 +139,8 @@ static double last_rx_t_s = -1.0;
 static struct timespec wall_start;
 static avr_cycle_count_t cycle_start;
 static avr_cycle_count_t char_cycles;
+static double ticks_scale = 1.0;
+static int swap_motors, swap_encoders;
 
 static double sim_seconds(void) { return (double)avr->cycle / CPU_HZ; }
 
@@ -261,15 +278,18 @@ static avr_cycle_count_t model_timer(avr_t* a, avr_cycle_count_t when, void* par
   for (int w = 0; w < WHEEL_COUNT; w++) {
     wheel_t* wh = &wheels[w];
     const int duty = read_pwm(wh->pwm);
-    const double sign = read_dir(wh->dir) == DIR_FORWARD_LEVEL ? 1.0 : -1.0;
+    const double sign =
+        (read_dir(wh->dir) == DIR_FORWARD_LEVEL ? 1.0 : -1.0) * wh->motor_sign;
     const double target = motor_full_duty_mps[w] * duty / PWM_MAX * sign;
     wh->speed_mps += (target - wh->speed_mps) * (dt_s / MOTOR_TAU_S);
-    wh->pos_ticks += wh->speed_mps * dt_s * TICKS_PER_M;
+    wh->travel_m += wh->speed_mps * dt_s;
+    wh->pos_ticks += wh->speed_mps * dt_s * TICKS_PER_M * ticks_scale;
     const long whole = (long)floor(wh->pos_ticks);
     while (wh->ticks != whole) wh->ticks += wh->ticks < whole ? 1 : -1;
     const int phase = (int)(((wh->ticks % 4) + 4) % 4);
-    wh->level_a = phase_a[phase];
-    wh->level_b = phase_b[phase];
+    wh->level_a = wh->swap_ab ? phase_b[phase] : phase_a[phase];
+    wh->level_b = wh->swap_ab ? phase_a[phase] : phase_b[phase];
+    if (wh->dropped) continue; /* the pull-ups hold both pins high */
     drive_pin(wh->irq_a, wh->enc_a, wh->level_a);
     drive_pin(wh->irq_b, wh->enc_b, wh->level_b);
   }
@@ -278,8 +298,9 @@ static avr_cycle_count_t model_timer(avr_t* a, avr_cycle_count_t when, void* par
 
 /* ---- Status ------------------------------------------------------------- */
 static void print_wheel(const char* name, const wheel_t* wh) {
-  printf("\"%s\": {\"pwm\": %d, \"dir\": %d, \"speed_mps\": %.4f, \"ticks\": %ld}", name,
-         read_pwm(wh->pwm), read_dir(wh->dir), wh->speed_mps, wh->ticks);
+  printf("\"%s\": {\"pwm\": %d, \"dir\": %d, \"speed_mps\": %.4f, \"ticks\": %ld, "
+         "\"travel_m\": %.4f}",
+         name, read_pwm(wh->pwm), read_dir(wh->dir), wh->speed_mps, wh->ticks, wh->travel_m);
 }
 
 static avr_cycle_count_t status_timer(avr_t* a, avr_cycle_count_t when, void* param) {
@@ -311,7 +332,11 @@ static void usage(FILE* out) {
           "  --elf PATH      firmware ELF (arduino/build/navbot.elf)\n"
           "  --link PATH     also make PATH a symlink to the pty (removed on exit)\n"
           "  --fast          run as fast as possible (default: real time)\n"
-          "  --status-hz N   JSON status lines per simulated second (default 20, 0 = off)\n");
+          "  --status-hz N   JSON status lines per simulated second (default 20, 0 = off)\n"
+          "wiring faults (for testing the self-test):\n"
+          "  --invert-motor left|right     --swap-encoder-ab left|right\n"
+          "  --swap-encoders               --swap-motors\n"
+          "  --drop-encoder left|right     --ticks-scale K (0.1..10)\n");
 }
 
 static void open_pty(void) {
@@ -363,8 +388,17 @@ static void setup_wheel(wheel_t* wh, int pwm, int dir, int enc_a, int enc_b) {
   avr_raise_irq(wh->irq_b, 0);
 }
 
+/* "left" | "right" -> wheel index; exits on anything else. */
+static int wheel_arg(const char* option, const char* value) {
+  if (!strcmp(value, "left")) return WHEEL_LEFT;
+  if (!strcmp(value, "right")) return WHEEL_RIGHT;
+  fprintf(stderr, "mega_sim: %s wants left or right, got %s\n", option, value);
+  exit(2);
+}
+
 int main(int argc, char** argv) {
   const char* elf_path = NULL;
+  for (int w = 0; w < WHEEL_COUNT; w++) wheels[w].motor_sign = 1.0;
   for (int i = 1; i < argc; i++) {
     if (!strcmp(argv[i], "--elf") && i + 1 < argc) {
       elf_path = argv[++i];
@@ -377,6 +411,26 @@ int main(int argc, char** argv) {
       status_hz = strtod(argv[++i], &end);
       if (*end || status_hz < 0 || status_hz > 10000) {
         fprintf(stderr, "mega_sim: --status-hz wants 0..10000, got %s\n", argv[i]);
+        return 2;
+      }
+    } else if (!strcmp(argv[i], "--invert-motor") && i + 1 < argc) {
+      wheels[wheel_arg(argv[i], argv[i + 1])].motor_sign = -1.0;
+      i++;
+    } else if (!strcmp(argv[i], "--swap-encoder-ab") && i + 1 < argc) {
+      wheels[wheel_arg(argv[i], argv[i + 1])].swap_ab = 1;
+      i++;
+    } else if (!strcmp(argv[i], "--drop-encoder") && i + 1 < argc) {
+      wheels[wheel_arg(argv[i], argv[i + 1])].dropped = 1;
+      i++;
+    } else if (!strcmp(argv[i], "--swap-encoders")) {
+      swap_encoders = 1;
+    } else if (!strcmp(argv[i], "--swap-motors")) {
+      swap_motors = 1;
+    } else if (!strcmp(argv[i], "--ticks-scale") && i + 1 < argc) {
+      char* end;
+      ticks_scale = strtod(argv[++i], &end);
+      if (*end || !(ticks_scale >= 0.1 && ticks_scale <= 10.0)) {
+        fprintf(stderr, "mega_sim: --ticks-scale wants 0.1..10, got %s\n", argv[i]);
         return 2;
       }
     } else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
@@ -425,9 +479,15 @@ int main(int argc, char** argv) {
   avr_irq_register_notify(uart_irq + UART_IRQ_OUT_XON, on_uart_xon, NULL);
   avr_irq_register_notify(uart_irq + UART_IRQ_OUT_XOFF, on_uart_xoff, NULL);
 
-  setup_wheel(&wheels[WHEEL_LEFT], PIN_LEFT_PWM, PIN_LEFT_DIR, PIN_LEFT_ENC_A, PIN_LEFT_ENC_B);
-  setup_wheel(&wheels[WHEEL_RIGHT], PIN_RIGHT_PWM, PIN_RIGHT_DIR, PIN_RIGHT_ENC_A,
-              PIN_RIGHT_ENC_B);
+  /* wheels[] are the physical wheels; a swap fault wires one to the other's pins. */
+  setup_wheel(&wheels[WHEEL_LEFT], swap_motors ? PIN_RIGHT_PWM : PIN_LEFT_PWM,
+              swap_motors ? PIN_RIGHT_DIR : PIN_LEFT_DIR,
+              swap_encoders ? PIN_RIGHT_ENC_A : PIN_LEFT_ENC_A,
+              swap_encoders ? PIN_RIGHT_ENC_B : PIN_LEFT_ENC_B);
+  setup_wheel(&wheels[WHEEL_RIGHT], swap_motors ? PIN_LEFT_PWM : PIN_RIGHT_PWM,
+              swap_motors ? PIN_LEFT_DIR : PIN_RIGHT_DIR,
+              swap_encoders ? PIN_LEFT_ENC_A : PIN_RIGHT_ENC_A,
+              swap_encoders ? PIN_LEFT_ENC_B : PIN_RIGHT_ENC_B);
 
   struct sigaction sa;
   memset(&sa, 0, sizeof sa);

@@ -227,7 +227,14 @@ def test_handshake_announces_time_request_and_both_topics(sim: Sim) -> None:
     sim.wait(lambda: sim.frames_on(protocol.TOPIC_SUBSCRIBER))
     topics = [f.topic_id for f in sim.frames]
     assert topics[:3] == [protocol.TOPIC_TIME, protocol.TOPIC_PUBLISHER, protocol.TOPIC_SUBSCRIBER]
-    (pub,) = [decode_topic_info(f.payload) for f in sim.frames_on(protocol.TOPIC_PUBLISHER)]
+    pubs = [decode_topic_info(f.payload) for f in sim.frames_on(protocol.TOPIC_PUBLISHER)]
+    # speed, then the bring-up diagnostic wheel_diag (std_msgs/Int32MultiArray).
+    pub, diag = pubs
+    assert (diag.topic_id, diag.topic_name, diag.message_type) == (
+        int(config_value("TOPIC_ID_WHEEL_DIAG")),
+        "wheel_diag",
+        "std_msgs/Int32MultiArray",
+    )
     (sub,) = [decode_topic_info(f.payload) for f in sim.frames_on(protocol.TOPIC_SUBSCRIBER)]
     assert (pub.topic_id, pub.topic_name, pub.message_type, pub.md5sum) == (
         TOPIC_SPEED,

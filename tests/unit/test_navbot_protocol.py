@@ -262,6 +262,18 @@ def test_device_topics_and_md5s_match_config_h() -> None:
     assert defines["CMD_VEL_MSG_TYPE"].strip('"') == Twist._type
 
 
+def test_wheel_diag_topic_matches_config_h() -> None:
+    from std_msgs.msg import Int32MultiArray
+
+    from navbot import selftest
+
+    defines = _c_defines(CONFIG_H)
+    assert int(_c_number(defines["TOPIC_ID_WHEEL_DIAG"])) >= protocol.FIRST_DEVICE_TOPIC
+    assert defines["WHEEL_DIAG_MSG_MD5"].strip('"') == Int32MultiArray._md5sum
+    assert defines["WHEEL_DIAG_MSG_TYPE"].strip('"') == Int32MultiArray._type
+    assert defines["WHEEL_DIAG_TOPIC_NAME"].strip('"') == selftest.DIAG_TOPIC
+
+
 def test_node_defaults_match_config_h() -> None:
     defines = _c_defines(CONFIG_H)
     params = yaml.safe_load(NAVBOT_YAML.read_text())

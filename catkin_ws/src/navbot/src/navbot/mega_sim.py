@@ -12,6 +12,10 @@ Lookup order for each file: the command-line option, then the environment variab
 - ``--sim`` / ``NAVBOT_MEGA_SIM``: the harness, ``arduino/build/mega_sim``
 - ``--elf`` / ``NAVBOT_MEGA_ELF``: the firmware, ``arduino/build/navbot.elf``
 
+Wiring faults for testing ``rosrun navbot selftest`` pass straight through to the harness:
+``--invert-motor left|right``, ``--swap-encoder-ab left|right``, ``--swap-encoders``,
+``--swap-motors``, ``--drop-encoder left|right``, ``--ticks-scale K``.
+
 The harness prints ``READY <pty>`` and then JSON status lines on stdout; see
 ``arduino/sim/mega_sim.c``.
 """
@@ -38,10 +42,44 @@ def default_build_dir() -> Path:
     return repo_root() / "arduino" / "build"
 
 
-def build_command(
-    sim: Path, elf: Path, link: str | None, fast: bool, status_hz: float | None
+WHEELS = ("left", "right")
+
+
+def fault_args(
+    invert_motor: str | None = None,
+    swap_encoder_ab: str | None = None,
+    swap_encoders: bool = False,
+    swap_motors: bool = False,
+    drop_encoder: str | None = None,
+    ticks_scale: float | None = None,
 ) -> list[str]:
-    """The harness argv: ``[sim, --elf, elf, (--link PATH), (--fast), (--status-hz N)]``."""
+    """The harness's wiring-fault options (see arduino/sim/mega_sim.c); [] for a clean board."""
+    out: list[str] = []
+    for option, wheel in (
+        ("--invert-motor", invert_motor),
+        ("--swap-encoder-ab", swap_encoder_ab),
+        ("--drop-encoder", drop_encoder),
+    ):
+        if wheel is not None:
+            out += [option, wheel]
+    if swap_encoders:
+        out.append("--swap-encoders")
+    if swap_motors:
+        out.append("--swap-motors")
+    if ticks_scale is not None:
+        out += ["--ticks-scale", f"{ticks_scale:g}"]
+    return out
+
+
+def build_command(
+    sim: Path,
+    elf: Path,
+    link: str | None,
+    fast: bool,
+    status_hz: float | None,
+    faults: Sequence[str] = (),
+) -> list[str]:
+    """The harness argv: ``[sim, --elf, elf, (--link PATH), (--fast), (--status-hz N), *faults]``."""
     argv = [str(sim), "--elf", str(elf)]
     if link:
         argv += ["--link", link]
@@ -49,7 +87,7 @@ def build_command(
         argv.append("--fast")
     if status_hz is not None:
         argv += ["--status-hz", f"{status_hz:g}"]
-    return argv
+    return argv + list(faults)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -61,6 +99,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--status-hz", type=float, help="JSON status lines per sim second")
     parser.add_argument("--elf", type=Path, help=f"firmware ELF (env {ELF_ENV})")
     parser.add_argument("--sim", type=Path, help=f"simavr harness binary (env {SIM_ENV})")
+    faults = parser.add_argument_group("wiring faults (to test rosrun navbot selftest)")
+    faults.add_argument("--invert-motor", choices=WHEELS, help="that motor's leads swapped")
+    faults.add_argument("--swap-encoder-ab", choices=WHEELS, help="that encoder's A/B swapped")
+    faults.add_argument("--swap-encoders", action="store_true", help="left/right encoders swapped")
+    faults.add_argument("--swap-motors", action="store_true", help="left/right motors swapped")
+    faults.add_argument("--drop-encoder", choices=WHEELS, help="that encoder gives no edges")
+    faults.add_argument("--ticks-scale", type=float, help="encoder ticks per metre x K (0.1..10)")
     return parser
 
 
@@ -91,7 +136,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.status_hz is not None and args.status_hz < 0:
         print(f"mega_sim: --status-hz must be >= 0, got {args.status_hz:g}", file=sys.stderr)
         return 2
-    command = build_command(sim, elf, args.link, args.fast, args.status_hz)
+    if args.ticks_scale is not None and not 0.1 <= args.ticks_scale <= 10.0:
+        print(f"mega_sim: --ticks-scale must be 0.1..10, got {args.ticks_scale:g}", file=sys.stderr)
+        return 2
+    faults = fault_args(
+        args.invert_motor,
+        args.swap_encoder_ab,
+        args.swap_encoders,
+        args.swap_motors,
+        args.drop_encoder,
+        args.ticks_scale,
+    )
+    command = build_command(sim, elf, args.link, args.fast, args.status_hz, faults)
     sys.stdout.flush()
     os.execv(command[0], command)
     return 0  # not reached: execv replaces this process
