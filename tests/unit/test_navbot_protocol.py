@@ -263,9 +263,8 @@ def test_device_topics_and_md5s_match_config_h() -> None:
 
 
 def test_wheel_diag_topic_matches_config_h() -> None:
-    from std_msgs.msg import Int32MultiArray
-
     from navbot import selftest
+    from std_msgs.msg import Int32MultiArray
 
     defines = _c_defines(CONFIG_H)
     assert int(_c_number(defines["TOPIC_ID_WHEEL_DIAG"])) >= protocol.FIRST_DEVICE_TOPIC

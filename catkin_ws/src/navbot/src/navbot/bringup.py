@@ -38,7 +38,9 @@ TICKS_RATIO_TOLERANCE = 0.35
 resolution or gear ratio is a factor of 2 or more."""
 FLOOR_TOLERANCE = 0.03
 """Measured ticks per metre this far from config.h: change TICKS_PER_M."""
-MAX_OVERSHOOT_PCT = 25.0
+MAX_OVERSHOOT_PCT = 40.0
+"""The stock firmware overshoots 15-25 % on the simulated motors (feed-forward plus PI on a
+motor faster than PID_KF assumes); beyond this the gains are clearly too high."""
 MAX_STEADY_ERROR_PCT = 10.0
 MAX_RISE_TIME_S = 0.6
 SPEED_TRACK_TOLERANCE = 0.25
@@ -246,7 +248,9 @@ def _crossing_s(times: Sequence[float], values: Sequence[float], level: float) -
     return math.inf
 
 
-def step_metrics(times_s: Sequence[float], speeds_mps: Sequence[float], target_mps: float) -> StepMetrics:
+def step_metrics(
+    times_s: Sequence[float], speeds_mps: Sequence[float], target_mps: float
+) -> StepMetrics:
     """Rise time, overshoot and steady error of a step from rest to ``target_mps``.
 
     ``times_s`` (increasing, 0 = the step) and ``speeds_mps`` are the measured samples; a
@@ -304,8 +308,13 @@ def parse_seen(answer: str) -> Seen | None:
     if len(words) != 2:
         return None
     side = {"l": "LEFT", "left": "LEFT", "r": "RIGHT", "right": "RIGHT"}.get(words[0])
-    way = {"f": "FORWARD", "forward": "FORWARD", "b": "BACKWARD", "backward": "BACKWARD",
-           "back": "BACKWARD"}.get(words[1])
+    way = {
+        "f": "FORWARD",
+        "forward": "FORWARD",
+        "b": "BACKWARD",
+        "backward": "BACKWARD",
+        "back": "BACKWARD",
+    }.get(words[1])
     if side is None or way is None:
         return None
     return Seen[f"{side}_{way}"]
@@ -376,38 +385,52 @@ def wiring_faults(
     )
     if response.channel is Channel.NONE:
         if seen is None:
-            return [Fault(f"dead:{name}", f"{name}: no encoder counts while driven (duty up to "
-                          f"{response.peak_duty}): either {motor_dead}, or {enc_dead}; watch "
-                          "the wheel and answer the question to tell which")]
+            return [
+                Fault(
+                    f"dead:{name}",
+                    f"{name}: no encoder counts while driven (duty up to "
+                    f"{response.peak_duty}): either {motor_dead}, or {enc_dead}; watch "
+                    "the wheel and answer the question to tell which",
+                )
+            ]
         if seen is Seen.NOTHING:
             return [Fault(f"motor-dead:{name}", motor_dead)]
         if seen.wheel == wheel:
             return [Fault(f"encoder-dead:{name}", enc_dead)]
-        return [Fault("motors-swapped", motors_swapped),
-                Fault(f"encoder-dead:{other}", f"then: the {other} encoder gives no counts")]
+        return [
+            Fault("motors-swapped", motors_swapped),
+            Fault(f"encoder-dead:{other}", f"then: the {other} encoder gives no counts"),
+        ]
     if response.channel is Channel.OTHER:
         if seen is None:
-            return [Fault("crossed", f"{name}: driving the {name} motor moves the {other} "
-                          f"encoder: either {motors_swapped}, or {encoders_swapped}; watch the "
-                          "wheels and answer the question to tell which")]
+            return [
+                Fault(
+                    "crossed",
+                    f"{name}: driving the {name} motor moves the {other} "
+                    f"encoder: either {motors_swapped}, or {encoders_swapped}; watch the "
+                    "wheels and answer the question to tell which",
+                )
+            ]
         if seen.wheel == 1 - wheel:
             return [Fault("motors-swapped", motors_swapped)]
         return [Fault("encoders-swapped", encoders_swapped)]
     if response.reversed:
         if seen is None:
-            return [Fault(f"reversed:{name}", f"{name}: the encoder counts backward when the "
-                          f"wheel is driven forward: either {motor_fix} (if it turned "
-                          f"backward), or {enc_ab_fix} (if it turned forward)")]
+            return [
+                Fault(
+                    f"reversed:{name}",
+                    f"{name}: the encoder counts backward when the "
+                    f"wheel is driven forward: either {motor_fix} (if it turned "
+                    f"backward), or {enc_ab_fix} (if it turned forward)",
+                )
+            ]
         if seen.wheel == wheel and not seen.forward:
             return [Fault(f"motor-reversed:{name}", f"{name} motor turns backward: {motor_fix}")]
-        return [Fault(f"encoder-reversed:{name}",
-                      f"{name} encoder counts backward: {enc_ab_fix}")]
+        return [Fault(f"encoder-reversed:{name}", f"{name} encoder counts backward: {enc_ab_fix}")]
     return []
 
 
-def wheel_report(
-    wheel: int, segments: Sequence[Segment], config: FirmwareConfig
-) -> WheelReport:
+def wheel_report(wheel: int, segments: Sequence[Segment], config: FirmwareConfig) -> WheelReport:
     """Everything the runs of one commanded wheel say, when its wiring is sound or not."""
     mine = [s for s in segments if s.wheel == wheel]
     if not mine:
@@ -459,42 +482,63 @@ def tuning_faults(reports: Sequence[WheelReport], config: FirmwareConfig) -> lis
     """TICKS_PER_M and PID faults from the sound wheels' figures, with new config.h values."""
     faults: list[Fault] = []
     off = [
-        r for r in reports
+        r
+        for r in reports
         if r.top_speed_mps is not None
         and abs(r.top_speed_mps / config.nominal_top_speed_mps - 1.0) > TICKS_RATIO_TOLERANCE
     ]
     if off:
         ratio = statistics.fmean(r.top_speed_mps / config.nominal_top_speed_mps for r in off)
         names = " and ".join(WHEEL_NAMES[r.wheel] for r in off)
-        faults.append(Fault("ticks-per-m", (
-            f"TICKS_PER_M: the {names} encoder(s) report {ratio:.2f}x the speed their duty "
-            f"gives (PID_KF {config.pid_kf:g}: {config.nominal_top_speed_mps:.2f} m/s at full "
-            f"duty): change TICKS_PER_M from {config.ticks_per_m:g} to about "
-            f"{config.ticks_per_m * ratio:.0f}; measure it exactly on the floor with "
-            "_floor_distance_m:=1.0 (if the floor confirms TICKS_PER_M, set PID_KF to "
-            f"{config.pid_kf * ratio:.0f} instead)"
-        )))
+        faults.append(
+            Fault(
+                "ticks-per-m",
+                (
+                    f"TICKS_PER_M: the {names} encoder(s) report {ratio:.2f}x the speed their duty "
+                    f"gives (PID_KF {config.pid_kf:g}: {config.nominal_top_speed_mps:.2f} m/s at full "
+                    f"duty): change TICKS_PER_M from {config.ticks_per_m:g} to about "
+                    f"{config.ticks_per_m * ratio:.0f}; measure it exactly on the floor with "
+                    "_floor_distance_m:=1.0 (if the floor confirms TICKS_PER_M, set PID_KF to "
+                    f"{config.pid_kf * ratio:.0f} instead)"
+                ),
+            )
+        )
     steps = [r.step for r in reports if r.step is not None]
     if not off and steps:
         worst_overshoot = max(s.overshoot_pct for s in steps)
         worst_error = max(abs(s.steady_error_pct) for s in steps)
         worst_rise = max(s.rise_time_s for s in steps)
         if worst_overshoot > MAX_OVERSHOOT_PCT:
-            faults.append(Fault("pid-overshoot", (
-                f"PID overshoots {worst_overshoot:.0f} % (limit {MAX_OVERSHOOT_PCT:.0f} %): "
-                f"lower PID_KP from {config.pid_kp:g} to {config.pid_kp * 0.6:.0f} and PID_KI "
-                f"from {config.pid_ki:g} to {config.pid_ki * 0.6:.0f}"
-            )))
+            faults.append(
+                Fault(
+                    "pid-overshoot",
+                    (
+                        f"PID overshoots {worst_overshoot:.0f} % (limit {MAX_OVERSHOOT_PCT:.0f} %): "
+                        f"lower PID_KP from {config.pid_kp:g} to {config.pid_kp * 0.6:.0f} and PID_KI "
+                        f"from {config.pid_ki:g} to {config.pid_ki * 0.6:.0f}"
+                    ),
+                )
+            )
         elif worst_error > MAX_STEADY_ERROR_PCT:
-            faults.append(Fault("pid-steady", (
-                f"PID steady error {worst_error:.0f} % (limit {MAX_STEADY_ERROR_PCT:.0f} %): "
-                f"raise PID_KI from {config.pid_ki:g} to {config.pid_ki * 2:.0f}"
-            )))
+            faults.append(
+                Fault(
+                    "pid-steady",
+                    (
+                        f"PID steady error {worst_error:.0f} % (limit {MAX_STEADY_ERROR_PCT:.0f} %): "
+                        f"raise PID_KI from {config.pid_ki:g} to {config.pid_ki * 2:.0f}"
+                    ),
+                )
+            )
         elif worst_rise > MAX_RISE_TIME_S:
-            faults.append(Fault("pid-slow", (
-                f"PID rise time {worst_rise:.2f} s (limit {MAX_RISE_TIME_S:.1f} s): raise "
-                f"PID_KP from {config.pid_kp:g} to {config.pid_kp * 2:.0f}"
-            )))
+            faults.append(
+                Fault(
+                    "pid-slow",
+                    (
+                        f"PID rise time {worst_rise:.2f} s (limit {MAX_RISE_TIME_S:.1f} s): raise "
+                        f"PID_KP from {config.pid_kp:g} to {config.pid_kp * 2:.0f}"
+                    ),
+                )
+            )
     return faults
 
 
@@ -548,8 +592,13 @@ def floor_faults(result: FloorResult, config: FirmwareConfig) -> list[Fault]:
     """A TICKS_PER_M fault when the floor measurement disagrees with config.h."""
     if abs(result.mean_ticks_per_m / config.ticks_per_m - 1.0) <= FLOOR_TOLERANCE:
         return []
-    return [Fault("ticks-per-m", (
-        f"TICKS_PER_M: measured {result.mean_ticks_per_m:.0f} ticks per metre on the floor "
-        f"(left {result.ticks_per_m[0]:.0f}, right {result.ticks_per_m[1]:.0f}): change "
-        f"TICKS_PER_M from {config.ticks_per_m:g} to {result.mean_ticks_per_m:.0f}"
-    ))]
+    return [
+        Fault(
+            "ticks-per-m",
+            (
+                f"TICKS_PER_M: measured {result.mean_ticks_per_m:.0f} ticks per metre on the floor "
+                f"(left {result.ticks_per_m[0]:.0f}, right {result.ticks_per_m[1]:.0f}): change "
+                f"TICKS_PER_M from {config.ticks_per_m:g} to {result.mean_ticks_per_m:.0f}"
+            ),
+        )
+    ]

@@ -79,7 +79,7 @@ def build_command(
     status_hz: float | None,
     faults: Sequence[str] = (),
 ) -> list[str]:
-    """The harness argv: ``[sim, --elf, elf, (--link PATH), (--fast), (--status-hz N), *faults]``."""
+    """The harness argv: ``[sim, --elf, elf, (--link P), (--fast), (--status-hz N), *faults]``."""
     argv = [str(sim), "--elf", str(elf)]
     if link:
         argv += ["--link", link]
