@@ -187,6 +187,23 @@ def runaway(sample: Sample, wheel: int, target_mps: float, guard_duty: float) ->
     return abs(sample.duty[wheel]) > guard_duty and along < 0.5 * abs(target_mps)
 
 
+def should_abort(
+    samples: Sequence[Sample], wheel: int, target_mps: float, guard_duty: float
+) -> bool:
+    """True as soon as a run shows a wiring fault or a runaway, so a miswired wheel is never
+    driven on: the encoder counts against the command, only the other wheel's encoder counts,
+    or the duty passed ``guard_duty`` (see :func:`runaway`). ``samples[0]`` is the rest
+    baseline."""
+    if len(samples) < 2:
+        return False
+    first, last = samples[0], samples[-1]
+    own = (last.ticks[wheel] - first.ticks[wheel]) * math.copysign(1.0, target_mps)
+    other = abs(last.ticks[1 - wheel] - first.ticks[1 - wheel])
+    if own <= -MIN_COUNTS or (other >= MIN_COUNTS and abs(own) < MIN_COUNTS):
+        return True
+    return runaway(last, wheel, target_mps, guard_duty)
+
+
 def guard_duty_for(target_mps: float, config: FirmwareConfig) -> float:
     """Duty that no sound wheel needs at ``target_mps``: twice the feed-forward plus margin."""
     return min(float(config.pwm_max), 2.0 * config.pid_kf * abs(target_mps) + 40.0)
@@ -490,55 +507,39 @@ def tuning_faults(reports: Sequence[WheelReport], config: FirmwareConfig) -> lis
     if off:
         ratio = statistics.fmean(r.top_speed_mps / config.nominal_top_speed_mps for r in off)
         names = " and ".join(WHEEL_NAMES[r.wheel] for r in off)
-        faults.append(
-            Fault(
-                "ticks-per-m",
-                (
-                    f"TICKS_PER_M: the {names} encoder(s) report {ratio:.2f}x the speed their duty "
-                    f"gives (PID_KF {config.pid_kf:g}: {config.nominal_top_speed_mps:.2f} m/s at full "
-                    f"duty): change TICKS_PER_M from {config.ticks_per_m:g} to about "
-                    f"{config.ticks_per_m * ratio:.0f}; measure it exactly on the floor with "
-                    "_floor_distance_m:=1.0 (if the floor confirms TICKS_PER_M, set PID_KF to "
-                    f"{config.pid_kf * ratio:.0f} instead)"
-                ),
-            )
+        kf, top = config.pid_kf, config.nominal_top_speed_mps
+        text = (
+            f"TICKS_PER_M: the {names} encoder(s) report {ratio:.2f}x the speed their duty "
+            f"gives (PID_KF {kf:g}: {top:.2f} m/s at full duty): change TICKS_PER_M from "
+            f"{config.ticks_per_m:g} to about {config.ticks_per_m * ratio:.0f}; measure it "
+            "exactly on the floor with _floor_distance_m:=1.0 (if the floor confirms "
+            f"TICKS_PER_M, set PID_KF to {kf * ratio:.0f} instead)"
         )
+        faults.append(Fault("ticks-per-m", text))
     steps = [r.step for r in reports if r.step is not None]
     if not off and steps:
-        worst_overshoot = max(s.overshoot_pct for s in steps)
-        worst_error = max(abs(s.steady_error_pct) for s in steps)
-        worst_rise = max(s.rise_time_s for s in steps)
-        if worst_overshoot > MAX_OVERSHOOT_PCT:
-            faults.append(
-                Fault(
-                    "pid-overshoot",
-                    (
-                        f"PID overshoots {worst_overshoot:.0f} % (limit {MAX_OVERSHOOT_PCT:.0f} %): "
-                        f"lower PID_KP from {config.pid_kp:g} to {config.pid_kp * 0.6:.0f} and PID_KI "
-                        f"from {config.pid_ki:g} to {config.pid_ki * 0.6:.0f}"
-                    ),
-                )
+        overshoot = max(s.overshoot_pct for s in steps)
+        error = max(abs(s.steady_error_pct) for s in steps)
+        rise = max(s.rise_time_s for s in steps)
+        kp, ki = config.pid_kp, config.pid_ki
+        if overshoot > MAX_OVERSHOOT_PCT:
+            text = (
+                f"PID overshoots {overshoot:.0f} % (limit {MAX_OVERSHOOT_PCT:.0f} %): lower "
+                f"PID_KP from {kp:g} to {kp * 0.6:.0f} and PID_KI from {ki:g} to {ki * 0.6:.0f}"
             )
-        elif worst_error > MAX_STEADY_ERROR_PCT:
-            faults.append(
-                Fault(
-                    "pid-steady",
-                    (
-                        f"PID steady error {worst_error:.0f} % (limit {MAX_STEADY_ERROR_PCT:.0f} %): "
-                        f"raise PID_KI from {config.pid_ki:g} to {config.pid_ki * 2:.0f}"
-                    ),
-                )
+            faults.append(Fault("pid-overshoot", text))
+        elif error > MAX_STEADY_ERROR_PCT:
+            text = (
+                f"PID steady error {error:.0f} % (limit {MAX_STEADY_ERROR_PCT:.0f} %): raise "
+                f"PID_KI from {ki:g} to {ki * 2:.0f}"
             )
-        elif worst_rise > MAX_RISE_TIME_S:
-            faults.append(
-                Fault(
-                    "pid-slow",
-                    (
-                        f"PID rise time {worst_rise:.2f} s (limit {MAX_RISE_TIME_S:.1f} s): raise "
-                        f"PID_KP from {config.pid_kp:g} to {config.pid_kp * 2:.0f}"
-                    ),
-                )
+            faults.append(Fault("pid-steady", text))
+        elif rise > MAX_RISE_TIME_S:
+            text = (
+                f"PID rise time {rise:.2f} s (limit {MAX_RISE_TIME_S:.1f} s): raise PID_KP "
+                f"from {kp:g} to {kp * 2:.0f}"
             )
+            faults.append(Fault("pid-slow", text))
     return faults
 
 

@@ -24,7 +24,7 @@ import signal
 import sys
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, TextIO
@@ -247,7 +247,10 @@ class Session:
             stamp, left, right = self._last_speed
             data = tuple(msg.data)
             self.samples.append(
-                (stamp, Sample(stamp, (left, right), (data[0], data[1]), (data[2], data[3])))
+                (
+                    time.monotonic(),
+                    Sample(stamp, (left, right), (data[0], data[1]), (data[2], data[3])),
+                )
             )
 
     def connect(self, timeout_s: float, port: str) -> None:
@@ -283,8 +286,19 @@ class Session:
         """Zero Twist; the firmware also stops on its own 500 ms after the last command."""
         self.command(0.0, 0.0)
 
-    def _since(self, t0: float) -> list[Sample]:
-        return [s for stamp, s in list(self.samples) if stamp >= t0]
+    def _arrived_since(self, t0_mono: float) -> list[Sample]:
+        """Samples that arrived after ``t0_mono``, with the one before as the rest baseline,
+        timed from ``t0_mono``: the first by its arrival, the rest by the device's stamps
+        (so host load does not distort the step response, and a device clock that lags the
+        host's, as a loaded simulator's does, does not matter)."""
+        arrived = list(self.samples)
+        after = [i for i, (t, _) in enumerate(arrived) if t >= t0_mono]
+        if not after:
+            return []
+        start = max(0, after[0] - 1)
+        anchor_t, anchor = arrived[after[0]]
+        offset_s = anchor_t - t0_mono - anchor.t_s
+        return [Sample(s.t_s + offset_s, s.speed_mps, s.ticks, s.duty) for _, s in arrived[start:]]
 
     def settle(self) -> None:
         """Hold zero until both wheels read still (bounded)."""
@@ -302,48 +316,51 @@ class Session:
                     return
 
     def drive(
-        self, linear_mps: float, angular_rps: float, run_s: float, until: Any = None
-    ) -> tuple[list[Sample], bool, float]:
-        """Command one Twist for ``run_s`` (or until ``until(sample)`` is true), then stop.
+        self,
+        linear_mps: float,
+        angular_rps: float,
+        run_s: float,
+        until: Callable[[list[Sample]], bool] | None = None,
+    ) -> tuple[list[Sample], bool]:
+        """Command one Twist for ``run_s`` (or until ``until(samples so far)``), then stop.
 
-        Returns (samples from just before the start, True if ``until`` stopped it, t0 wall s).
+        Returns (the run's samples, baseline first, t_s from the first command; True if
+        ``until`` ended it).
         """
-        t0 = time.time()
-        start = time.monotonic()
-        seen = len(self.samples)
+        t0 = time.monotonic()
         next_cmd = 0.0
         stopped = False
+        count = len(self.samples)
         try:
-            while time.monotonic() - start < run_s and not stopped:
+            while time.monotonic() - t0 < run_s and not stopped:
                 now = time.monotonic()
                 if now >= next_cmd:
                     self.command(linear_mps, angular_rps)
                     next_cmd = now + CMD_PERIOD_S
                 self.host.spin_once()
-                if until is not None:
-                    fresh = list(self.samples)[seen:] if len(self.samples) > seen else []
-                    seen = len(self.samples)
-                    stopped = any(until(s) for _, s in fresh if s.t_s >= t0)
+                if until is not None and len(self.samples) != count:
+                    count = len(self.samples)
+                    stopped = until(self._arrived_since(t0))
         finally:
             self.stop()
-        return self._since(t0 - PRE_STEP_S), stopped, t0
+        return self._arrived_since(t0), stopped
 
     def run_wheel(self, wheel: int, target_mps: float, run_s: float) -> Segment:
-        """One commanded wheel at ``target_mps`` from rest, runaway-guarded; then settle."""
+        """One commanded wheel at ``target_mps`` from rest, stopped at the first sign of a
+        fault; then settle."""
         linear, angular = bringup.one_wheel_twist(wheel, target_mps, self.config.wheel_offset_m)
         guard = bringup.guard_duty_for(target_mps, self.config)
-        samples, aborted, t0 = self.drive(
+        samples, aborted = self.drive(
             linear,
             angular,
             run_s,
-            until=lambda s: (
-                bringup.runaway(s, wheel, target_mps, guard)
-                or max(abs(v) for v in s.speed_mps) > 2 * MAX_SELFTEST_SPEED_MPS
+            until=lambda got: (
+                bringup.should_abort(got, wheel, target_mps, guard)
+                or max(abs(v) for v in got[-1].speed_mps) > 2 * MAX_SELFTEST_SPEED_MPS
             ),
         )
         self.settle()
-        rebased = tuple(Sample(s.t_s - t0, s.speed_mps, s.ticks, s.duty) for s in samples)
-        return Segment(wheel, target_mps, rebased, aborted)
+        return Segment(wheel, target_mps, tuple(samples), aborted)
 
     def close(self) -> None:
         """Stop the motors and leave the device (best effort: the port may be gone)."""
@@ -543,12 +560,13 @@ def floor_test(session: Session, params: Params, stdin: TextIO) -> int:
         raise SelftestError("no samples from the board")
     start = session.samples[-1][1].ticks
 
-    def far_enough(s: Sample) -> bool:
+    def far_enough(got: list[Sample]) -> bool:
+        s = got[-1]
         return (abs(s.ticks[0] - start[0]) + abs(s.ticks[1] - start[1])) / 2 >= goal_ticks
 
     # Bounded: three times as long as the nominal distance takes at the floor speed.
     limit_s = 3.0 * params.floor_distance_m / FLOOR_SPEED_MPS
-    _, reached, _ = session.drive(FLOOR_SPEED_MPS, 0.0, limit_s, until=far_enough)
+    _, reached = session.drive(FLOOR_SPEED_MPS, 0.0, limit_s, until=far_enough)
     session.settle()
     end = session.samples[-1][1].ticks
     ticks = (end[0] - start[0], end[1] - start[1])
