@@ -281,7 +281,8 @@ def step_metrics(
     target = abs(target_mps)
     values = [v * sign for v in speeds_mps]
     # A sample taken at the step itself (t = 0) is the rest value the rise starts from.
-    rise = _crossing_s(times_s, values, 0.9 * target) - _crossing_s(times_s, values, 0.1 * target)
+    t90 = _crossing_s(times_s, values, 0.9 * target)
+    rise = t90 - _crossing_s(times_s, values, 0.1 * target) if math.isfinite(t90) else math.inf
     steady = values[min(len(values) - 1, int(len(values) * (1.0 - STEADY_FRACTION))) :]
     return StepMetrics(
         rise_time_s=rise,
