@@ -420,7 +420,7 @@ def describe_segment(segment: Segment, response: bringup.Response) -> str:
         bringup.Channel.OTHER: "the OTHER wheel's encoder",
         bringup.Channel.NONE: "no encoder",
     }[response.channel]
-    note = " (stopped early: duty rose while the wheel did not follow)" if segment.aborted else ""
+    note = " (stopped early: the wheel did not follow the command)" if segment.aborted else ""
     return (
         f"run {name:5s} {segment.target_mps:+.2f} m/s: ticks left {response.ticks[0]:+d} "
         f"right {response.ticks[1]:+d} -> {what} counted"
@@ -437,11 +437,18 @@ def describe_wheel(report: bringup.WheelReport, config: FirmwareConfig) -> list[
         f"{'CROSSED' if report.crossed else 'correct'}"
     ]
     if report.top_speed_mps is not None and report.ticks_per_m_estimate is not None:
+        ratio = report.top_speed_mps / config.nominal_top_speed_mps
+        agrees = abs(ratio - 1.0) <= bringup.TICKS_RATIO_TOLERANCE
         lines.append(
-            f"{name}: top speed {report.top_speed_mps:.2f} m/s (extrapolated to full duty); "
-            f"ticks per metre ~{report.ticks_per_m_estimate:.0f} if the motor is as PID_KF "
-            f"assumes (config.h TICKS_PER_M {config.ticks_per_m:g}; measure it on the floor "
-            "with _floor_distance_m:=1.0)"
+            f"{name}: top speed {report.top_speed_mps:.2f} m/s (extrapolated to full duty, "
+            f"{ratio:.2f}x PID_KF's nominal); ticks per metre "
+            + (
+                f"consistent with TICKS_PER_M {config.ticks_per_m:g}"
+                if agrees
+                else f"about {report.ticks_per_m_estimate:.0f}, NOT TICKS_PER_M "
+                f"{config.ticks_per_m:g}"
+            )
+            + " (measure it exactly on the floor: _floor_distance_m:=1.0)"
         )
     if report.step is not None and report.step_target_mps is not None:
         s = report.step
