@@ -226,7 +226,12 @@ def test_handshake_announces_time_request_and_both_topics(sim: Sim) -> None:
     sim.send(protocol.REQUEST_TOPICS_FRAME)
     sim.wait(lambda: sim.frames_on(protocol.TOPIC_SUBSCRIBER))
     topics = [f.topic_id for f in sim.frames]
-    assert topics[:3] == [protocol.TOPIC_TIME, protocol.TOPIC_PUBLISHER, protocol.TOPIC_SUBSCRIBER]
+    assert topics[:4] == [
+        protocol.TOPIC_TIME,
+        protocol.TOPIC_PUBLISHER,
+        protocol.TOPIC_PUBLISHER,
+        protocol.TOPIC_SUBSCRIBER,
+    ]
     pubs = [decode_topic_info(f.payload) for f in sim.frames_on(protocol.TOPIC_PUBLISHER)]
     # speed, then the bring-up diagnostic wheel_diag (std_msgs/Int32MultiArray).
     pub, diag = pubs
@@ -416,9 +421,10 @@ def test_two_instances_and_the_launcher(built: None, tmp_path: Path) -> None:
             port.write(protocol.REQUEST_TOPICS_FRAME)
             parser, frames = FrameParser(), []
             deadline = time.monotonic() + 10
-            while len(frames) < 3 and time.monotonic() < deadline:
+            while len(frames) < 4 and time.monotonic() < deadline:
                 frames += parser.feed(port.read(256))
-        assert [f.topic_id for f in frames[:3]] == [10, 0, 1]
+        # Time request, speed and wheel_diag publishers, cmd_vel subscriber.
+        assert [f.topic_id for f in frames[:4]] == [10, 0, 0, 1]
         other.connect()
     finally:
         other.close()
