@@ -36,6 +36,7 @@ class Selftest:
     def __init__(self, ros: RosEnv, sim: MegaSim, *params: str) -> None:
         self.sim = sim
         self.lines: list[str] = []
+        self.watch_t = 0.0
         self.proc = subprocess.Popen(
             ["rosrun", "navbot", "selftest", f"_port:={sim.link}", *params],
             env=ros.env,
@@ -56,8 +57,8 @@ class Selftest:
         self._queue.put(None)
 
     def seen(self) -> str:
-        """What a person watching the wheels saw during the last second: the answer code."""
-        recent = self.sim.since(time.monotonic() - 1.5)
+        """What a person watching the wheels saw since the WATCH line: the answer code."""
+        recent = self.sim.since(self.watch_t)
         best, code = WATCHED_MIN_MPS, "n"
         for status in recent:
             for side in ("left", "right"):
@@ -77,6 +78,8 @@ class Selftest:
             if line is None:
                 break
             self.lines.append(line)
+            if line.startswith("WATCH"):
+                self.watch_t = time.monotonic()
             if line.startswith("QUESTION"):
                 reply = answer(line) if answer else self.seen()
                 assert self.proc.stdin is not None

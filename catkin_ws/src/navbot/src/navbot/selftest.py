@@ -52,6 +52,7 @@ MAX_SELFTEST_SPEED_MPS = 0.3
 QUICK_SPEEDS_MPS = (0.2,)
 QUICK_RUN_S = 1.0
 FLOOR_SPEED_MPS = 0.1
+RUN_WALL_FACTOR = 3.0
 CMD_PERIOD_S = 0.05
 """Command rate while driving (20 Hz): well inside the firmware's 500 ms watchdog."""
 SERIAL_READ_TIMEOUT_S = 0.02
@@ -61,7 +62,8 @@ SETTLE_MIN_S = 0.3
 SETTLE_SPEED_MPS = 0.01
 PRE_STEP_S = 0.06
 """Samples up to this long before a run's first command are its rest baseline."""
-WATCH_RUN_S = 1.0
+WATCH_RUN_S = 0.6
+WATCH_PULSES = 3
 MAX_SAMPLES = 4000
 
 CONFIG_FILE = Path(__file__).resolve().parents[2] / "config" / "selftest.yaml"
@@ -322,43 +324,53 @@ class Session:
         run_s: float,
         until: Callable[[list[Sample]], bool] | None = None,
     ) -> tuple[list[Sample], bool]:
-        """Command one Twist for ``run_s`` (or until ``until(samples so far)``), then stop.
+        """Command one Twist for ``run_s`` of the device's time (or until ``until(samples so
+        far)``), then stop.
+
+        Device time, because a board's clock is what its dynamics run on: a loaded simulator
+        runs slower than the wall clock, and a run timed by the wall would be cut short.
+        The wall clock still bounds it (RUN_WALL_FACTOR x run_s + 1 s).
 
         Returns (the run's samples, baseline first, t_s from the first command; True if
         ``until`` ended it).
         """
         t0 = time.monotonic()
         next_cmd = 0.0
-        stopped = False
+        stopped = done = False
         count = len(self.samples)
         try:
-            while time.monotonic() - t0 < run_s and not stopped:
+            while not (stopped or done) and time.monotonic() - t0 < RUN_WALL_FACTOR * run_s + 1:
                 now = time.monotonic()
                 if now >= next_cmd:
                     self.command(linear_mps, angular_rps)
                     next_cmd = now + CMD_PERIOD_S
                 self.host.spin_once()
-                if until is not None and len(self.samples) != count:
+                if len(self.samples) != count:
                     count = len(self.samples)
-                    stopped = until(self._arrived_since(t0))
+                    got = self._arrived_since(t0)
+                    done = bool(got) and got[-1].t_s >= run_s
+                    stopped = until is not None and until(got)
         finally:
             self.stop()
         return self._arrived_since(t0), stopped
 
-    def run_wheel(self, wheel: int, target_mps: float, run_s: float) -> Segment:
+    def run_wheel(
+        self, wheel: int, target_mps: float, run_s: float, watching: bool = False
+    ) -> Segment:
         """One commanded wheel at ``target_mps`` from rest, stopped at the first sign of a
-        fault; then settle."""
+        fault (``watching``: only when the duty runs away, so the builder sees the wheel
+        turn); then settle."""
         linear, angular = bringup.one_wheel_twist(wheel, target_mps, self.config.wheel_offset_m)
         guard = bringup.guard_duty_for(target_mps, self.config)
-        samples, aborted = self.drive(
-            linear,
-            angular,
-            run_s,
-            until=lambda got: (
-                bringup.should_abort(got, wheel, target_mps, guard)
-                or max(abs(v) for v in got[-1].speed_mps) > 2 * MAX_SELFTEST_SPEED_MPS
-            ),
-        )
+
+        def until(got: list[Sample]) -> bool:
+            if max(abs(v) for v in got[-1].speed_mps) > 2 * MAX_SELFTEST_SPEED_MPS:
+                return True
+            if watching:
+                return bringup.runaway(got[-1], wheel, target_mps, guard)
+            return bringup.should_abort(got, wheel, target_mps, guard)
+
+        samples, aborted = self.drive(linear, angular, run_s, until=until)
         self.settle()
         return Segment(wheel, target_mps, tuple(samples), aborted)
 
@@ -388,12 +400,15 @@ def watch_and_ask(
     name = bringup.WHEEL_NAMES[wheel]
     out = session.out
     print(
-        f"WATCH the wheels: the firmware now drives its {name.upper()} output forward at "
-        f"{speed_mps:.2f} m/s for {run_s:g} s",
+        f"WATCH the wheels: the firmware now nudges its {name.upper()} output forward "
+        f"{WATCH_PULSES} times ({speed_mps:.2f} m/s, at most {run_s:g} s each)",
         file=out,
         flush=True,
     )
-    session.run_wheel(wheel, speed_mps, run_s)
+    # Short pulses from rest: each ends when the duty guard trips, so a miswired wheel
+    # never speeds up, yet turns often enough to be seen.
+    for _ in range(WATCH_PULSES):
+        session.run_wheel(wheel, speed_mps, run_s, watching=True)
     for _ in range(3):
         answer = ask(
             "which wheel turned, and which way? [lf = left forward, lb = left backward, "
