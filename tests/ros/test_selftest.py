@@ -21,10 +21,22 @@ from pathlib import Path
 
 import pytest
 from conftest import RosEnv
+from navbot import bringup
 from rostools import MegaSim
 
 pytestmark = pytest.mark.ros
 
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = bringup.read_config_h(ROOT / "arduino" / "navbot" / "config.h")
+TICKS = f"{CONFIG.ticks_per_m:g}"
+# The simulated motors' full-duty speeds (left, right), from the harness itself.
+SIM_FULL_DUTY_MPS = [
+    float(v)
+    for v in re.search(
+        r"motor_full_duty_mps\[WHEEL_COUNT\] = \{([\d.]+), ([\d.]+)\}",
+        (ROOT / "arduino" / "sim" / "mega_sim.c").read_text(),
+    ).groups()
+]
 WATCHED_MIN_MPS = 0.02
 """True wheel speed a person would see as turning."""
 SELFTEST_TIMEOUT_S = 90.0
@@ -118,8 +130,8 @@ def test_clean_board_is_all_good_and_plots_the_step(ros: RosEnv, tmp_path: Path)
             )
             assert runs and abs(abs(float(runs[0])) - 0.2) < 0.04, text
     tops = [float(m) for m in re.findall(r"top speed (\d\.\d+) m/s", text)]
-    # The simulated motors' full-duty speeds are 0.93 (left) and 1.06 m/s (right).
-    assert len(tops) == 2 and abs(tops[0] - 0.93) < 0.1 and abs(tops[1] - 1.06) < 0.1, text
+    assert len(tops) == 2, text
+    assert all(abs(top - sim) < 0.1 for top, sim in zip(tops, SIM_FULL_DUTY_MPS, strict=True))
     assert len(re.findall(r"rise time \(10-90 %\) 0\.\d\d s", text)) == 2, text
 
 
@@ -174,10 +186,10 @@ def test_ticks_scale_is_found_off_the_ground_and_measured_on_the_floor(
     test = Selftest(ros, sim, "_quick:=true", "_plot:=")
     rc, lines = test.run()
     (verdict,) = test.verdicts()
-    match = re.search(r"change TICKS_PER_M from 3965 to about (\d+)", verdict)
+    match = re.search(rf"change TICKS_PER_M from {TICKS} to about (\d+)", verdict)
     assert match, lines
     # Off the ground it is an estimate from the duty (the motors are 7 % off nominal).
-    assert abs(int(match.group(1)) / (2 * 3965) - 1) < 0.15, verdict
+    assert abs(int(match.group(1)) / (2 * CONFIG.ticks_per_m) - 1) < 0.15, verdict
     assert rc == 1
 
     def travel_m() -> float:
@@ -197,20 +209,24 @@ def test_ticks_scale_is_found_off_the_ground_and_measured_on_the_floor(
     floor = Selftest(ros, sim, "_floor_distance_m:=0.3")
     rc, lines = floor.run(answer=tape)
     (verdict,) = floor.verdicts()
-    match = re.search(r"change TICKS_PER_M from 3965 to (\d+)", verdict)
+    match = re.search(rf"change TICKS_PER_M from {TICKS} to (\d+)", verdict)
     assert match, lines
-    assert abs(int(match.group(1)) / (2 * 3965) - 1) < 0.02, verdict
+    assert abs(int(match.group(1)) / (2 * CONFIG.ticks_per_m) - 1) < 0.02, verdict
     assert rc == 1
 
 
-def test_port_absent_or_busy_is_one_clear_line(ros: RosEnv, tmp_path: Path) -> None:
-    absent = subprocess.run(
-        ["rosrun", "navbot", "selftest", f"_port:={tmp_path / 'nothing'}"],
+def run_to_end(ros: RosEnv, port: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        ["rosrun", "navbot", "selftest", f"_port:={port}"],
         env=ros.env,
         capture_output=True,
         text=True,
         timeout=30,
     )
+
+
+def test_port_absent_or_busy_is_one_clear_line(ros: RosEnv, tmp_path: Path) -> None:
+    absent = run_to_end(ros, tmp_path / "nothing")
     assert absent.returncode == 2
     assert absent.stderr.strip().splitlines() == [
         f"selftest: ~port {tmp_path / 'nothing'} does not exist: is the board plugged in "
@@ -219,13 +235,7 @@ def test_port_absent_or_busy_is_one_clear_line(ros: RosEnv, tmp_path: Path) -> N
     sim = start(ros, tmp_path)
     holder = os.open(sim.link, os.O_RDWR | os.O_NOCTTY)
     try:
-        busy = subprocess.run(
-            ["rosrun", "navbot", "selftest", f"_port:={sim.link}"],
-            env=ros.env,
-            capture_output=True,
-            text=True,
-            timeout=30,
-        )
+        busy = run_to_end(ros, sim.link)
     finally:
         os.close(holder)
     assert busy.returncode == 2

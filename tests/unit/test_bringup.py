@@ -246,11 +246,13 @@ def test_parse_seen(answer: str, seen: Seen | None) -> None:
 
 
 def test_floor_measurement() -> None:
-    result = bringup.floor_ticks_per_m((3965, -3965), 0.5)
-    assert result.mean_ticks_per_m == pytest.approx(7930)
+    # The configured ticks over half a metre: the wheels really give twice TICKS_PER_M.
+    ticks = round(CONFIG.ticks_per_m)
+    result = bringup.floor_ticks_per_m((ticks, -ticks), 0.5)
+    assert result.mean_ticks_per_m == pytest.approx(2 * ticks)
     (fault,) = bringup.floor_faults(result, CONFIG)
-    assert f"change TICKS_PER_M from {CONFIG.ticks_per_m:g} to 7930" in fault.text
-    near = bringup.floor_ticks_per_m((3965, 3990), 1.0)
+    assert f"change TICKS_PER_M from {CONFIG.ticks_per_m:g} to {2 * ticks}" in fault.text
+    near = bringup.floor_ticks_per_m((ticks, round(ticks * 1.01)), 1.0)
     assert bringup.floor_faults(near, CONFIG) == []
     with pytest.raises(bringup.BringupError):
         bringup.floor_ticks_per_m((1, 1), 0.0)
