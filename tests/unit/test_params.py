@@ -62,3 +62,35 @@ def test_feed_forward_parameters_reach_the_controller_and_the_filter():
     cal = params.calibration(p)
     assert params.proportional_config(p, cal).feedforward_gain == 0.8
     assert params.tracking_config(p).distance.speed_window_s == 0.7
+
+
+@pytest.mark.parametrize(
+    ("overrides", "name"),
+    [
+        ({"confidence": 2}, "confidence"),
+        ({"track_low_confidence": -0.1}, "track_low_confidence"),
+        ({"threads": -4}, "threads"),
+        ({"threads": 100000}, "threads"),
+        ({"track_lost_frames": -4}, "track_lost_frames"),
+        ({"stale_timeout_s": 1e9}, "stale_timeout_s"),
+    ],
+)
+def test_issue_10_values_are_refused_by_the_name_typed(overrides, name):
+    with pytest.raises(params.ParamError, match=f"~{name}\\b"):
+        params.validate(params.resolve(overrides))
+
+
+def test_every_refused_number_names_the_parameter_typed():
+    """Each numeric parameter, set to a few odd values: any refusal names it, never an
+    internal field name (the tracker's high_score, the controller's fields)."""
+    for name, default in params.defaults().items():
+        if isinstance(default, bool) or not isinstance(default, (int, float)):
+            continue
+        for bad in (-4, 0, 2, 1e9):
+            try:
+                p = params.resolve({name: bad})
+                params.validate(p)
+                params.calibration(p)
+                params.region_config(p, 640)
+            except params.ParamError as exc:
+                assert f"~{name}" in str(exc), (name, bad, str(exc))

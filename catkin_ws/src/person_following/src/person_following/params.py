@@ -35,7 +35,15 @@ _PARAM_OF_FIELD = {
     "turn_rps": "search_turn_rps",
     "turn_time_s": "search_time_s",
     "lost_max_frames": "track_lost_frames",
+    # The tracker's thresholds are the detector's: name what the user typed.
+    "high_score": "confidence",
+    "low_score": "track_low_confidence",
+    "new_track_score": "confidence",
 }
+MAX_THREADS = 64
+"""More inference threads than this is a typo, not a machine."""
+MAX_STALE_TIMEOUT_S = 10.0
+"""A longer frame timeout would keep a stale command alive: refused."""
 
 
 def _named(exc: Exception) -> ParamError:
@@ -222,8 +230,28 @@ def pipeline(p: dict[str, Any], detector: PersonDetector, calibration: Calibrati
 
 def validate(p: dict[str, Any]) -> None:
     """Checks the constructors do not make, each naming its parameter."""
-    if p["stale_timeout_s"] <= 0:
-        raise ParamError(f"parameter ~stale_timeout_s must be > 0, got {p['stale_timeout_s']}")
+    if not 0 < p["stale_timeout_s"] <= MAX_STALE_TIMEOUT_S:
+        raise ParamError(
+            f"parameter ~stale_timeout_s must be in (0, {MAX_STALE_TIMEOUT_S:g}], "
+            f"got {p['stale_timeout_s']}"
+        )
+    # Checked here, before the objects they build, so the error names what the user typed
+    # (the tracker calls ~confidence "high_score").
+    for name in ("confidence", "track_low_confidence", "nms"):
+        if not 0.0 <= p[name] <= 1.0:
+            raise ParamError(f"parameter ~{name} must be in [0, 1], got {p[name]}")
+    if not 0 <= p["threads"] <= MAX_THREADS:
+        raise ParamError(
+            f"parameter ~threads must be in [0, {MAX_THREADS}] (0 = the library's choice), "
+            f"got {p['threads']}"
+        )
+    if p["track_lost_frames"] < 0:
+        raise ParamError(f"parameter ~track_lost_frames must be >= 0, got {p['track_lost_frames']}")
+    if not 0.0 <= p["moving_deadband_m"] <= p["distance_deadband_m"]:
+        raise ParamError(
+            f"parameters ~moving_deadband_m ({p['moving_deadband_m']}) and "
+            f"~distance_deadband_m ({p['distance_deadband_m']}): need 0 <= moving <= distance"
+        )
     for name in ("focal_length_px", "person_width_m"):
         if p[name] < 0:
             raise ParamError(
