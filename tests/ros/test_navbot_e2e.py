@@ -170,7 +170,8 @@ def test_drive_stop_and_nan(rig) -> None:
     assert_steady(sim, speed, odom)
     odom_before = odom.msgs[-1][1].pose.pose.position
 
-    # 2. Stop publishing: the firmware's watchdog stops the wheels.
+    # 2. Stop publishing: navbot's ~cmd_timeout_s sends zero (the firmware's watchdog is
+    # the second line behind it).
     cmd.command = None
     time.sleep(0.15)
     last_cmd_s = cmd.last_sent

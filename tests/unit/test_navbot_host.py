@@ -62,7 +62,7 @@ def make_host(stream: FakeStream, clock: Clock, **kw: object) -> tuple[Rosserial
         lookup=CLASSES.get,
         on_publication=lambda ep, msg: seen["pubs"].append((ep.name, msg)),
         on_endpoint=lambda ep: seen["endpoints"].append(ep.name),
-        on_fault=seen["faults"].append,
+        on_fault=lambda _reason, text: seen["faults"].append(text),
         on_device_log=lambda level, text: seen["logs"].append((level, text)),
         decode_errors=(genpy.DeserializationError,),
         wall_time_s=lambda: 1_700_000_000.25,
@@ -182,6 +182,40 @@ def test_handshake_is_retried_until_answered_then_lost_sync_is_detected() -> Non
     assert stream.sent_frames() == [Frame(protocol.TOPIC_PUBLISHER, b"")]
     assert "lost sync" in seen["faults"][-1]
     assert host.subscriber("cmd_vel") is None  # forgotten until announced again
+
+
+def test_a_lost_cmd_vel_topic_info_is_asked_for_again_until_it_comes() -> None:
+    """Issue 10.1: the device's cmd_vel TopicInfo is lost to a corrupted byte; its 20 Hz
+    /speed keeps the link "in sync", yet the host must not stay deaf to commands."""
+    stream, clock = FakeStream(), Clock()
+    host, seen = make_host(stream, clock, handshake_retry_s=1.0, required_subscribers=("cmd_vel",))
+    host.start()
+    stream.sent_frames()
+    stream.incoming += encode_frame(protocol.TOPIC_TIME, protocol.encode_time(0, 0))
+    stream.incoming += encode_frame(protocol.TOPIC_PUBLISHER, protocol.encode_topic_info(SPEED))
+    cmd_vel_info = encode_frame(protocol.TOPIC_SUBSCRIBER, protocol.encode_topic_info(CMD_VEL))
+    broken = bytearray(cmd_vel_info)
+    broken[len(broken) // 2] ^= 0x10
+    stream.incoming += bytes(broken)
+    while stream.incoming:
+        host.spin_once()
+    assert host.synced and not host.ready and host.missing_subscribers() == ["cmd_vel"]
+    assert not host.publish("cmd_vel", Twist())  # refused, and counted
+    requests = 0
+    for _ in range(3):  # the device keeps publishing speed; the host keeps asking
+        clock.now_s += 0.6
+        stream.incoming += encode_frame(100, speed_payload(0.0, 0.0))
+        host.spin_once()
+        requests += stream.sent_frames().count(Frame(protocol.TOPIC_PUBLISHER, b""))
+    assert requests >= 1 and host.faults.handshake_retries == requests
+    assert "has not announced cmd_vel" in seen["faults"][-1]
+    assert "1 send refused" in host.error_report()
+    stream.incoming += cmd_vel_info  # the device answers the new request
+    host.spin_once()
+    assert host.ready and host.publish("cmd_vel", Twist())
+    clock.now_s += 1.5
+    host.spin_once()
+    assert Frame(protocol.TOPIC_PUBLISHER, b"") not in stream.sent_frames()  # asking stops
 
 
 def test_publication_on_unknown_topic_triggers_a_new_handshake() -> None:

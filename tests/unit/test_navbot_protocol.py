@@ -270,6 +270,9 @@ def test_node_defaults_match_config_h() -> None:
     assert math.isclose(params["max_linear_mps"], _c_number(defines["MAX_LINEAR_MPS"]))
     assert math.isclose(params["max_angular_rps"], _c_number(defines["MAX_ANGULAR_RADPS"]))
     assert params["baud"] == int(_c_number(defines["SERIAL_BAUD"]))
+    assert math.isclose(params["max_wheel_speed_mps"], _c_number(defines["MAX_WHEEL_SPEED_MPS"]))
+    # The host's command timeout stops the wheels before the firmware's watchdog would.
+    assert params["cmd_timeout_s"] * 1000 < _c_number(defines["CMD_TIMEOUT_MS"])
     # A quiet device only time-syncs; the host must wait longer than that before re-syncing.
     assert params["sync_timeout_s"] * 1000 > _c_number(defines["TIME_SYNC_PERIOD_MS"])
 

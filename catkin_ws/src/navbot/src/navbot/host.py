@@ -60,6 +60,8 @@ class HostFaults:
     """Payloads that did not deserialize (TopicInfo, Time, Log or a device message)."""
     send_refused: int = 0
     """Host messages not sent: no such device subscriber, wrong type, or too big."""
+    handshake_retries: int = 0
+    """Topic requests repeated because a required topic was still not announced."""
     too_many_endpoints: int = 0
 
 
@@ -71,6 +73,7 @@ class _Snapshot:
     truncated: int = 0
     bad_message: int = 0
     unknown_topic: int = 0
+    send_refused: int = 0
 
 
 def _no_param(_name: str) -> tuple[tuple[int, ...], tuple[float, ...], tuple[str, ...]] | None:
@@ -89,7 +92,8 @@ class RosserialHost:
       * ``on_publication(endpoint, msg)``: the device published ``msg`` (an instance of
         ``endpoint.msg_class``).
       * ``on_endpoint(endpoint)``: a TopicInfo was accepted (also when re-announced).
-      * ``on_fault(text)``: one human-readable line per discrete fault.
+      * ``on_fault(reason, text)``: one human-readable line per discrete fault; ``reason``
+        is a short fixed key ("lost_sync", "handshake_incomplete", ...) for rate limiting.
       * ``on_device_log(level, text)``: a rosserial_msgs/Log from the device.
       * ``param_lookup(name)``: answer to a device getParam, ``(ints, floats, strings)`` or
         None for "not set".
@@ -100,7 +104,7 @@ class RosserialHost:
     """Message type name ("geometry_msgs/Twist") -> installed class, or None."""
     on_publication: Callable[[Endpoint, Any], None]
     on_endpoint: Callable[[Endpoint], None] = lambda _ep: None
-    on_fault: Callable[[str], None] = lambda _text: None
+    on_fault: Callable[[str, str], None] = lambda _reason, _text: None
     on_device_log: Callable[[int, str], None] = lambda _level, _text: None
     param_lookup: Callable[[str], Any] = _no_param
     decode_errors: tuple[type[BaseException], ...] = (struct.error, ValueError)
@@ -115,6 +119,10 @@ class RosserialHost:
     """Re-send the topic request this often until a TopicInfo arrives."""
     frame_timeout_s: float = DEFAULT_FRAME_TIMEOUT_S
     max_payload: int = protocol.MAX_PAYLOAD_BYTES
+    required_subscribers: tuple[str, ...] = ()
+    """Device subscribers the host needs (the node: cmd_vel). Until the device has announced
+    every one of them with an installed type, the topic request is repeated every
+    ``handshake_retry_s``: a TopicInfo lost to line noise must not leave the robot deaf."""
 
     parser: FrameParser = field(init=False)
     faults: HostFaults = field(default_factory=HostFaults, init=False)
@@ -123,6 +131,8 @@ class RosserialHost:
     frames_in: int = field(default=0, init=False)
     synced: bool = field(default=False, init=False)
     """True once the device answered the last topic request with a TopicInfo."""
+    requests: int = field(default=0, init=False)
+    """Topic requests sent in this session."""
 
     def __post_init__(self) -> None:
         self.parser = FrameParser(max_payload=self.max_payload)
@@ -145,6 +155,7 @@ class RosserialHost:
     def request_topics(self) -> None:
         """Send the handshake request; the device answers with its TopicInfos."""
         self._last_request_s = self.clock_s()
+        self.requests += 1
         self._write(protocol.REQUEST_TOPICS_FRAME)
 
     def start(self) -> None:
@@ -153,6 +164,19 @@ class RosserialHost:
         self._last_frame_s = now
         self._last_byte_s = now
         self.request_topics()
+
+    def missing_subscribers(self) -> list[str]:
+        """The required device subscribers not (yet) announced with an installed type."""
+        return [
+            name
+            for name in self.required_subscribers
+            if (ep := self.subscriber(name)) is None or ep.msg_class is None
+        ]
+
+    @property
+    def ready(self) -> bool:
+        """Synced, and every required device subscriber is known: commands can be sent."""
+        return self.synced and not self.missing_subscribers()
 
     def subscriber(self, topic_name: str) -> Endpoint | None:
         """The device subscriber called ``topic_name`` (latest announcement), if any."""
@@ -222,15 +246,25 @@ class RosserialHost:
         if self.synced and now - self._last_frame_s > self.sync_timeout_s:
             self.faults.lost_sync += 1
             self.on_fault(
+                "lost_sync",
                 f"lost sync with device: no frame for {now - self._last_frame_s:.1f} s "
-                f"(sync_timeout_s {self.sync_timeout_s:g}); requesting topics again"
+                f"(sync_timeout_s {self.sync_timeout_s:g}); requesting topics again",
             )
             self.synced = False
             self.publishers.clear()
             self.subscribers.clear()
             self._last_frame_s = now
             self.request_topics()
-        elif not self.synced and now - self._last_request_s > self.handshake_retry_s:
+        elif not self.ready and now - self._last_request_s > self.handshake_retry_s:
+            if self.synced:
+                # The device answered, but a TopicInfo we need was lost (a corrupted byte
+                # at start-up, a bootloader's noise): ask again rather than stay deaf.
+                self.faults.handshake_retries += 1
+                self.on_fault(
+                    "handshake_incomplete",
+                    f"device has not announced {', '.join(self.missing_subscribers())} "
+                    f"after {self.requests} topic request(s); asking again",
+                )
             self.request_topics()
 
     def handle_frame(self, frame: Frame) -> None:
@@ -259,12 +293,15 @@ class RosserialHost:
             info = protocol.decode_topic_info(frame.payload)
         except RosserialError as exc:
             self.faults.bad_message += 1
-            self.on_fault(f"malformed TopicInfo from device: {exc}")
+            self.on_fault("bad_topic_info", f"malformed TopicInfo from device: {exc}")
             return
         table = self.publishers if is_publisher else self.subscribers
         if info.topic_id not in table and len(table) >= MAX_ENDPOINTS:
             self.faults.too_many_endpoints += 1
-            self.on_fault(f"device declares more than {MAX_ENDPOINTS} endpoints; ignoring more")
+            self.on_fault(
+                "too_many_endpoints",
+                f"device declares more than {MAX_ENDPOINTS} endpoints; ignoring more",
+            )
             return
         self.synced = True
         msg_class = self.lookup(info.message_type)
@@ -272,14 +309,16 @@ class RosserialHost:
         if msg_class is None:
             self.faults.unknown_type += 1
             self.on_fault(
+                "unknown_type",
                 f"device {kind} '{info.topic_name}' uses {info.message_type}, "
-                "which is not installed; ignoring it"
+                "which is not installed; ignoring it",
             )
         elif msg_class._md5sum != info.md5sum:
             self.faults.md5_mismatch += 1
             self.on_fault(
+                "md5_mismatch",
                 f"device {kind} '{info.topic_name}' {info.message_type} md5 {info.md5sum} "
-                f"!= installed {msg_class._md5sum}; ignoring it"
+                f"!= installed {msg_class._md5sum}; ignoring it",
             )
             msg_class = None
         endpoint = Endpoint(info, is_publisher, msg_class)
@@ -340,6 +379,7 @@ class RosserialHost:
             errors.truncated,
             self.faults.bad_message,
             self.faults.unknown_topic,
+            self.faults.send_refused,
         )
         before = self._reported
         self._reported = now

@@ -5,10 +5,15 @@
 * Every device publication is republished on a ROS topic of the same name (``speed`` ->
   ``/speed``) with the installed message class; every device subscriber other than
   ``cmd_vel`` is fed from the ROS topic of its name.
-* ``/cmd_vel`` (geometry_msgs/Twist) is checked (NaN/inf -> zero, logged once per burst),
-  clamped to the limits and relayed to the device's ``cmd_vel`` subscriber.
+* ``/cmd_vel`` (geometry_msgs/Twist) is checked (NaN/inf -> zero), clamped to the limits
+  and relayed to the device's ``cmd_vel`` subscriber: only the newest, paced to the baud
+  rate, and zero once no fresh command came for ``~cmd_timeout_s`` (navbot.command).
+* While the ROS master is gone only zero is sent; a new master restarts the node in place
+  (navbot.masterwatch).
+* Repeated fault lines are rate-limited per reason (navbot.ratelog).
 * ``/odom`` (nav_msgs/Odometry) is integrated from the device's ``speed`` publication
-  (geometry_msgs/Vector3Stamped: x left, y right wheel m/s, stamped by the device).
+  (geometry_msgs/Vector3Stamped: x left, y right wheel m/s, stamped by the device); a
+  sample with an impossible speed (corruption that passed the checksum) is dropped.
 * The serial port is reopened every ``reconnect_period_s`` while it is missing or failing.
   On shutdown a zero Twist and then the tx-stop frame are sent.
 """
@@ -30,9 +35,11 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry as OdometryMsg
 from roslib.message import get_message_class
 
-from navbot import odometry
+from navbot import masterwatch, odometry
+from navbot.command import CommandGate, send_period_s
 from navbot.host import MAX_ENDPOINTS, Endpoint, RosserialHost
 from navbot.protocol import (
+    FRAME_OVERHEAD,
     LOG_ERROR,
     LOG_FATAL,
     LOG_INFO,
@@ -40,6 +47,7 @@ from navbot.protocol import (
     MAX_PAYLOAD_BYTES,
     RosserialError,
 )
+from navbot.ratelog import DEFAULT_PERIOD_S, RateLimitedLog
 
 CMD_VEL_TOPIC = "cmd_vel"
 """ROS topic and device subscriber carrying velocity commands."""
@@ -52,8 +60,12 @@ SERIAL_READ_TIMEOUT_S = 0.02
 """Longest a spin blocks on the port: bounds the /cmd_vel relay latency."""
 SERIAL_WRITE_TIMEOUT_S = 1.0
 """A device that stops reading for this long is treated as lost."""
-ERROR_REPORT_PERIOD_S = 1.0
+ERROR_REPORT_PERIOD_S = DEFAULT_PERIOD_S
 """Framing error counts are summarised in at most one log line this often."""
+TWIST_FRAME_BYTES = FRAME_OVERHEAD + 6 * 8
+"""A geometry_msgs/Twist frame on the wire (6 float64)."""
+MASTER_HOLD = "master"
+"""The hold reason while the ROS master is gone."""
 ODOM_MAX_DT_S = 0.5
 """Longest gap between speed samples that is still integrated (longer: a reconnect)."""
 PUBLISHER_QUEUE_SIZE = 10
@@ -80,6 +92,8 @@ class NodeConfig:
     odom_frame: str
     base_frame: str
     track_width_m: float
+    max_wheel_speed_mps: float
+    cmd_timeout_s: float
 
 
 def load_defaults(path: Path = CONFIG_FILE) -> dict[str, Any]:
@@ -117,6 +131,8 @@ def validate(raw: dict[str, Any]) -> NodeConfig:
         odom_frame=_name("odom_frame", raw["odom_frame"]),
         base_frame=_name("base_frame", raw["base_frame"]),
         track_width_m=_positive_number("track_width_m", raw["track_width_m"]),
+        max_wheel_speed_mps=_positive_number("max_wheel_speed_mps", raw["max_wheel_speed_mps"]),
+        cmd_timeout_s=_positive_number("cmd_timeout_s", raw["cmd_timeout_s"]),
     )
 
 
@@ -166,16 +182,22 @@ class NavbotBridge:
     def __init__(self, config: NodeConfig) -> None:
         self.config = config
         self._lock = threading.Lock()
-        # Newest command per device subscriber topic; the serial loop sends and clears them.
+        # Newest message per relayed device subscriber topic (not cmd_vel: the gate has
+        # that); the serial loop sends and clears them.
         self._pending: dict[str, Any] = {}
-        self._nan_burst = False
+        self._gate = CommandGate(
+            Twist(),
+            timeout_s=config.cmd_timeout_s,
+            period_s=send_period_s(TWIST_FRAME_BYTES, config.baud),
+        )
+        self.faults = RateLimitedLog(rospy.logwarn)
         self._cmd_vel_announced = False
         self._stop = threading.Event()
         self._publishers: dict[str, rospy.Publisher] = {}
         self._relays: dict[str, rospy.Subscriber] = {}
-        self._odometry = odometry.Odometry(config.track_width_m, ODOM_MAX_DT_S)
-        self._last_speed_s: float | None = None
-        self._last_stamp_s: float | None = None
+        self._odometry = odometry.WheelOdometry(
+            config.track_width_m, config.max_wheel_speed_mps, ODOM_MAX_DT_S
+        )
         self._odom_pub = rospy.Publisher(ODOM_TOPIC, OdometryMsg, queue_size=PUBLISHER_QUEUE_SIZE)
         self._cmd_sub = rospy.Subscriber(CMD_VEL_TOPIC, Twist, self._on_cmd_vel, queue_size=1)
 
@@ -183,15 +205,25 @@ class NavbotBridge:
 
     def _on_cmd_vel(self, msg: Twist) -> None:
         if not is_finite_twist(msg):
-            if not self._nan_burst:
-                rospy.logwarn("navbot: /cmd_vel with NaN or inf refused; sending zero instead")
-            self._nan_burst = True
-            command = Twist()
-        else:
-            self._nan_burst = False
-            command = clamp_twist(msg, self.config.max_linear_mps, self.config.max_angular_rps)
+            with self._lock:
+                self._gate.refuse()
+            self.faults("nan_cmd_vel", "navbot: /cmd_vel with NaN or inf refused; sending zero")
+            return
+        command = clamp_twist(msg, self.config.max_linear_mps, self.config.max_angular_rps)
         with self._lock:
-            self._pending[CMD_VEL_TOPIC] = command
+            self._gate.offer(command)
+
+    # --- holds: only zero goes to the wheels while any is set ---
+
+    def hold(self, reason: str) -> None:
+        """Send only zero until release(reason) (thread-safe). E.g. the master is gone."""
+        with self._lock:
+            self._gate.hold(reason)
+
+    def release(self, reason: str) -> None:
+        """Drop a hold; the wheels move again with the next fresh /cmd_vel (thread-safe)."""
+        with self._lock:
+            self._gate.release(reason)
 
     def _relay(self, topic_name: str) -> Any:
         def callback(msg: Any) -> None:
@@ -243,31 +275,30 @@ class NavbotBridge:
 
     def _on_publication(self, endpoint: Endpoint, msg: Any) -> None:
         try:
+            is_speed = endpoint.name == SPEED_TOPIC and endpoint.info.message_type == SPEED_MSG_TYPE
+            if is_speed and not self._integrate_speed(msg):
+                return  # impossible: not a measurement, not republished
             publisher = self._publishers.get(endpoint.name)
             if publisher is not None:
                 publisher.publish(msg)
-            if endpoint.name == SPEED_TOPIC and endpoint.info.message_type == SPEED_MSG_TYPE:
-                self._integrate_speed(msg)
         except rospy.ROSException:
             # Topics close while ROS shuts down; the serial loop still has to stop the board.
             if not rospy.is_shutdown():
                 raise
 
-    def _integrate_speed(self, msg: Any) -> None:
-        # Each sample holds until the next one. The device's own stamps give the interval
-        # without serial and scheduling jitter; the arrival interval is the fallback (an
-        # unstamped device). z is the device's control period, not the publish period.
-        now_s = time.monotonic()
-        stamp_s = msg.header.stamp.to_sec()
-        if stamp_s > 0.0 and self._last_stamp_s is not None and stamp_s > self._last_stamp_s:
-            dt_s = stamp_s - self._last_stamp_s
-        elif self._last_speed_s is not None:
-            dt_s = now_s - self._last_speed_s
-        else:
-            dt_s = 0.0
-        self._last_speed_s = now_s
-        self._last_stamp_s = stamp_s if stamp_s > 0.0 else None
-        pose = self._odometry.update(msg.vector.x, msg.vector.y, dt_s)
+    def _integrate_speed(self, msg: Any) -> bool:
+        """Integrate one /speed sample into /odom; False if it was dropped as impossible."""
+        pose = self._odometry.add(
+            msg.vector.x, msg.vector.y, msg.header.stamp.to_sec(), time.monotonic()
+        )
+        if pose is None:
+            self.faults(
+                "impossible_speed",
+                f"navbot: dropped an impossible wheel speed from the device "
+                f"({msg.vector.x:.3g}, {msg.vector.y:.3g} m/s; bound "
+                f"{self._odometry.bound_mps:g} m/s; {self._odometry.rejected} so far)",
+            )
+            return False
         odom = OdometryMsg()
         odom.header.stamp = rospy.Time.now()
         odom.header.frame_id = self.config.odom_frame
@@ -279,6 +310,7 @@ class NavbotBridge:
         odom.twist.twist.linear.x = pose.v_mps
         odom.twist.twist.angular.z = pose.w_rps
         self._odom_pub.publish(odom)
+        return True
 
     def _on_device_log(self, level: int, text: str) -> None:
         if level >= LOG_ERROR:
@@ -313,39 +345,65 @@ class NavbotBridge:
             lookup=get_message_class,
             on_publication=self._on_publication,
             on_endpoint=self._on_endpoint,
-            on_fault=lambda text: rospy.logwarn("navbot: %s", text),
+            on_fault=lambda reason, text: self.faults(reason, f"navbot: {text}"),
             on_device_log=self._on_device_log,
             param_lookup=self._param_lookup,
             decode_errors=(genpy.DeserializationError, ValueError, IndexError),
             wall_time_s=rospy.get_time,
             sync_timeout_s=self.config.sync_timeout_s,
             max_payload=MAX_PAYLOAD_BYTES,
+            required_subscribers=(CMD_VEL_TOPIC,),
         )
 
-    def _send_pending(self, host: RosserialHost) -> None:
+    @staticmethod
+    def _port_busy(port: Any) -> bool:
+        """True while the driver still holds unsent bytes: newer data must not queue behind.
+        (A pty always says 0; the pacing alone keeps it empty.)"""
+        try:
+            return bool(getattr(port, "out_waiting", 0))
+        except (OSError, ValueError):
+            return False
+
+    def _send_pending(self, host: RosserialHost, port: Any) -> None:
+        if self._port_busy(port):
+            return
         with self._lock:
+            command = self._gate.next_send()
             pending, self._pending = self._pending, {}
+        if command is not None and not host.publish(CMD_VEL_TOPIC, command):
+            self.faults(
+                "send_refused",
+                f"navbot: cmd_vel not sent: the device has not announced it yet "
+                f"({host.faults.send_refused} refused so far)",
+            )
         for topic_name, msg in pending.items():
-            host.publish(topic_name, msg)
+            if not host.publish(topic_name, msg):
+                self.faults(f"send_refused {topic_name}", f"navbot: {topic_name} not sent")
 
     def _session(self, host: RosserialHost) -> None:
         """Run one connection until shutdown; RosserialError propagates (link lost)."""
         with self._lock:
             self._pending.clear()  # commands from before the link are stale
+            self._gate.reset()
         host.start()
         next_report_s = time.monotonic() + ERROR_REPORT_PERIOD_S
         announced = False
         while not self.stopping():
             host.spin_once()
-            if host.synced and not announced:
+            if host.ready and not announced:
                 announced = True
-                rospy.loginfo("navbot: device on %s answered the handshake", self.config.port)
-            self._send_pending(host)
+                rospy.loginfo(
+                    "navbot: device on %s answered the handshake and subscribes %s",
+                    self.config.port,
+                    CMD_VEL_TOPIC,
+                )
+            self._send_pending(host, host.stream)
             if time.monotonic() >= next_report_s:
                 next_report_s = time.monotonic() + ERROR_REPORT_PERIOD_S
                 report = host.error_report()
                 if report:
                     rospy.logwarn("navbot: %s", report)
+            self.faults.flush()
         # Shutdown: stop the motors first, then tell the device the host is leaving.
         host.publish(CMD_VEL_TOPIC, Twist())
         host.close()
@@ -422,10 +480,23 @@ def main() -> int:
         bridge.request_stop()
         worker.join(SHUTDOWN_GRACE_S)
 
+    def before_restart() -> None:
+        # A new master: stop the board and leave the port as at shutdown, so that the
+        # process that replaces this one opens it afresh.
+        bridge.hold(MASTER_HOLD)
+        on_shutdown()
+
     # The serial loop runs on its own thread so that the SIGINT handler (rospy's shutdown,
     # on the main thread) never interrupts it inside a publish() that holds a topic lock.
     worker.start()
     rospy.on_shutdown(on_shutdown)
+    masterwatch.supervise(
+        rospy.get_name(),
+        on_lost=lambda _why: bridge.hold(MASTER_HOLD),
+        on_back=lambda: bridge.release(MASTER_HOLD),
+        before_restart=before_restart,
+        log=lambda text: rospy.logwarn("navbot: %s", text),
+    )
     while worker.is_alive():
         worker.join(0.1)
     if not bridge.stopping():

@@ -79,3 +79,63 @@ class Odometry:
     def reset(self) -> None:
         """Back to the origin, at rest."""
         self.pose = Pose2D()
+
+
+IMPOSSIBLE_SPEED_FACTOR = 2.0
+"""A wheel reported faster than this many times its top speed is corruption, not motion:
+rosserial's 8-bit checksum passes about one corrupted frame in 256 (-7.9e91 m/s was seen)."""
+
+
+def speed_bound_mps(max_wheel_speed_mps: float) -> float:
+    """The largest wheel (or forward) speed, m/s, believed from a robot whose wheels are
+    driven at most at ``max_wheel_speed_mps``."""
+    return IMPOSSIBLE_SPEED_FACTOR * max_wheel_speed_mps
+
+
+def plausible_speed(speed_mps: float, bound_mps: float) -> bool:
+    """True for a finite speed within +-``bound_mps``."""
+    return math.isfinite(speed_mps) and abs(speed_mps) <= bound_mps
+
+
+class WheelOdometry:
+    """Odometry from the device's timestamped wheel-speed samples, dropping impossible ones.
+
+    Each sample holds until the next one. The device's own stamps give the interval without
+    serial and scheduling jitter; the arrival interval is the fallback (an unstamped device,
+    or a stamp that jumped). A step is never longer than ``max_dt_s``, and a sample with a
+    non-finite or impossible speed is dropped and counted, so the pose stays finite and moves
+    at most ``bound_mps * max_dt_s`` per sample.
+    """
+
+    def __init__(self, track_width_m: float, max_wheel_speed_mps: float, max_dt_s: float) -> None:
+        self.odometry = Odometry(track_width_m, max_dt_s)
+        self.bound_mps = speed_bound_mps(max_wheel_speed_mps)
+        self.max_dt_s = max_dt_s
+        self.rejected = 0
+        """Samples dropped as impossible."""
+        self._last_arrival_s: float | None = None
+        self._last_stamp_s: float | None = None
+
+    def add(
+        self, left_mps: float, right_mps: float, stamp_s: float, arrival_s: float
+    ) -> Pose2D | None:
+        """One sample (wheel speeds m/s, device stamp s or 0, monotonic arrival s).
+
+        Returns the new pose, or None when the sample was dropped.
+        """
+        if not (
+            plausible_speed(left_mps, self.bound_mps) and plausible_speed(right_mps, self.bound_mps)
+        ):
+            self.rejected += 1
+            return None
+        stamped = math.isfinite(stamp_s) and stamp_s > 0.0
+        last_stamp = self._last_stamp_s
+        if stamped and last_stamp is not None and 0.0 < stamp_s - last_stamp <= self.max_dt_s:
+            dt_s = stamp_s - last_stamp
+        elif self._last_arrival_s is not None:
+            dt_s = arrival_s - self._last_arrival_s
+        else:
+            dt_s = 0.0
+        self._last_arrival_s = arrival_s
+        self._last_stamp_s = stamp_s if stamped else None
+        return self.odometry.update(left_mps, right_mps, dt_s)
