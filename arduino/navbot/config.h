@@ -74,6 +74,12 @@ enum { WHEEL_LEFT = 0, WHEEL_RIGHT = 1, WHEEL_COUNT = 2 };
 #define MAX_WHEEL_SPEED_MPS 0.8f /* below the motors' ~1 m/s so PID has headroom */
 #define MAX_LINEAR_MPS 0.6f
 #define MAX_ANGULAR_RADPS 2.0f
+/* A Twist component beyond this many times its limit (MAX_LINEAR_MPS for the
+ * linear ones, MAX_ANGULAR_RADPS for the angular ones) is not an order to go at
+ * full speed but evidence of corruption that passed the 8-bit checksum: it is
+ * dropped, never refreshes the watchdog, and stops the motors as a NaN does.
+ * Within it the limits clamp (the paper's 2 m/s, 4 rad/s still just clamp). */
+#define TWIST_CORRUPT_FACTOR 4.0f
 #define PWM_MAX 255
 
 /* ---- Wheel speed PID (duty counts out, m/s in) --------------------------- */

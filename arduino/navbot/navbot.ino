@@ -13,7 +13,9 @@
 //
 // Safety rules:
 //  - no valid cmd_vel for CMD_TIMEOUT_MS -> PWM 0 and PID integrators reset;
-//  - a NaN/inf or out-of-float-range Twist -> stop at once;
+//  - a NaN/inf or out-of-float-range Twist, or one with a component beyond
+//    TWIST_CORRUPT_FACTOR times its limit (corruption that passed the 8-bit
+//    checksum) -> dropped, stop at once; it never refreshes the watchdog;
 //  - a Twist of the wrong length, any frame with bad framing, an unknown
 //    topic -> dropped; none of them refreshes the watchdog;
 //  - handshake, tx-stop (topic 11) and host silence (no time reply for
@@ -110,6 +112,16 @@ static void stop_motors() {
 
 static float clampf(float v, float limit) { return v > limit ? limit : (v < -limit ? -limit : v); }
 
+// Every component, not just the two a differential drive uses: a host only ever
+// sends values near the limits, so a wild one anywhere marks the frame corrupt.
+static bool plausible_twist(const wire::Twist& twist) {
+  for (uint8_t i = 0; i < 3; ++i) {
+    if (fabs(twist.linear[i]) > TWIST_CORRUPT_FACTOR * MAX_LINEAR_MPS) return false;
+    if (fabs(twist.angular[i]) > TWIST_CORRUPT_FACTOR * MAX_ANGULAR_RADPS) return false;
+  }
+  return true;
+}
+
 static void accept_twist(const wire::Twist& twist, uint32_t now_ms) {
   const float linear = clampf(twist.linear[0], MAX_LINEAR_MPS);
   const float angular = clampf(twist.angular[2], MAX_ANGULAR_RADPS);
@@ -187,7 +199,11 @@ static void on_frame(void*, uint16_t topic, const uint8_t* payload, uint16_t len
       wire::Twist twist;
       switch (wire::decode_twist(payload, len, &twist)) {
         case wire::kTwistOk:
-          accept_twist(twist, now_ms);
+          if (plausible_twist(twist)) {
+            accept_twist(twist, now_ms);
+          } else {
+            stop_motors();
+          }
           return;
         case wire::kTwistNotFinite:
           stop_motors();

@@ -376,6 +376,81 @@ def test_nan_twist_and_tx_stop_stop_at_once(sim: Sim) -> None:
     assert sim.status[-1]["left"]["pwm"] > 0
 
 
+MAX_LINEAR_MPS = float(config_value("MAX_LINEAR_MPS"))
+MAX_ANGULAR_RADPS = float(config_value("MAX_ANGULAR_RADPS"))
+MAX_WHEEL_SPEED_MPS = float(config_value("MAX_WHEEL_SPEED_MPS"))
+CORRUPT_FACTOR = float(config_value("TWIST_CORRUPT_FACTOR"))
+
+
+def implausible_twists() -> list[bytes]:
+    """Twists that passed the checksum but are corruption: finite, far beyond the limits."""
+    far_linear = CORRUPT_FACTOR * MAX_LINEAR_MPS * 1.05
+    far_angular = CORRUPT_FACTOR * MAX_ANGULAR_RADPS * 1.05
+    return [
+        encode_frame(TOPIC_CMD_VEL, struct.pack("<6d", *values))
+        for values in (
+            (1e30, 0, 0, 0, 0, 0),
+            (-6.9e20, 0, 0, 0, 0, 0.1),
+            (far_linear, 0, 0, 0, 0, 0),
+            (0.3, 0, 0, 0, 0, -far_angular),
+            (0.3, far_linear, 0, 0, 0, 0),  # a component a diff drive ignores
+            (0.3, 0, 0, far_angular, 0, 0),
+            (7.9e91, 0, 0, 0, 0, 0),  # beyond float range: inf on the AVR
+        )
+    ]
+
+
+def send_cycle(sim: Sim, frames: list[bytes], sim_seconds: float) -> float:
+    """Send ``frames`` in turn, one every CMD_PERIOD_S of sim time; return the end time."""
+    until = sim.now_s() + sim_seconds
+    deadline = time.monotonic() + 10 + 5 * sim_seconds
+    last_sent, i = -1.0, 0
+    while sim.now_s() < until:
+        assert time.monotonic() < deadline, "simulation stalled"
+        if sim.now_s() - last_sent >= CMD_PERIOD_S:
+            last_sent = sim.now_s()
+            sim.send(frames[i % len(frames)])
+            i += 1
+        time.sleep(0.002)
+    return sim.now_s()
+
+
+def test_far_beyond_limit_twists_are_corruption_never_motion(sim: Sim) -> None:
+    """Issue 10.4: such a Twist was clamped and obeyed at full speed; it must be dropped,
+    stop the motors, and never refresh the watchdog. The limits themselves still clamp."""
+    sim.connect()
+    # 1. Only corrupt Twists: no wheel ever moves.
+    start = sim.now_s()
+    send_cycle(sim, implausible_twists(), sim_seconds=1.0)
+    window = sim.status_since(start)
+    assert len(window) > 100
+    assert all(s["left"]["pwm"] == 0 and s["right"]["pwm"] == 0 for s in window)
+
+    # 2. Driving, then only corrupt ones: stopped at once, not after the watchdog's 500 ms.
+    sim.drive(0.3, 0.0, sim_seconds=0.5)
+    assert sim.status[-1]["left"]["pwm"] > 0
+    start = sim.now_s()
+    send_cycle(sim, implausible_twists(), sim_seconds=1.0)
+    driven = [s for s in sim.status_since(start) if s["left"]["pwm"] or s["right"]["pwm"]]
+    assert not driven or driven[-1]["t_s"] - start < 0.1, driven[-1]
+
+    # 3. Good commands, over-limit ones that only clamp (the paper's 2 m/s, 4 rad/s) and
+    # corrupt ones mixed: the wheels stay within their limit all along.
+    mixed = [
+        encode_frame(TOPIC_CMD_VEL, twist(0.3, 0.0)),
+        encode_frame(TOPIC_CMD_VEL, twist(2.0, 0.0)),
+        encode_frame(TOPIC_CMD_VEL, twist(0.0, 4.0)),
+        *implausible_twists(),
+    ]
+    start = sim.now_s()
+    send_cycle(sim, mixed * 3, sim_seconds=2.0)
+    window = sim.status_since(start)
+    fastest = max(abs(s[w]["speed_mps"]) for s in window for w in ("left", "right"))
+    print(f"mixed good, clamped and corrupt Twists: fastest wheel {fastest:.3f} m/s")
+    assert fastest <= MAX_WHEEL_SPEED_MPS * (1 + SPEED_TOLERANCE)
+    assert any(s["left"]["pwm"] > 0 for s in window)  # the good and clamped ones did drive
+
+
 def test_reverse_command_turns_both_wheels_backwards(sim: Sim) -> None:
     sim.connect()
     end = sim.drive(-0.3, 0.0, sim_seconds=1.5)
