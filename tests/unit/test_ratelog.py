@@ -56,7 +56,7 @@ def test_flush_reports_what_was_held_back_once_the_period_is_over() -> None:
     assert lines == ["x happened"]  # period not over yet
     clock.now_s += 5.0
     log.flush()
-    assert lines[-1] == "x: 2 more like it in the last 5.0 s"
+    assert lines[-1] == "x happened (2 more like it in the last 5.0 s)"
     log.flush()
     assert len(lines) == 2  # reported once
     clock.now_s += 5.0

@@ -365,7 +365,9 @@ class NavbotBridge:
             return False
 
     def _send_pending(self, host: RosserialHost, port: Any) -> None:
-        if self._port_busy(port):
+        # Until the first handshake is complete there is nowhere to send to (the first
+        # ~50 ms of every link); once the host had to ask again, refusals are reported.
+        if not host.ready and not host.faults.handshake_retries or self._port_busy(port):
             return
         with self._lock:
             command = self._gate.next_send()

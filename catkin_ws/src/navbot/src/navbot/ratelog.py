@@ -30,6 +30,7 @@ MAX_REASONS = 64
 @dataclass
 class _Reason:
     last_line_s: float
+    text: str
     held_back: int = 0
 
 
@@ -62,27 +63,26 @@ class LogLimiter:
         state = self._reasons.get(reason)
         if state is not None:
             self._reasons.move_to_end(reason)
+            state.text = text
             if now - state.last_line_s < self.period_s:
                 state.held_back += 1
                 return None
             line = _with_count(text, state.held_back, now - state.last_line_s)
             state.last_line_s, state.held_back = now, 0
             return line
-        self._reasons[reason] = _Reason(now)
+        self._reasons[reason] = _Reason(now, text)
         while len(self._reasons) > self.max_reasons:
             self._reasons.popitem(last=False)
         return text
 
     def expired(self) -> list[str]:
-        """Summaries of the lines held back whose period is over (then reset)."""
+        """Lines held back whose period is over: the latest text of each such reason with
+        its count (then reset)."""
         now = self.clock_s()
         out = []
-        for reason, state in self._reasons.items():
+        for state in self._reasons.values():
             if state.held_back and now - state.last_line_s >= self.period_s:
-                out.append(
-                    f"{reason}: {state.held_back} more like it "
-                    f"in the last {now - state.last_line_s:.1f} s"
-                )
+                out.append(_with_count(state.text, state.held_back, now - state.last_line_s))
                 state.last_line_s, state.held_back = now, 0
         return out
 

@@ -12,6 +12,9 @@ before the next frame, so the pipeline is only ever touched by one thread.
 ``~robot_speed_topic`` (nav_msgs/Odometry, navbot's /odom) gives the robot's measured
 forward speed; its mean between two frames' stamps lets the pipeline tell the target's
 own speed from the robot's.
+A speed on it that no wheel can reach (corruption) is dropped, as navbot drops it.
+While the ROS master is gone every frame gets a zero Twist; a new master restarts the node
+in place (navbot.masterwatch). Repeated fault lines are rate-limited per reason.
 ``~target_state`` (std_msgs/String, JSON {"id", "state", "stamp_ns"}) is
 published for every processed frame; ``~people`` (JSON) lists the tracks in
 view with their ids, for an operator to pick one to ``~select``.
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import threading
 import time
 from collections import deque
@@ -29,6 +33,10 @@ import cv2
 import rospy
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
+from navbot import masterwatch
+from navbot.node import load_defaults as navbot_defaults
+from navbot.odometry import plausible_speed, speed_bound_mps
+from navbot.ratelog import RateLimitedLog
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Empty, Int32, String
 
@@ -103,6 +111,11 @@ class PeopleAndDistance:
         self._travel = RobotTravel()
         self._travel_lock = threading.Lock()
         self._last_frame_s = math.nan
+        self.faults = RateLimitedLog(rospy.logwarn)
+        # The same bound as navbot's on the wheel speeds: a forward speed beyond it is not
+        # the robot's (navbot drops those; another publisher of the topic may not).
+        self._speed_bound_mps = speed_bound_mps(navbot_defaults()["max_wheel_speed_mps"])
+        self.master_lost = threading.Event()
         if p["robot_speed_topic"]:
             rospy.Subscriber(p["robot_speed_topic"], Odometry, self._on_odometry, queue_size=1)
         self._camera: CameraSource | None = None
@@ -170,6 +183,14 @@ class PeopleAndDistance:
                 self.pipeline.release()
 
     def _on_odometry(self, msg: Odometry) -> None:
+        if not plausible_speed(msg.twist.twist.linear.x, self._speed_bound_mps):
+            self.faults(
+                "impossible_odom",
+                f"people_and_distance: dropped an impossible robot speed on "
+                f"{self.p['robot_speed_topic']}: {msg.twist.twist.linear.x:.3g} m/s "
+                f"(bound {self._speed_bound_mps:g} m/s)",
+            )
+            return
         with self._travel_lock:
             self._travel.add(msg.header.stamp.to_sec(), msg.twist.twist.linear.x)
 
@@ -182,6 +203,9 @@ class PeopleAndDistance:
         return speed
 
     def handle(self, raw: object, stamp: rospy.Time) -> None:
+        if self.master_lost.is_set():
+            self.publish_stop("ROS master gone", stamp)
+            return
         self.apply_requests()
         try:
             frame = self.decode(raw)
@@ -190,7 +214,8 @@ class PeopleAndDistance:
             )
         except (FrameError, DetectorError) as exc:
             self.bad_frames += 1
-            self.publish_stop(f"bad frame ({exc})", stamp)
+            # One reason per kind of bad frame, whatever sizes its message quotes.
+            self.publish_stop(f"bad frame ({exc})", stamp, re.sub(r"\d+", "#", str(exc)))
             return
         self.frames += 1
         self.publish_command(result.command, stamp)
@@ -246,9 +271,13 @@ class PeopleAndDistance:
             )
             self._last_state = (result.target_state, result.target_id)
 
-    def publish_stop(self, why: str, stamp: rospy.Time | None = None) -> None:
+    def publish_stop(
+        self, why: str, stamp: rospy.Time | None = None, reason: str | None = None
+    ) -> None:
+        """A zero Twist, and a line per reason (``why`` unless given) at most every 5 s."""
         self.publish_command(STOP, stamp)
-        rospy.logwarn_throttle(5.0, f"people_and_distance: stopping: {why}")
+        self.faults(reason or why, f"people_and_distance: stopping: {why}")
+        self.faults.flush()
         self._last_label = "stop"
 
     def publish_annotated(self, frame, result: FrameResult, stamp: rospy.Time) -> None:  # noqa: ANN001
@@ -323,5 +352,12 @@ def main() -> int:
         "people_and_distance: parameters %s", ", ".join(f"{k}={v!r}" for k, v in sorted(p.items()))
     )
     rospy.on_shutdown(node.shutdown)
+    masterwatch.supervise(
+        rospy.get_name(),
+        on_lost=lambda _why: node.master_lost.set(),
+        on_back=node.master_lost.clear,
+        before_restart=node.shutdown,
+        log=lambda text: rospy.logwarn("people_and_distance: %s", text),
+    )
     node.spin()
     return 0
