@@ -14,6 +14,9 @@ from pathlib import Path
 from person_following.bagio import read_frames
 from person_following.rosproc import RosEnv
 
+CMD_RATE_HZ = 10.0
+"""/cmd_vel rate of CmdVel, as a controller publishes."""
+
 
 class MegaSim:
     """A rosrun'd mega_sim whose stdout is read here (READY line, then JSON status lines)."""
@@ -70,6 +73,36 @@ class MegaSim:
         os.killpg(self.proc.pid, signal.SIGTERM)
         self.proc.wait(5)
         ros.procs = [(n, p) for n, p in ros.procs if p is not self.proc]
+
+
+class CmdVel:
+    """Publishes a Twist on /cmd_vel at 10 Hz while ``command`` is set."""
+
+    def __init__(self) -> None:
+        import rospy
+        from geometry_msgs.msg import Twist
+
+        self._twist_cls = Twist
+        self.pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
+        self.command: tuple[float, float] | None = None
+        self.last_sent = 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(1.0 / CMD_RATE_HZ):
+            command = self.command
+            if command is not None:
+                msg = self._twist_cls()
+                msg.linear.x, msg.angular.z = command
+                self.pub.publish(msg)
+                self.last_sent = time.monotonic()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.pub.unregister()
 
 
 class Recorder:

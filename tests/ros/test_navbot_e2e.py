@@ -7,19 +7,24 @@ reports, which are checked against it).
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import random
+import select
 import signal
 import statistics
 import threading
 import time
+import tty
+from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 import serial
 from conftest import RosEnv, wait_for
 from navbot import protocol
-from rostools import MegaSim, Recorder
+from rostools import CmdVel, MegaSim, Recorder
 
 pytestmark = pytest.mark.ros
 
@@ -31,37 +36,6 @@ RIGHT_MPS = LINEAR_MPS + ANGULAR_RPS * TRACK_M / 2
 STEADY_TOL = 0.05
 STOP_WITHIN_S = 0.6
 STATUS_PERIOD_S = 0.05
-CMD_RATE_HZ = 10.0
-
-
-class CmdVel:
-    """Publishes a Twist on /cmd_vel at 10 Hz while ``command`` is set."""
-
-    def __init__(self) -> None:
-        import rospy
-        from geometry_msgs.msg import Twist
-
-        self._twist_cls = Twist
-        self.pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
-        self.command: tuple[float, float] | None = None
-        self.last_sent = 0.0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.wait(1.0 / CMD_RATE_HZ):
-            command = self.command
-            if command is not None:
-                msg = self._twist_cls()
-                msg.linear.x, msg.angular.z = command
-                self.pub.publish(msg)
-                self.last_sent = time.monotonic()
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join()
-        self.pub.unregister()
 
 
 def wheel(status: dict, side: str) -> float:
@@ -326,3 +300,201 @@ def test_bad_parameter_stops_the_node_with_its_name(ros: RosEnv) -> None:
     assert proc.wait(20) == 1
     log = ros.log("navbot_bad")
     assert "~max_linear_mps" in log and "FATAL" in log and "Traceback" not in log
+
+
+# --- issue 10: faults injected into the running link -------------------------------------
+
+
+def frames_in(buf: bytearray) -> Iterator[bytes]:
+    """Complete frames (or single stray bytes) from the front of ``buf``, removed from it.
+
+    Both ends here emit whole frames, so cutting at frame boundaries is exact; a partial
+    frame stays in ``buf`` until the rest arrives.
+    """
+    while len(buf) >= 2:
+        if buf[0] != protocol.SYNC_FLAG or buf[1] != protocol.PROTOCOL_VERSION:
+            yield bytes(buf[:1])
+            del buf[:1]
+            continue
+        if len(buf) < 4:
+            return
+        total = protocol.FRAME_OVERHEAD + (buf[2] | buf[3] << 8)
+        if len(buf) < total:
+            return
+        yield bytes(buf[:total])
+        del buf[:total]
+
+
+class CorruptingProxy:
+    """A pty between navbot and mega_sim that corrupts one byte of one frame.
+
+    navbot opens ``link`` (a pty made here); the proxy relays to the simulated Mega's pty
+    both ways and changes one byte of the first frame on ``topic_id`` travelling
+    ``direction`` ("to_host" or "to_device"). ``link_up_s`` is when navbot's first byte
+    arrived: the link coming up.
+    """
+
+    def __init__(self, sim: MegaSim, link: Path, direction: str, topic_id: int) -> None:
+        self.direction, self.topic_id = direction, topic_id
+        self.corrupted: bytes | None = None
+        self.link_up_s: float | None = None
+        self.master_fd, self.slave_fd = os.openpty()
+        tty.setraw(self.slave_fd)
+        link.unlink(missing_ok=True)
+        link.symlink_to(os.ttyname(self.slave_fd))
+        self.link = link
+        self.device = serial.Serial(sim.pty, 57600, timeout=0)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _maybe_corrupt(self, frame: bytes, direction: str) -> bytes:
+        if self.corrupted is not None or direction != self.direction or len(frame) < 8:
+            return frame
+        if (frame[5] | frame[6] << 8) != self.topic_id:
+            return frame
+        broken = bytearray(frame)
+        # A payload byte in the middle; the topic byte of an empty frame.
+        broken[len(frame) // 2 if len(frame) > 8 else 5] ^= 0x01
+        self.corrupted = frame
+        return bytes(broken)
+
+    def _run(self) -> None:
+        to_host, to_device = bytearray(), bytearray()
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self.master_fd, self.device.fd], [], [], 0.02)
+            if self.master_fd in ready:
+                try:
+                    data = os.read(self.master_fd, 4096)
+                except OSError:  # EIO while navbot has the pty closed
+                    data = b""
+                if data and self.link_up_s is None:
+                    self.link_up_s = time.monotonic()
+                to_device += data
+                for chunk in frames_in(to_device):
+                    self.device.write(self._maybe_corrupt(chunk, "to_device"))
+            if self.device.fd in ready:
+                to_host += self.device.read(4096)
+                for chunk in frames_in(to_host):
+                    os.write(self.master_fd, self._maybe_corrupt(chunk, "to_host"))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2)
+        self.device.close()
+        os.close(self.master_fd)
+        os.close(self.slave_fd)
+        self.link.unlink(missing_ok=True)
+
+
+HANDSHAKE_FRAMES = [
+    ("to_device", protocol.TOPIC_PUBLISHER, "navbot's topic request"),
+    ("to_host", protocol.TOPIC_TIME, "the device's time request"),
+    ("to_host", protocol.TOPIC_PUBLISHER, "the device's speed TopicInfo"),
+    ("to_host", protocol.TOPIC_SUBSCRIBER, "the device's cmd_vel TopicInfo"),
+    ("to_device", protocol.TOPIC_TIME, "navbot's time reply"),
+]
+ANSWER_WITHIN_S = 3.0
+
+
+def test_one_corrupted_handshake_byte_never_leaves_the_robot_deaf(ros: RosEnv) -> None:
+    """Issue 10.1: each handshake frame in turn loses one byte; every time, the wheels
+    answer a command within 3 s of the link coming up (and navbot said why it waited)."""
+    sim = MegaSim(ros, "mega_sim", ros.tmp / "ttyMEGA")
+    cmd = CmdVel()
+    cmd.command = (LINEAR_MPS, ANGULAR_RPS)
+    results = []
+    try:
+        for case, (direction, topic_id, what) in enumerate(HANDSHAKE_FRAMES):
+            proxy = CorruptingProxy(sim, ros.tmp / "ttyPROXY", direction, topic_id)
+            name = f"navbot_{case}"
+            navbot = ros.rosrun(name, "navbot", "navbot", f"_port:={proxy.link}", "__name:=navbot")
+            try:
+                wait_for(lambda proxy=proxy: proxy.link_up_s, 20.0)
+                up_s = proxy.link_up_s
+                answered = _first(sim, up_s, lambda s: s["left"]["pwm"] > 0, 10.0)
+                results.append((what, proxy.corrupted is not None, answered))
+                print(f"corrupted one byte of {what}: wheels answered {answered:.2f} s after up")
+                assert proxy.corrupted is not None, f"{what} never went through the proxy"
+                assert answered <= ANSWER_WITHIN_S, (what, ros.log(name)[-2000:])
+            finally:
+                os.killpg(navbot.pid, signal.SIGINT)
+                navbot.wait(10)
+                proxy.close()
+            wait_undriven(sim, time.monotonic(), 3.0)
+            assert "Traceback" not in ros.log(name)
+        log = ros.log("navbot_3")  # the lost cmd_vel TopicInfo: navbot said it waited
+        assert "has not announced cmd_vel" in log, log[-2000:]
+    finally:
+        cmd.close()
+    assert len(results) == len(HANDSHAKE_FRAMES)
+
+
+class Burst:
+    """Publishes /cmd_vel as fast as asked (1 kHz) from a thread; records what it sent."""
+
+    def __init__(self, rate_hz: float) -> None:
+        import rospy
+        from geometry_msgs.msg import Twist
+
+        self._twist_cls = Twist
+        self.pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
+        self.period_s = 1.0 / rate_hz
+        wait_for(lambda: self.pub.get_num_connections() > 0, 10.0)
+
+    def run(self, linear_mps: float, angular_rps: float, seconds: float, nan_every: int = 0):
+        """Publish for ``seconds``; returns (messages sent, time of the last one)."""
+        msg = self._twist_cls()
+        msg.linear.x, msg.angular.z = linear_mps, angular_rps
+        nan = self._twist_cls()
+        nan.linear.x = math.nan
+        count, start = 0, time.monotonic()
+        next_s = start
+        while time.monotonic() - start < seconds:
+            self.pub.publish(nan if nan_every and count % nan_every == 1 else msg)
+            count += 1
+            next_s += self.period_s
+            delay = next_s - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        return count, time.monotonic()
+
+
+def test_a_command_burst_never_queues_and_stale_commands_stop(rig) -> None:
+    """Issue 10.2: 1 kHz for 3 s, then silence: the PWM is cut within 0.6 s of the last
+    message; 1 kHz again, then a reverse command: it reaches the wheels within 0.2 s."""
+    ros, sim, navbot, cmd, speed, odom = rig
+    burst = Burst(1000.0)
+    # 1. 1 kHz forward, then silence.
+    start = time.monotonic()
+    sent, last_s = burst.run(LINEAR_MPS, ANGULAR_RPS, 3.0)
+    rate_hz = sent / (last_s - start)
+    assert moving(sim, start)
+    cut_s = wait_undriven(sim, last_s, 3.0)
+    # 2. 1 kHz forward again, then reverse.
+    burst.run(LINEAR_MPS, 0.0, 3.0)
+    reverse_start = time.monotonic()
+    burst.run(-LINEAR_MPS, 0.0, 0.5)
+    reverse_s = _first(
+        sim,
+        reverse_start,
+        lambda s: all(s[w]["dir"] == 0 and s[w]["pwm"] > 0 for w in ("left", "right")),
+        3.0,
+    )
+    time.sleep(0.8)
+    gaps = [b - a for a, b in itertools.pairwise(t for t, _ in list(speed.msgs))]
+    print(
+        f"/cmd_vel burst at {rate_hz:.0f} Hz for 3 s: PWM cut {cut_s * 1000:.0f} ms after the "
+        f"last message; reverse reached the wheels in {reverse_s * 1000:.0f} ms; "
+        f"longest /speed gap {max(gaps) * 1000:.0f} ms"
+    )
+    assert rate_hz >= 400, "the burst was too slow to have queued on the old navbot"
+    assert cut_s <= STOP_WITHIN_S + STATUS_PERIOD_S
+    assert reverse_s <= 0.2 + STATUS_PERIOD_S
+    assert max(gaps) < 0.5, "the link choked: /speed stopped flowing"
+    # 3. NaN and finite alternating at 1 kHz: one NaN line, not hundreds.
+    burst.run(LINEAR_MPS, 0.0, 2.0, nan_every=2)
+    time.sleep(0.3)
+    log = ros.log("navbot")
+    assert log.count("NaN or inf refused") <= 1, log[-2000:]
+    assert "Write timeout" not in log and "Traceback" not in log
