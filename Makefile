@@ -2,7 +2,7 @@
 SHELL := /bin/bash
 ENV   := source scripts/env.sh &&
 
-.PHONY: help setup demo test lint firmware bench report follow-sim clean
+.PHONY: help setup demo test lint firmware bench report follow-sim faults clean
 help:        ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/' | column -t -s $$'\t'
 
@@ -30,6 +30,9 @@ bench: setup ## time the node's per-frame work against the paper's pipeline (BEN
 
 follow-sim: setup ## closed loop through the real chain, every scenario x both controllers (~8 min; SCENARIOS=, CONTROLLERS= pick), results/follow_sim/
 	@$(ENV) python scripts/follow_sim_report.py $(if $(SCENARIOS),--scenarios $(SCENARIOS)) $(if $(CONTROLLERS),--controllers $(CONTROLLERS))
+
+faults: setup ## inject the issue-10 faults into the running chain and print what the wheels did (~2 min)
+	@set -o pipefail; $(ENV) python -m pytest -s -q tests/ros/test_navbot_e2e.py tests/ros/test_master_restart.py tests/firmware/test_firmware.py -k "handshake or burst or master or far_beyond or drive_stop" 2>&1 | grep -E "corrupted one|burst at|roscore killed|mixed good|after the last|NaN twist|navbot shutdown| passed| failed"
 
 clean:       ## remove build outputs (keeps .venv)
 	rm -rf catkin_ws/build catkin_ws/devel results

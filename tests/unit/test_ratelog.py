@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from navbot.ratelog import LogLimiter, RateLimitedLog
+from navbot.ratelog import LogLimiter, RateLimitedLog, reason_of
 
 
 class Clock:
@@ -76,3 +76,10 @@ def test_state_is_bounded() -> None:
 def test_bad_settings_are_refused() -> None:
     with pytest.raises(ValueError):
         LogLimiter(0.0)
+
+
+def test_numbers_do_not_make_new_reasons() -> None:
+    assert reason_of("image data truncated: 1200 bytes, need 921600") == reason_of(
+        "image data truncated: 13 bytes, need 921600"
+    )
+    assert reason_of("no frame for 0.50 s") != reason_of("bad frame (empty compressed image)")

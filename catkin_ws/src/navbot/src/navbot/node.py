@@ -47,7 +47,7 @@ from navbot.protocol import (
     MAX_PAYLOAD_BYTES,
     RosserialError,
 )
-from navbot.ratelog import DEFAULT_PERIOD_S, RateLimitedLog
+from navbot.ratelog import DEFAULT_PERIOD_S, LogLimiter, RateLimitedLog, reason_of
 
 CMD_VEL_TOPIC = "cmd_vel"
 """ROS topic and device subscriber carrying velocity commands."""
@@ -191,6 +191,7 @@ class NavbotBridge:
             period_s=send_period_s(TWIST_FRAME_BYTES, config.baud),
         )
         self.faults = RateLimitedLog(rospy.logwarn)
+        self._device_lines = LogLimiter()
         self._cmd_vel_announced = False
         self._stop = threading.Event()
         self._publishers: dict[str, rospy.Publisher] = {}
@@ -313,14 +314,18 @@ class NavbotBridge:
         return True
 
     def _on_device_log(self, level: int, text: str) -> None:
+        # A device may log in a loop: each distinct line at most once per period.
+        line = self._device_lines.admit(f"{level} {reason_of(text)}", f"navbot device: {text}")
+        if line is None:
+            return
         if level >= LOG_ERROR:
-            (rospy.logfatal if level >= LOG_FATAL else rospy.logerr)("navbot device: %s", text)
+            (rospy.logfatal if level >= LOG_FATAL else rospy.logerr)(line)
         elif level == LOG_WARN:
-            rospy.logwarn("navbot device: %s", text)
+            rospy.logwarn(line)
         elif level == LOG_INFO:
-            rospy.loginfo("navbot device: %s", text)
+            rospy.loginfo(line)
         else:
-            rospy.logdebug("navbot device: %s", text)
+            rospy.logdebug(line)
 
     def _param_lookup(self, name: str) -> tuple[tuple, tuple, tuple] | None:
         try:

@@ -16,6 +16,7 @@ Used by the navbot node and by people_and_distance (``person_following`` depends
 
 from __future__ import annotations
 
+import re
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -25,6 +26,12 @@ DEFAULT_PERIOD_S = 5.0
 """At most one line per reason this often."""
 MAX_REASONS = 64
 """Reasons remembered at once; the least recently seen one is forgotten beyond that."""
+
+
+def reason_of(text: str) -> str:
+    """A reason key for a free-text fault line: the text with its numbers masked, so
+    "truncated: 1200 bytes" and "truncated: 1300 bytes" are one reason, not two."""
+    return re.sub(r"\d+(\.\d+)?", "#", text)
 
 
 @dataclass

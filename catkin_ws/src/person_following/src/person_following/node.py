@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import threading
 import time
 from collections import deque
@@ -36,7 +35,7 @@ from nav_msgs.msg import Odometry
 from navbot import masterwatch
 from navbot.node import load_defaults as navbot_defaults
 from navbot.odometry import plausible_speed, speed_bound_mps
-from navbot.ratelog import RateLimitedLog
+from navbot.ratelog import RateLimitedLog, reason_of
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Empty, Int32, String
 
@@ -125,7 +124,7 @@ class PeopleAndDistance:
                 p["camera_width_px"],
                 p["camera_height_px"],
                 on_frame=lambda f: self.mailbox.put(f, rospy.Time.now()),
-                log=rospy.logwarn,
+                log=lambda text: self.faults(reason_of(text), text),
             )
             self._camera.start()
             # The frames read from the camera go out on image_topic too (while someone
@@ -215,7 +214,7 @@ class PeopleAndDistance:
         except (FrameError, DetectorError) as exc:
             self.bad_frames += 1
             # One reason per kind of bad frame, whatever sizes its message quotes.
-            self.publish_stop(f"bad frame ({exc})", stamp, re.sub(r"\d+", "#", str(exc)))
+            self.publish_stop(f"bad frame ({exc})", stamp, reason_of(f"bad frame ({exc})"))
             return
         self.frames += 1
         self.publish_command(result.command, stamp)
