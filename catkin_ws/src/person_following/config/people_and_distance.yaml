@@ -9,7 +9,7 @@ image_topic: /camera/image_raw/compressed  # sensor_msgs/Image (bgr8/rgb8/mono8)
                             # with camera set, the frames processed are published here as CompressedImage (for rosbag record)
 camera_width_px: 640        # requested capture size when camera is set
 camera_height_px: 480
-stale_timeout_s: 0.5        # no new frame for this long -> publish a zero Twist (and again each period)
+stale_timeout_s: 0.5        # no new frame for this long -> publish a zero Twist (and again each period); at most 10
 
 # --- detector: a COCO YOLO through OpenCV DNN (the paper's settings) ---
 model: ""                   # "" = the bundled YOLOv3-tiny; or a darknet .weights (the paper's yolov4-tiny) or .onnx
@@ -18,7 +18,7 @@ input_size_px: 416          # network input (multiple of 32)
 confidence: 0.4             # a detection >= this is "high": it may start a track
 track_low_confidence: 0.2   # the detector runs at this threshold; [this, confidence) may only continue a track (ByteTrack)
 nms: 0.3
-threads: 2                  # inference threads (OpenCV or onnxruntime); 0 = the library's choice
+threads: 2                  # inference threads (OpenCV or onnxruntime), 0..64; 0 = the library's choice
 backend: onnxruntime        # opencv = cv2.dnn (the paper's, the reference); onnxruntime = the same
                             # network exported to ONNX by this project (~2.5x faster, same boxes);
                             # onnxruntime-int8 = that export int8-quantized (faster, boxes differ a little)
