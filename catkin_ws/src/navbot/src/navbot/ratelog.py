@@ -17,6 +17,7 @@ Used by the navbot node and by people_and_distance (``person_following`` depends
 from __future__ import annotations
 
 import re
+import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -45,6 +46,7 @@ class LogLimiter:
     """Decides which fault lines to log: at most one per reason per ``period_s``.
 
     ``clock_s`` is a monotonic clock in seconds. State is bounded by ``max_reasons``.
+    Thread-safe: nodes report faults from callbacks and from their loops.
     """
 
     def __init__(
@@ -59,6 +61,7 @@ class LogLimiter:
         self.clock_s = clock_s
         self.max_reasons = max_reasons
         self._reasons: OrderedDict[str, _Reason] = OrderedDict()
+        self._lock = threading.Lock()
 
     def admit(self, reason: str, text: str) -> str | None:
         """The line to log now for one occurrence of ``reason``, or None to hold it back.
@@ -66,6 +69,10 @@ class LogLimiter:
         The line is ``text``, followed by the number of lines of this reason held back
         since the last one logged.
         """
+        with self._lock:
+            return self._admit(reason, text)
+
+    def _admit(self, reason: str, text: str) -> str | None:
         now = self.clock_s()
         state = self._reasons.get(reason)
         if state is not None:
@@ -87,10 +94,11 @@ class LogLimiter:
         its count (then reset)."""
         now = self.clock_s()
         out = []
-        for state in self._reasons.values():
-            if state.held_back and now - state.last_line_s >= self.period_s:
-                out.append(_with_count(state.text, state.held_back, now - state.last_line_s))
-                state.last_line_s, state.held_back = now, 0
+        with self._lock:
+            for state in self._reasons.values():
+                if state.held_back and now - state.last_line_s >= self.period_s:
+                    out.append(_with_count(state.text, state.held_back, now - state.last_line_s))
+                    state.last_line_s, state.held_back = now, 0
         return out
 
     def held_back(self, reason: str) -> int:
