@@ -142,6 +142,50 @@ def test_bad_frames_give_zero_twist_and_the_node_survives(node, ros):
     assert "bad frame (unsupported image encoding 'yuv422'" in ros.log("people_and_distance")
 
 
+def test_each_stop_reason_gets_its_line_and_impossible_odometry_is_dropped(ros):
+    """Issue 10.5 and 10.4: three different bad frames half a second apart get three
+    lines, a stale-stream stop right after them gets its own, and a robot speed no wheel
+    can reach on /odom is dropped with one line, however often it comes."""
+    from nav_msgs.msg import Odometry
+
+    cmd = Recorder("/cmd_vel", Twist)
+    raw = rospy.Publisher("/camera/image_raw", Image, queue_size=10)
+    odom = rospy.Publisher("/odom", Odometry, queue_size=10)
+    ros.rosrun(
+        "people_and_distance",
+        "person_following",
+        "people_and_distance",
+        "_image_topic:=/camera/image_raw",
+        "_stale_timeout_s:=0.5",
+    )
+    try:
+        wait_for(lambda: raw.get_num_connections() > 0 and odom.get_num_connections() > 0, 30)
+        bad = [
+            image_msg(frame_with_person_at(320), rospy.Time.now(), encoding="yuv422"),
+            Image(height=480, width=640, encoding="bgr8", step=1920, data=b"\0" * 1000),
+            Image(height=0, width=0, encoding="bgr8", step=0, data=b""),
+        ]
+        for msg in bad:
+            answer = send_and_answer(raw, cmd, msg)
+            assert (answer.linear.x, answer.angular.z) == (0.0, 0.0)
+            time.sleep(0.5)
+        garbage = Odometry()
+        garbage.header.stamp = rospy.Time.now()
+        garbage.twist.twist.linear.x = 6.9e91  # seen on /odom under 1 % byte corruption
+        for _ in range(5):
+            odom.publish(garbage)
+            time.sleep(0.05)
+        time.sleep(1.0)  # no frames: the stale stop
+        log = ros.log("people_and_distance")
+        assert log.count("stopping: bad frame") == 3, log[-3000:]
+        assert "stopping: no frame for 0.50 s" in log
+        assert log.count("dropped an impossible robot speed") == 1, log[-3000:]
+    finally:
+        raw.unregister()
+        odom.unregister()
+        cmd.close()
+
+
 def test_compressed_topic_and_truncated_jpeg(ros):
     cmd = Recorder("/cmd_vel", Twist)
     pub = rospy.Publisher("/cam/compressed", CompressedImage, queue_size=10)
@@ -208,6 +252,8 @@ def test_stale_camera_gives_zero_twist_not_the_last_command(ros):
         ("_camra:=0", "~camra"),
         ("_controller:=pid", "controller"),
         ("_max_linear_accel_mps2:=-1", "max_linear_accel_mps2"),
+        ("_confidence:=2", "~confidence"),  # not the tracker's internal ~high_score
+        ("_threads:=-4", "~threads"),
     ],
 )
 def test_bad_parameter_stops_the_node_with_its_name(ros, arg, name):
