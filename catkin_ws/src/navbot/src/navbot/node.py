@@ -332,6 +332,9 @@ class NavbotBridge:
             return _param_response(rospy.get_param(name))
         except KeyError:
             return None
+        except OSError as exc:  # the master is gone: "not set", and the serial loop lives on
+            self.faults("param_no_master", f"navbot: device asked for {name}: {exc}")
+            return None
 
     # --- the serial loop ---
 
