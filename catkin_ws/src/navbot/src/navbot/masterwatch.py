@@ -71,7 +71,7 @@ class MasterWatch:
     :meth:`poll` is one step (the thread of :meth:`start` calls it every ``period_s``).
     """
 
-    def __init__(self, probe: Callable[[], str | None], period_s: float = DEFAULT_PERIOD_S):
+    def __init__(self, probe: Callable[[], str | None], period_s: float = DEFAULT_PERIOD_S) -> None:
         self.probe = probe
         self.period_s = period_s
         self.identity = probe()
