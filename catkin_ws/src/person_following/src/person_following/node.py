@@ -158,6 +158,7 @@ class PeopleAndDistance:
     def spin(self) -> None:
         stale_s = self.p["stale_timeout_s"]
         while not rospy.is_shutdown():
+            self.faults.flush()
             item = self.mailbox.take(stale_s)
             if item is None:
                 self.publish_stop(f"no frame for {stale_s:.2f} s")
@@ -213,8 +214,7 @@ class PeopleAndDistance:
             )
         except (FrameError, DetectorError) as exc:
             self.bad_frames += 1
-            # One reason per kind of bad frame, whatever sizes its message quotes.
-            self.publish_stop(f"bad frame ({exc})", stamp, reason_of(f"bad frame ({exc})"))
+            self.publish_stop(f"bad frame ({exc})", stamp)
             return
         self.frames += 1
         self.publish_command(result.command, stamp)
@@ -270,13 +270,11 @@ class PeopleAndDistance:
             )
             self._last_state = (result.target_state, result.target_id)
 
-    def publish_stop(
-        self, why: str, stamp: rospy.Time | None = None, reason: str | None = None
-    ) -> None:
-        """A zero Twist, and a line per reason (``why`` unless given) at most every 5 s."""
+    def publish_stop(self, why: str, stamp: rospy.Time | None = None) -> None:
+        """A zero Twist, and at most one line per reason every 5 s: each kind of bad frame
+        is its own reason, whatever sizes its message quotes."""
         self.publish_command(STOP, stamp)
-        self.faults(reason or why, f"people_and_distance: stopping: {why}")
-        self.faults.flush()
+        self.faults(reason_of(why), f"people_and_distance: stopping: {why}")
         self._last_label = "stop"
 
     def publish_annotated(self, frame, result: FrameResult, stamp: rospy.Time) -> None:  # noqa: ANN001
