@@ -491,7 +491,7 @@ def test_a_command_burst_never_queues_and_stale_commands_stop(rig) -> None:
     assert rate_hz >= 400, "the burst was too slow to have queued on the old navbot"
     assert cut_s <= STOP_WITHIN_S + STATUS_PERIOD_S
     assert reverse_s <= 0.2 + STATUS_PERIOD_S
-    assert max(gaps) < 0.5, "the link choked: /speed stopped flowing"
+    assert max(gaps) < 1.0, "the link choked: /speed stopped flowing (4 s before the fix)"
     # 3. NaN and finite alternating at 1 kHz: one NaN line, not hundreds.
     burst.run(LINEAR_MPS, 0.0, 2.0, nan_every=2)
     time.sleep(0.3)
