@@ -2,7 +2,7 @@
 SHELL := /bin/bash
 ENV   := source scripts/env.sh &&
 
-.PHONY: help setup demo test lint firmware bench report follow-sim selftest-sim clean
+.PHONY: help setup demo test lint firmware bench report follow-sim selftest-sim faults clean
 help:        ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/' | column -t -s $$'\t'
 
@@ -33,6 +33,9 @@ follow-sim: setup ## closed loop through the real chain, every scenario x both c
 
 selftest-sim: setup ## the bring-up self-test on the simulated Mega (FAULTS="--invert-motor left" adds a wiring fault); docs/selftest_step_response.png
 	@bash scripts/selftest_sim.sh _plot:=docs/selftest_step_response.png
+
+faults: setup ## inject the issue-10 faults into the running chain and print what the wheels did (~2 min)
+	@set -o pipefail; $(ENV) python -m pytest -s -q tests/ros/test_navbot_e2e.py tests/ros/test_master_restart.py tests/firmware/test_firmware.py -k "handshake or burst or master or far_beyond or drive_stop" 2>&1 | grep -E "corrupted one|burst at|roscore killed|mixed good|after the last|NaN twist|navbot shutdown| passed| failed"
 
 clean:       ## remove build outputs (keeps .venv)
 	rm -rf catkin_ws/build catkin_ws/devel results

@@ -12,6 +12,9 @@ before the next frame, so the pipeline is only ever touched by one thread.
 ``~robot_speed_topic`` (nav_msgs/Odometry, navbot's /odom) gives the robot's measured
 forward speed; its mean between two frames' stamps lets the pipeline tell the target's
 own speed from the robot's.
+A speed on it that no wheel can reach (corruption) is dropped, as navbot drops it.
+While the ROS master is gone every frame gets a zero Twist; a new master restarts the node
+in place (navbot.masterwatch). Repeated fault lines are rate-limited per reason.
 ``~target_state`` (std_msgs/String, JSON {"id", "state", "stamp_ns"}) is
 published for every processed frame; ``~people`` (JSON) lists the tracks in
 view with their ids, for an operator to pick one to ``~select``.
@@ -29,6 +32,10 @@ import cv2
 import rospy
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
+from navbot import masterwatch
+from navbot.node import load_defaults as navbot_defaults
+from navbot.odometry import plausible_speed, speed_bound_mps
+from navbot.ratelog import RateLimitedLog, reason_of
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Empty, Int32, String
 
@@ -103,6 +110,11 @@ class PeopleAndDistance:
         self._travel = RobotTravel()
         self._travel_lock = threading.Lock()
         self._last_frame_s = math.nan
+        self.faults = RateLimitedLog(rospy.logwarn)
+        # The same bound as navbot's on the wheel speeds: a forward speed beyond it is not
+        # the robot's (navbot drops those; another publisher of the topic may not).
+        self._speed_bound_mps = speed_bound_mps(navbot_defaults()["max_wheel_speed_mps"])
+        self.master_lost = threading.Event()
         if p["robot_speed_topic"]:
             rospy.Subscriber(p["robot_speed_topic"], Odometry, self._on_odometry, queue_size=1)
         self._camera: CameraSource | None = None
@@ -112,7 +124,7 @@ class PeopleAndDistance:
                 p["camera_width_px"],
                 p["camera_height_px"],
                 on_frame=lambda f: self.mailbox.put(f, rospy.Time.now()),
-                log=rospy.logwarn,
+                log=lambda text: self.faults(reason_of(text), text),
             )
             self._camera.start()
             # The frames read from the camera go out on image_topic too (while someone
@@ -146,6 +158,7 @@ class PeopleAndDistance:
     def spin(self) -> None:
         stale_s = self.p["stale_timeout_s"]
         while not rospy.is_shutdown():
+            self.faults.flush()
             item = self.mailbox.take(stale_s)
             if item is None:
                 self.publish_stop(f"no frame for {stale_s:.2f} s")
@@ -170,6 +183,14 @@ class PeopleAndDistance:
                 self.pipeline.release()
 
     def _on_odometry(self, msg: Odometry) -> None:
+        if not plausible_speed(msg.twist.twist.linear.x, self._speed_bound_mps):
+            self.faults(
+                "impossible_odom",
+                f"people_and_distance: dropped an impossible robot speed on "
+                f"{self.p['robot_speed_topic']}: {msg.twist.twist.linear.x:.3g} m/s "
+                f"(bound {self._speed_bound_mps:g} m/s)",
+            )
+            return
         with self._travel_lock:
             self._travel.add(msg.header.stamp.to_sec(), msg.twist.twist.linear.x)
 
@@ -182,6 +203,9 @@ class PeopleAndDistance:
         return speed
 
     def handle(self, raw: object, stamp: rospy.Time) -> None:
+        if self.master_lost.is_set():
+            self.publish_stop("ROS master gone", stamp)
+            return
         self.apply_requests()
         try:
             frame = self.decode(raw)
@@ -247,8 +271,10 @@ class PeopleAndDistance:
             self._last_state = (result.target_state, result.target_id)
 
     def publish_stop(self, why: str, stamp: rospy.Time | None = None) -> None:
+        """A zero Twist, and at most one line per reason every 5 s: each kind of bad frame
+        is its own reason, whatever sizes its message quotes."""
         self.publish_command(STOP, stamp)
-        rospy.logwarn_throttle(5.0, f"people_and_distance: stopping: {why}")
+        self.faults(reason_of(why), f"people_and_distance: stopping: {why}")
         self._last_label = "stop"
 
     def publish_annotated(self, frame, result: FrameResult, stamp: rospy.Time) -> None:  # noqa: ANN001
@@ -323,5 +349,12 @@ def main() -> int:
         "people_and_distance: parameters %s", ", ".join(f"{k}={v!r}" for k, v in sorted(p.items()))
     )
     rospy.on_shutdown(node.shutdown)
+    masterwatch.supervise(
+        rospy.get_name(),
+        on_lost=lambda _why: node.master_lost.set(),
+        on_back=node.master_lost.clear,
+        before_restart=node.shutdown,
+        log=lambda text: rospy.logwarn("people_and_distance: %s", text),
+    )
     node.spin()
     return 0
