@@ -82,3 +82,7 @@ robot_speed_topic: /odom    # nav_msgs/Odometry whose twist.linear.x is the robo
 
 # --- output ---
 annotate: true              # draw ~annotated (only while it has subscribers)
+
+# --- operator station inputs (/estop, /operator/mode, /operator/cmd_vel; see arbitration.py) ---
+manual_timeout_s: 0.3       # a manual command older than this gives up its priority (a dead-man: in
+                            # manual mode the robot then stops); /estop (latched Bool) masks everything

@@ -29,6 +29,7 @@ import yaml
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry as OdometryMsg
 from roslib.message import get_message_class
+from std_msgs.msg import Bool
 
 from navbot import odometry
 from navbot.host import MAX_ENDPOINTS, Endpoint, RosserialHost
@@ -46,6 +47,8 @@ CMD_VEL_TOPIC = "cmd_vel"
 SPEED_TOPIC = "speed"
 """Device publication with the measured wheel speeds that /odom integrates."""
 ODOM_TOPIC = "odom"
+ESTOP_TOPIC = "/estop"
+"""std_msgs/Bool lock (latched by the operator station): while true only zeros go out."""
 SPEED_MSG_TYPE = "geometry_msgs/Vector3Stamped"
 
 SERIAL_READ_TIMEOUT_S = 0.02
@@ -178,6 +181,8 @@ class NavbotBridge:
         self._last_stamp_s: float | None = None
         self._odom_pub = rospy.Publisher(ODOM_TOPIC, OdometryMsg, queue_size=PUBLISHER_QUEUE_SIZE)
         self._cmd_sub = rospy.Subscriber(CMD_VEL_TOPIC, Twist, self._on_cmd_vel, queue_size=1)
+        self._estop = False
+        self._estop_sub = rospy.Subscriber(ESTOP_TOPIC, Bool, self._on_estop, queue_size=4)
 
     # --- ROS callbacks: keep only the newest message ---
 
@@ -191,7 +196,15 @@ class NavbotBridge:
             self._nan_burst = False
             command = clamp_twist(msg, self.config.max_linear_mps, self.config.max_angular_rps)
         with self._lock:
-            self._pending[CMD_VEL_TOPIC] = command
+            # The e-stop holds here too, closest to the wheels, whatever /cmd_vel says.
+            self._pending[CMD_VEL_TOPIC] = Twist() if self._estop else command
+
+    def _on_estop(self, msg: Bool) -> None:
+        with self._lock:
+            self._estop = bool(msg.data)
+            if self._estop:
+                self._pending[CMD_VEL_TOPIC] = Twist()
+        rospy.logwarn("navbot: emergency stop %s", "ON" if msg.data else "off")
 
     def _relay(self, topic_name: str) -> Any:
         def callback(msg: Any) -> None:

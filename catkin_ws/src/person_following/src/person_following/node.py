@@ -12,6 +12,9 @@ before the next frame, so the pipeline is only ever touched by one thread.
 ``~robot_speed_topic`` (nav_msgs/Odometry, navbot's /odom) gives the robot's measured
 forward speed; its mean between two frames' stamps lets the pipeline tell the target's
 own speed from the robot's.
+The operator station's ``/estop`` (std_msgs/Bool lock), ``/operator/mode`` (String) and
+``/operator/cmd_vel`` (Twist) are inputs of an arbiter (arbitration.py: e-stop > manual
+> following) between the follower and /cmd_vel, so this node stays its only publisher.
 ``~target_state`` (std_msgs/String, JSON {"id", "state", "stamp_ns"}) is
 published for every processed frame; ``~people`` (JSON) lists the tracks in
 view with their ids, for an operator to pick one to ``~select``.
@@ -30,10 +33,11 @@ import rospy
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import CompressedImage, Image
-from std_msgs.msg import Empty, Int32, String
+from std_msgs.msg import Bool, Empty, Int32, String
 
 from . import params
 from .annotate import annotate
+from .arbitration import Arbiter, ArbitrationError
 from .control import STOP, Command
 from .detector import DetectorError, PersonDetector
 from .follow import RobotTravel
@@ -44,6 +48,10 @@ from .source import CameraSource, SourceError
 NODE_NAME = "people_and_distance"
 CAMERA_JPEG_QUALITY = 90  # republished camera frames: near-lossless, ~50 KB at 640x480
 MAX_PENDING_REQUESTS = 8  # operator requests between two frames; older ones are dropped
+# The operator station's inputs (arbitrated here, e-stop > manual > follow).
+ESTOP_TOPIC = "/estop"
+OPERATOR_MODE_TOPIC = "/operator/mode"
+OPERATOR_CMD_TOPIC = "/operator/cmd_vel"
 
 
 class LatestFrame:
@@ -84,6 +92,8 @@ class PeopleAndDistance:
         self.pipeline = params.pipeline(p, self.detector, self.calibration)
         self.regions = self.pipeline.regions.cfg  # drawn on ~annotated
         self.cmd_pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
+        self.arbiter = Arbiter(p["manual_timeout_s"])
+        self._subscribe_operator()
         self.target_pub = rospy.Publisher("~target", PointStamped, queue_size=1)
         self.state_pub = rospy.Publisher("~target_state", String, queue_size=10)
         self.people_pub = rospy.Publisher("~people", String, queue_size=1)
@@ -223,8 +233,42 @@ class PeopleAndDistance:
             return decode_raw(raw.encoding, raw.width, raw.height, raw.step, bytes(raw.data))
         return raw  # a BGR frame from the camera thread
 
+    # --- the operator's inputs (operator_station): see arbitration.py ----------------
+    def _subscribe_operator(self) -> None:
+        # This node stays the only /cmd_vel publisher: the operator's commands are inputs
+        # of its arbiter. With no operator node these topics are silent and change nothing.
+        rospy.Subscriber(ESTOP_TOPIC, Bool, self._on_estop, queue_size=4)
+        rospy.Subscriber(OPERATOR_MODE_TOPIC, String, self._on_mode, queue_size=4)
+        rospy.Subscriber(OPERATOR_CMD_TOPIC, Twist, self._on_manual, queue_size=1)
+
+    def _on_estop(self, msg: Bool) -> None:
+        self.arbiter.set_estop(msg.data)
+        rospy.logwarn("people_and_distance: emergency stop %s", "ON" if msg.data else "off")
+        if msg.data:
+            self.cmd_pub.publish(twist(STOP))  # at once, not at the next frame
+
+    def _on_mode(self, msg: String) -> None:
+        try:
+            self.arbiter.set_mode(msg.data)
+        except ArbitrationError as exc:
+            rospy.logwarn_throttle(5.0, f"people_and_distance: {OPERATOR_MODE_TOPIC}: {exc}")
+            return
+        rospy.loginfo("people_and_distance: operator mode %s", msg.data)
+
+    def _on_manual(self, msg: Twist) -> None:
+        try:
+            self.arbiter.set_manual(msg.linear.x, msg.angular.z, time.monotonic())
+        except ArbitrationError as exc:
+            rospy.logwarn_throttle(5.0, f"people_and_distance: {OPERATOR_CMD_TOPIC}: {exc}")
+            return
+        decision = self.arbiter.select(STOP, time.monotonic())
+        if decision.source == "manual":
+            self.cmd_pub.publish(twist(decision.command))  # manual driving is not frame-paced
+
     def publish_command(self, cmd: Command, stamp: rospy.Time | None) -> None:
-        self.cmd_pub.publish(twist(cmd))
+        # /cmd_vel carries the arbitrated command; ~cmd_stamped the follower's own decision
+        # for this frame (the same while no operator intervenes).
+        self.cmd_pub.publish(twist(self.arbiter.select(cmd, time.monotonic()).command))
         if stamp is not None:
             msg = TwistStamped(twist=twist(cmd))
             msg.header.stamp = stamp

@@ -222,8 +222,9 @@ def pipeline(p: dict[str, Any], detector: PersonDetector, calibration: Calibrati
 
 def validate(p: dict[str, Any]) -> None:
     """Checks the constructors do not make, each naming its parameter."""
-    if p["stale_timeout_s"] <= 0:
-        raise ParamError(f"parameter ~stale_timeout_s must be > 0, got {p['stale_timeout_s']}")
+    for name in ("stale_timeout_s", "manual_timeout_s"):
+        if p[name] <= 0:
+            raise ParamError(f"parameter ~{name} must be > 0, got {p[name]}")
     for name in ("focal_length_px", "person_width_m"):
         if p[name] < 0:
             raise ParamError(

@@ -1,0 +1,27 @@
+# Defaults of `rosrun operator_station operator_station` (private parameters, _name:=value).
+# Every parameter is documented here once; a bad value stops the node naming it.
+
+# Address to serve on. 127.0.0.1 (the default) is reachable from this machine only;
+# 0.0.0.0 or an interface's address serves the network (always behind the token).
+host: 127.0.0.1
+port: 8080
+# Access token. "" = a random one is generated and printed once at start, in the URL
+# to open (http://HOST:PORT/#token=...). Every data or command request needs it.
+token: ""
+# JPEG quality (1-100) of the video frames, and their highest rate per client, frames/s.
+jpeg_quality: 70
+max_fps: 15.0
+# Manual driving: a held key commands these speeds (m/s forward, rad/s turning).
+manual_max_linear_mps: 0.3
+manual_max_angular_rps: 0.8
+# Robot-side dead-man: the page repeats the held keys every 1/20 s; when nothing has come
+# for this long (tab closed, network lost, browser frozen) the manual command drops to zero, s.
+manual_timeout_s: 0.3
+# Rate of /operator/cmd_vel while a key is held, Hz.
+command_rate_hz: 20.0
+# Rate of the state pushed to each page, Hz.
+state_rate_hz: 10.0
+# Namespace of the follower node (its ~select, ~release, ~target_state, ~annotated ...).
+follower: /people_and_distance
+# No /speed message for this long: the board's link (navbot) is shown as down, s.
+link_timeout_s: 0.5

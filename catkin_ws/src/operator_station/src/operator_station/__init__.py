@@ -1,0 +1,1 @@
+"""The operator station: a web page served by the robot (tornado), ROS wiring in node.py."""

@@ -1,0 +1,202 @@
+"""The operator_station node: ROS wiring of the web page (the only rospy module here).
+
+``rosrun operator_station operator_station [_host:=0.0.0.0] [_token:=...]``
+
+Publishes ``/estop`` (std_msgs/Bool, latched), ``/operator/mode`` (std_msgs/String,
+latched), ``/operator/cmd_vel`` (geometry_msgs/Twist, only while a key is held, then one
+zero), and the follower's ``~select`` / ``~release``. It never publishes /cmd_vel: the
+follower arbitrates these inputs (person_following/arbitration.py) and navbot honours
+/estop as well. ``~annotated`` is subscribed only while a page shows the video, so the
+detector draws nothing for nobody.
+"""
+
+from __future__ import annotations
+
+import json
+import secrets
+import threading
+import time
+
+import rospy
+from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
+from person_following.frames import FrameError, decode_raw
+from sensor_msgs.msg import Image
+from std_msgs.msg import Bool, Empty, Int32, String
+from tornado.httpserver import HTTPServer
+from tornado.ioloop import IOLoop, PeriodicCallback
+from tornado.netutil import bind_sockets
+
+from .params import ConfigError, OperatorConfig, validate
+from .station import Station, Telemetry
+from .teleop import Teleop
+from .video import LatestJpeg
+from .web import Hub, make_app, start_state_push
+
+NODE_NAME = "operator_station"
+ESTOP_TOPIC = "/estop"
+MODE_TOPIC = "/operator/mode"
+MANUAL_TOPIC = "/operator/cmd_vel"
+
+
+class RosOutputs:
+    """The station's effects as ROS messages."""
+
+    def __init__(self, follower: str) -> None:
+        self._estop = rospy.Publisher(ESTOP_TOPIC, Bool, queue_size=1, latch=True)
+        self._mode = rospy.Publisher(MODE_TOPIC, String, queue_size=1, latch=True)
+        self._manual = rospy.Publisher(MANUAL_TOPIC, Twist, queue_size=1)
+        self._select = rospy.Publisher(follower + "/select", Int32, queue_size=4)
+        self._release = rospy.Publisher(follower + "/release", Empty, queue_size=4)
+
+    def estop(self, engaged: bool) -> None:
+        rospy.logwarn("operator_station: emergency stop %s", "ENGAGED" if engaged else "released")
+        self._estop.publish(Bool(data=engaged))
+
+    def mode(self, mode: str) -> None:
+        rospy.loginfo("operator_station: mode %s", mode)
+        self._mode.publish(String(data=mode))
+
+    def select(self, track_id: int) -> None:
+        rospy.loginfo("operator_station: follow track %d", track_id)
+        self._select.publish(Int32(data=track_id))
+
+    def release(self) -> None:
+        rospy.loginfo("operator_station: target released")
+        self._release.publish(Empty())
+
+    def manual(self, linear_mps: float, angular_rps: float) -> None:
+        msg = Twist()
+        msg.linear.x = linear_mps
+        msg.angular.z = angular_rps
+        self._manual.publish(msg)
+
+
+class VideoFeed:
+    """Subscribes ~annotated while at least one page watches, encodes the newest frame."""
+
+    def __init__(self, topic: str, video: LatestJpeg, loop: IOLoop, hub_ready: object) -> None:
+        self.topic = topic
+        self.video = video
+        self.loop = loop
+        self.notify = hub_ready
+        self._lock = threading.Lock()
+        self._sub: rospy.Subscriber | None = None
+        self.bad_frames = 0
+
+    def clients(self, count: int) -> None:
+        with self._lock:
+            if count and self._sub is None:
+                self._sub = rospy.Subscriber(
+                    self.topic, Image, self._on_image, queue_size=1, buff_size=1 << 24
+                )
+            elif not count and self._sub is not None:
+                self._sub.unregister()
+                self._sub = None
+
+    def _on_image(self, msg: Image) -> None:
+        now_s = time.monotonic()
+        if not self.video.due(now_s):
+            return
+        try:
+            bgr = decode_raw(msg.encoding, msg.width, msg.height, msg.step, bytes(msg.data))
+        except FrameError as exc:
+            self.bad_frames += 1
+            rospy.logwarn_throttle(5.0, f"operator_station: bad frame on {self.topic}: {exc}")
+            return
+        if self.video.put(bgr, msg.header.stamp.to_nsec(), now_s) is not None:
+            self.loop.add_callback(self.notify)
+
+
+def read_config() -> OperatorConfig:
+    prefix = rospy.get_name() + "/"
+    given = {
+        n[len(prefix) :]: rospy.get_param(n)
+        for n in rospy.get_param_names()
+        if n.startswith(prefix) and "/" not in n[len(prefix) :]
+    }
+    return validate(given)
+
+
+def _subscribe_telemetry(cfg: OperatorConfig, tel: Telemetry) -> None:
+    def on_state(msg: String) -> None:
+        try:
+            tel.target_state(json.loads(msg.data))
+        except (json.JSONDecodeError, TypeError, ValueError, AttributeError):
+            rospy.logwarn_throttle(5.0, "operator_station: unreadable ~target_state")
+
+    def on_people(msg: String) -> None:
+        try:
+            people = json.loads(msg.data).get("people", [])
+        except (json.JSONDecodeError, AttributeError):
+            rospy.logwarn_throttle(5.0, "operator_station: unreadable ~people")
+            return
+        tel.set_people(people if isinstance(people, list) else [])
+
+    def on_frame(msg: TwistStamped) -> None:
+        tel.frame(time.monotonic(), (rospy.Time.now() - msg.header.stamp).to_sec())
+
+    f = cfg.follower
+    rospy.Subscriber(f + "/target_state", String, on_state, queue_size=4)
+    rospy.Subscriber(f + "/people", String, on_people, queue_size=1)
+    rospy.Subscriber(f + "/cmd_stamped", TwistStamped, on_frame, queue_size=10)
+    rospy.Subscriber(
+        f + "/target",
+        PointStamped,
+        lambda m: tel.distance(m.point.x, time.monotonic()),
+        queue_size=1,
+    )
+    # /cmd_vel is only listened to, to show what the wheels are told.
+    rospy.Subscriber("/cmd_vel", Twist, lambda m: tel.command(m.linear.x, m.angular.z))
+    rospy.Subscriber(
+        "/speed",
+        Vector3Stamped,
+        lambda m: tel.speed(m.vector.x, m.vector.y, time.monotonic()),
+        queue_size=1,
+    )
+
+
+def main() -> int:
+    rospy.init_node(NODE_NAME)
+    try:
+        cfg = read_config()
+    except ConfigError as exc:
+        rospy.logfatal("operator_station: bad parameter: %s", exc)
+        return 2
+    token = cfg.token or secrets.token_urlsafe(24)
+    loop = IOLoop.current()
+    tel = Telemetry(cfg.link_timeout_s)
+    teleop = Teleop(cfg.manual_max_linear_mps, cfg.manual_max_angular_rps, cfg.manual_timeout_s)
+    station = Station(RosOutputs(cfg.follower), teleop, tel)
+    video = LatestJpeg(cfg.jpeg_quality, cfg.max_fps)
+    feed = VideoFeed(cfg.follower + "/annotated", video, loop, lambda: hub.frame_ready())
+    hub = Hub(station, video, token, cfg.state_rate_hz, cfg.max_fps, feed.clients)
+    _subscribe_telemetry(cfg, tel)
+    try:
+        sockets = bind_sockets(cfg.port, address=cfg.host)
+    except OSError as exc:
+        rospy.logfatal("operator_station: cannot serve on %s:%d: %s", cfg.host, cfg.port, exc)
+        return 2
+    HTTPServer(make_app(hub)).add_sockets(sockets)
+    port = sockets[0].getsockname()[1]
+    ticker = PeriodicCallback(lambda: station.tick(time.monotonic()), 1e3 / cfg.command_rate_hz)
+    ticker.start()
+    start_state_push(hub)
+    shown = "127.0.0.1" if cfg.loopback else cfg.host
+    # Printed once, on stdout only (not in /rosout, which every node can read).
+    print(f"operator_station: open http://{shown}:{port}/#token={token}", flush=True)
+    rospy.loginfo(
+        "operator_station: serving on %s:%d (%s), token %s",
+        cfg.host,
+        port,
+        "this machine only" if cfg.loopback else "network, token required",
+        "given" if cfg.token else "generated",
+    )
+
+    def stop() -> None:
+        station.page_left()
+        station.tick(time.monotonic())  # the zero that ends a manual motion
+        loop.add_callback(loop.stop)
+
+    rospy.on_shutdown(stop)
+    loop.start()
+    return 0

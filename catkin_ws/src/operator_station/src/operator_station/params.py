@@ -1,0 +1,101 @@
+"""The operator station's parameters: defaults from config/, validation (ROS-free)."""
+
+from __future__ import annotations
+
+import ipaddress
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+PACKAGE_DIR = Path(__file__).resolve().parents[2]
+DEFAULTS_FILE = PACKAGE_DIR / "config" / "operator_station.yaml"
+STATIC_DIR = PACKAGE_DIR / "static"
+
+
+class ConfigError(ValueError):
+    """A parameter has a bad value; the message names it."""
+
+
+@dataclass(frozen=True)
+class OperatorConfig:
+    host: str
+    port: int
+    token: str
+    jpeg_quality: int
+    max_fps: float
+    manual_max_linear_mps: float
+    manual_max_angular_rps: float
+    manual_timeout_s: float
+    command_rate_hz: float
+    state_rate_hz: float
+    follower: str
+    link_timeout_s: float
+
+    @property
+    def loopback(self) -> bool:
+        """True when only this machine can reach the server."""
+        try:
+            return ipaddress.ip_address(self.host).is_loopback
+        except ValueError:
+            return self.host == "localhost"
+
+
+def defaults() -> dict[str, Any]:
+    return yaml.safe_load(DEFAULTS_FILE.read_text())
+
+
+def _number(name: str, value: Any, low: float, high: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"~{name} must be a number, got {value!r}")
+    if not low < value <= high:
+        raise ConfigError(f"~{name} must be in ({low:g}, {high:g}], got {value!r}")
+    return float(value)
+
+
+def _integer(name: str, value: Any, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ConfigError(f"~{name} must be an integer in [{low}, {high}], got {value!r}")
+    return value
+
+
+def validate(given: dict[str, Any]) -> OperatorConfig:
+    """Defaults updated with ``given`` (name -> value), checked; ConfigError names a bad one."""
+    raw = defaults()
+    unknown = sorted(set(given) - set(raw))
+    if unknown:
+        raise ConfigError(f"unknown parameter(s): {', '.join('~' + u for u in unknown)}")
+    raw.update(given)
+    for name in ("host", "follower"):
+        if not isinstance(raw[name], str) or not raw[name].strip():
+            raise ConfigError(f"~{name} must be a non-empty string, got {raw[name]!r}")
+    token = "" if raw["token"] is None else str(raw["token"])
+    if token and (len(token) < 16 or not all(c.isalnum() or c in "-_" for c in token)):
+        # The token travels in a WebSocket subprotocol: letters, digits, - and _ only.
+        raise ConfigError('~token must be >= 16 characters of A-Z a-z 0-9 - _ (or "")')
+    cfg = OperatorConfig(
+        host=raw["host"],
+        port=_integer("port", raw["port"], 0, 65535),
+        token=token,
+        jpeg_quality=_integer("jpeg_quality", raw["jpeg_quality"], 1, 100),
+        max_fps=_number("max_fps", raw["max_fps"], 0.0, 60.0),
+        manual_max_linear_mps=_number(
+            "manual_max_linear_mps", raw["manual_max_linear_mps"], 0.0, 0.6
+        ),
+        manual_max_angular_rps=_number(
+            "manual_max_angular_rps", raw["manual_max_angular_rps"], 0.0, 2.0
+        ),
+        manual_timeout_s=_number("manual_timeout_s", raw["manual_timeout_s"], 0.0, 0.5),
+        command_rate_hz=_number("command_rate_hz", raw["command_rate_hz"], 0.0, 100.0),
+        state_rate_hz=_number("state_rate_hz", raw["state_rate_hz"], 0.0, 50.0),
+        follower=raw["follower"].rstrip("/"),
+        link_timeout_s=_number("link_timeout_s", raw["link_timeout_s"], 0.0),
+    )
+    if 1.0 / cfg.command_rate_hz >= cfg.manual_timeout_s:
+        raise ConfigError("~command_rate_hz must repeat commands faster than ~manual_timeout_s")
+    return cfg
+
+
+PARAM_NAMES = tuple(f.name for f in fields(OperatorConfig))

@@ -1,0 +1,223 @@
+"""The routes of the operator page (tornado; no rospy here).
+
+* ``/`` and ``/static/...``: the page itself (plain files, no data, no secret).
+* ``/api/state`` (JSON) and ``/snapshot.jpg``: need ``Authorization: Bearer TOKEN``.
+* ``/ws/control`` and ``/ws/video``: WebSockets; the browser sends the token as the
+  subprotocol ``token.TOKEN`` (next to ``operator``) in the upgrade request, so a request
+  without it gets a plain 401 before any WebSocket exists. The Origin must be this
+  server's own (tornado's same-origin check), so another site's page cannot connect.
+
+The token is never put in a cookie: a cross-site request carries no credential.
+"""
+
+from __future__ import annotations
+
+import hmac
+import json
+import logging
+import time
+from collections.abc import Callable
+
+import tornado.web
+import tornado.websocket
+from tornado.ioloop import IOLoop, PeriodicCallback
+
+from .commands import MAX_REQUEST_BYTES, RequestError, parse
+from .params import STATIC_DIR
+from .station import Station
+from .video import LatestJpeg, pack
+
+SUBPROTOCOL = "operator"
+TOKEN_PREFIX = "token."
+log = logging.getLogger("operator_station")
+
+
+class Hub:
+    """What the handlers share: the station, the video, the connected sockets."""
+
+    def __init__(
+        self,
+        station: Station,
+        video: LatestJpeg,
+        token: str,
+        state_rate_hz: float,
+        max_fps: float,
+        on_video_clients: Callable[[int], None],
+    ) -> None:
+        self.station = station
+        self.video = video
+        self.token = token
+        self.state_period_s = 1.0 / state_rate_hz
+        self.max_fps = max_fps
+        self.on_video_clients = on_video_clients
+        self.control: set[ControlSocket] = set()
+        self.viewers: set[VideoSocket] = set()
+        self.refused = 0
+
+    def token_ok(self, candidate: str) -> bool:
+        return hmac.compare_digest(candidate.encode(), self.token.encode())
+
+    def broadcast_state(self) -> None:
+        if not self.control:
+            return
+        text = json.dumps(self.station.state(time.monotonic()))
+        for sock in list(self.control):
+            sock.send(text)
+
+    def frame_ready(self) -> None:
+        """A new JPEG is there (called on the IOLoop): offer it to every viewer."""
+        for viewer in list(self.viewers):
+            viewer.offer()
+
+
+def _authorized(handler: tornado.web.RequestHandler, hub: Hub) -> bool:
+    header = handler.request.headers.get("Authorization", "")
+    if header.startswith("Bearer ") and hub.token_ok(header[len("Bearer ") :].strip()):
+        return True
+    protocols = handler.request.headers.get("Sec-WebSocket-Protocol", "")
+    for proto in (p.strip() for p in protocols.split(",")):
+        if proto.startswith(TOKEN_PREFIX) and hub.token_ok(proto[len(TOKEN_PREFIX) :]):
+            return True
+    return False
+
+
+class _Guarded:
+    """Refuses every request without the token with 401, before anything runs."""
+
+    hub: Hub
+
+    def initialize(self, hub: Hub) -> None:
+        self.hub = hub
+
+    def prepare(self) -> None:
+        if not _authorized(self, self.hub):  # type: ignore[arg-type]
+            self.hub.refused += 1
+            raise tornado.web.HTTPError(401, "access token missing or wrong")
+
+    def set_default_headers(self) -> None:
+        self.set_header("Cache-Control", "no-store")  # type: ignore[attr-defined]
+
+
+class StateHandler(_Guarded, tornado.web.RequestHandler):
+    def get(self) -> None:
+        self.write(self.hub.station.state(time.monotonic()))
+
+
+class SnapshotHandler(_Guarded, tornado.web.RequestHandler):
+    def get(self) -> None:
+        frame = self.hub.video.latest()
+        if frame is None:
+            raise tornado.web.HTTPError(503, "no frame yet")
+        self.set_header("Content-Type", "image/jpeg")
+        self.set_header("X-Frame-Stamp-Ns", str(frame.stamp_ns))
+        self.write(frame.jpeg)
+
+
+class _Socket(_Guarded, tornado.websocket.WebSocketHandler):
+    def select_subprotocol(self, subprotocols: list[str]) -> str | None:
+        return SUBPROTOCOL if SUBPROTOCOL in subprotocols else None
+
+    def send(self, message: str | bytes, binary: bool = False) -> bool:
+        try:
+            self.write_message(message, binary=binary)
+        except tornado.websocket.WebSocketClosedError:
+            return False
+        return True
+
+
+class ControlSocket(_Socket):
+    def open(self) -> None:
+        self.hub.control.add(self)
+        self.send(json.dumps(self.hub.station.state(time.monotonic())))
+
+    def on_message(self, message: str | bytes) -> None:
+        try:
+            req = parse(message)
+            self.hub.station.apply(req, time.monotonic())
+        except RequestError as exc:
+            self.send(json.dumps({"type": "error", "status": exc.status, "message": str(exc)}))
+            return
+        if req.kind != "drive":  # drive repeats at 20 Hz; its answer is the state
+            self.send(json.dumps({"type": "ok", "request": req.kind}))
+            self.hub.broadcast_state()
+
+    def on_close(self) -> None:
+        self.hub.control.discard(self)
+        # Robot-side dead-man, fast path: a closed page drives nothing from now on.
+        self.hub.station.page_left()
+
+
+class VideoSocket(_Socket):
+    """One frame in flight per viewer: the next goes only after the page acks the last,
+    and it is always the newest; at most ``fps`` (query, <= max_fps) a second."""
+
+    def open(self) -> None:
+        try:
+            fps = float(self.get_argument("fps", str(self.hub.max_fps)))
+        except ValueError:
+            fps = -1.0
+        if not 0.0 < fps <= self.hub.max_fps:
+            self.close(4400, f"fps must be in (0, {self.hub.max_fps:g}]")
+            return
+        self.period_s = 1.0 / fps
+        self.in_flight = False
+        self.sent_seq = 0
+        self.sent_s = -1e9
+        self.timer: object | None = None
+        self.hub.viewers.add(self)
+        self.hub.on_video_clients(len(self.hub.viewers))
+        self.offer()
+
+    def on_message(self, message: str | bytes) -> None:
+        if message == "ack":
+            self.in_flight = False
+            self.offer()
+
+    def offer(self) -> None:
+        frame = self.hub.video.latest()
+        if self.in_flight or self.timer is not None or frame is None or frame.seq == self.sent_seq:
+            return
+        wait_s = self.sent_s + self.period_s - time.monotonic()
+        if wait_s > 0:
+            self.timer = IOLoop.current().call_later(wait_s, self._timer_fired)
+            return
+        if self.send(pack(frame), binary=True):
+            self.in_flight = True
+            self.sent_seq = frame.seq
+            self.sent_s = time.monotonic()
+
+    def _timer_fired(self) -> None:
+        self.timer = None
+        self.offer()
+
+    def on_close(self) -> None:
+        if self in self.hub.viewers:
+            self.hub.viewers.discard(self)
+            self.hub.on_video_clients(len(self.hub.viewers))
+
+
+def make_app(hub: Hub) -> tornado.web.Application:
+    static = str(STATIC_DIR)
+    return tornado.web.Application(
+        [
+            (
+                r"/()",
+                tornado.web.StaticFileHandler,
+                {"path": static, "default_filename": "index.html"},
+            ),
+            (r"/static/(.*)", tornado.web.StaticFileHandler, {"path": static}),
+            (r"/api/state", StateHandler, {"hub": hub}),
+            (r"/snapshot\.jpg", SnapshotHandler, {"hub": hub}),
+            (r"/ws/control", ControlSocket, {"hub": hub}),
+            (r"/ws/video", VideoSocket, {"hub": hub}),
+        ],
+        websocket_max_message_size=4 * MAX_REQUEST_BYTES,
+        websocket_ping_interval=2.0,
+        websocket_ping_timeout=4.0,
+    )
+
+
+def start_state_push(hub: Hub) -> PeriodicCallback:
+    timer = PeriodicCallback(hub.broadcast_state, hub.state_period_s * 1e3)
+    timer.start()
+    return timer
