@@ -1,0 +1,361 @@
+"""The operator page in a real browser (headless Debian chromium, selenium) against a real
+chain: ``rosbag play -l`` of a two-person bag, people_and_distance, navbot, the simulated
+Mega and operator_station, all rosrun'd. The wheels are judged by mega_sim's true state.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Iterator
+
+import cv2
+import numpy as np
+import pytest
+from conftest import ROOT, RosEnv, free_port, wait_for
+from rostools import MegaSim, Recorder
+
+pytestmark = pytest.mark.ros
+
+BAG = ROOT / "bags" / "distractor_middle.bag"
+TOKEN = "test-token-0123456789abcdef"
+MOVING_MPS = 0.03  # a wheel faster than this turns; slower is stopped
+STOP_WITHIN_S = 0.5  # the issue's bound for a page that goes away while driving
+
+
+class Chain:
+    def __init__(self, ros: RosEnv) -> None:
+        self.ros = ros
+        link = ros.tmp / "ttyMEGA"
+        self.sim = MegaSim(ros, "mega_sim", link)
+        ros.rosrun("navbot", "navbot", "navbot", f"_port:={link}")
+        ros.rosrun("people_and_distance", "person_following", "people_and_distance")
+        self.port = free_port()
+        ros.rosrun(
+            "operator_station",
+            "operator_station",
+            "operator_station",
+            f"_port:={self.port}",
+            f"_token:={TOKEN}",
+        )
+        wait_for(lambda: (s := self.sim.latest()) and s["rx_bytes"] > 0, 20)
+        wait_for(lambda: "serving on" in ros.log("operator_station"), 20)
+        ros.spawn("rosbag", ["rosbag", "play", "--quiet", "-l", str(BAG)])
+        self.url = f"http://127.0.0.1:{self.port}/#token={TOKEN}"
+
+    def wheels(self) -> tuple[float, float]:
+        s = self.sim.latest()
+        return float(s["left"]["speed_mps"]), float(s["right"]["speed_mps"])
+
+    def stopped(self) -> bool:
+        return all(abs(v) < MOVING_MPS for v in self.wheels())
+
+
+@pytest.fixture(scope="module")
+def chain(ros_master: RosEnv, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Chain]:
+    ros_master.tmp = tmp_path_factory.mktemp("operator")
+    try:
+        yield Chain(ros_master)
+    finally:
+        ros_master.stop_all()
+
+
+@pytest.fixture(scope="module")
+def browser():  # noqa: ANN201 - a selenium webdriver
+    from operator_station.browser import headless_chromium
+
+    driver = headless_chromium()
+    try:
+        yield driver
+    finally:
+        driver.quit()
+
+
+@pytest.fixture
+def page(chain: Chain, browser):  # noqa: ANN001, ANN201
+    """The page, freshly loaded, connected, with the e-stop released and mode follow."""
+    browser.get("about:blank")
+    browser.get(chain.url)
+    state = wait_for(lambda: browser.execute_script("return window.operator.state"), 20)
+    assert state["type"] == "state"
+    browser.find_element("id", "resume").click()
+    browser.find_element("id", "follow").click()
+    wait_for(lambda: browser.execute_script("return window.operator.state.mode") == "follow")
+    return browser
+
+
+def frame_pixels(driver) -> np.ndarray:  # noqa: ANN001
+    png = driver.find_element("id", "video").screenshot_as_png
+    return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR).astype(np.int16)
+
+
+def test_video_frames_arrive_and_change(page) -> None:  # noqa: ANN001
+    wait_for(lambda: page.execute_script("return window.operator.frames") >= 5, 20)
+    first = frame_pixels(page)
+    seq = page.execute_script("return window.operator.lastSeq")
+    wait_for(lambda: page.execute_script("return window.operator.lastSeq") >= seq + 3, 10)
+    second = frame_pixels(page)
+    assert first.shape == second.shape and first.shape[0] > 100
+    assert float(np.abs(first - second).mean()) > 0.5, "the shown frames do not change"
+    assert first.std() > 10, "the video element shows a flat picture"
+
+
+def _people(chain: Chain) -> list[dict]:
+    import rospy
+    from std_msgs.msg import String
+
+    got: list[dict] = []
+    sub = rospy.Subscriber(
+        "/people_and_distance/people", String, lambda m: got.append(json.loads(m.data))
+    )
+    try:
+        wait_for(lambda: any(len(g["people"]) >= 2 for g in got), 20)
+    finally:
+        sub.unregister()
+    return next(g for g in reversed(got) if len(g["people"]) >= 2)["people"]
+
+
+def test_clicking_a_person_makes_that_track_the_target(chain: Chain, page) -> None:  # noqa: ANN001
+    from selenium.webdriver.common.action_chains import ActionChains
+    from std_msgs.msg import String
+
+    states = Recorder("/people_and_distance/target_state", String)
+    try:
+        wait_for(lambda: states.since(0), 10)
+        current = json.loads(states.since(0)[-1].data)["id"]
+        people = [p for p in _people(chain) if "track_id" in p]
+        # The one not followed now, so the click has to change something.
+        person = next(p for p in people if p["track_id"] != current)
+        img = page.find_element("id", "video")
+        natural_w, shown_w = page.execute_script(
+            "const i = arguments[0]; return [i.naturalWidth, i.clientWidth];", img
+        )
+        scale = shown_w / natural_w
+        left, top, width, height = person["box"]
+        cx, cy = (left + width / 2) * scale, (top + height / 2) * scale
+        rect = img.rect
+        ActionChains(page).move_to_element_with_offset(
+            img, int(cx - rect["width"] / 2), int(cy - rect["height"] / 2)
+        ).click().perform()
+        t0 = time.monotonic()
+        wait_for(
+            lambda: any(json.loads(m.data)["id"] == person["track_id"] for m in states.since(t0)),
+            10,
+        )
+        wait_for(
+            lambda: (
+                page.execute_script("return window.operator.state.target.id") == person["track_id"]
+            ),
+            5,
+        )
+    finally:
+        states.close()
+
+
+def _hold(page, key: str):  # noqa: ANN001, ANN202
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    ActionChains(page).key_down(key).perform()
+
+
+def _lift(page, key: str) -> None:  # noqa: ANN001
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    ActionChains(page).key_up(key).perform()
+
+
+def test_holding_an_arrow_key_turns_the_wheels_and_releasing_stops_them(
+    chain: Chain,
+    page,  # noqa: ANN001
+) -> None:
+    from geometry_msgs.msg import Twist
+    from selenium.webdriver.common.keys import Keys
+
+    cmds = Recorder("/cmd_vel", Twist)
+    _hold(page, Keys.ARROW_LEFT)
+    try:
+        # Turning left on the spot: left wheel back, right wheel forward.
+        wait_for(lambda: (w := chain.wheels())[0] < -MOVING_MPS and w[1] > MOVING_MPS, 5)
+        held_s = time.monotonic() + 1.0
+        while time.monotonic() < held_s:  # and it keeps turning while the key is held
+            left, right = chain.wheels()
+            assert left < -MOVING_MPS / 2 and right > MOVING_MPS / 2, (
+                left,
+                right,
+                [(round(m.linear.x, 3), round(m.angular.z, 3)) for m in cmds.since(0)],
+            )
+            time.sleep(0.05)
+        assert page.execute_script("return window.operator.state.mode") == "manual"
+    finally:
+        _lift(page, Keys.ARROW_LEFT)
+    wait_for(chain.stopped, 2)
+    _hold(page, Keys.ARROW_UP)
+    try:
+        wait_for(lambda: all(v > MOVING_MPS for v in chain.wheels()), 5)
+    finally:
+        _lift(page, Keys.ARROW_UP)
+    wait_for(chain.stopped, 2)
+    # Manual mode, keys up: the follower does not take the wheels back on its own.
+    t_end = time.monotonic() + 1.5
+    while time.monotonic() < t_end:
+        assert chain.stopped(), chain.wheels()
+        time.sleep(0.05)
+
+
+def test_emergency_stop_holds_while_the_follower_wants_to_move(chain: Chain, page) -> None:  # noqa: ANN001
+    from geometry_msgs.msg import TwistStamped
+    from selenium.webdriver.common.keys import Keys
+
+    wanted = Recorder("/people_and_distance/cmd_stamped", TwistStamped)
+    try:
+        # Following: the bag's target makes the follower drive the wheels.
+        wait_for(lambda: not chain.stopped(), 20)
+        page.find_element("tag name", "body").send_keys(Keys.SPACE)
+        t0 = time.monotonic()
+        wait_for(lambda: page.execute_script("return window.operator.state.estop"), 5)
+        wait_for(chain.stopped, 2)
+        t_hold = time.monotonic()
+        while time.monotonic() < t_hold + 3.0:
+            assert chain.stopped(), chain.wheels()
+            time.sleep(0.05)
+        want = wanted.since(t0)
+        moving = [m for m in want if abs(m.twist.linear.x) + abs(m.twist.angular.z) > 0]
+        assert len(want) >= 5 and len(moving) >= 0.5 * len(want), (
+            "the follower did not want to move"
+        )
+        # Keys are refused while stopped, and do not move the wheels.
+        _hold(page, Keys.ARROW_UP)
+        time.sleep(0.8)
+        _lift(page, Keys.ARROW_UP)
+        assert chain.stopped(), chain.wheels()
+        assert page.execute_script("return window.operator.state.mode") == "stopped"
+        page.find_element("id", "resume").click()
+        page.find_element("id", "follow").click()
+        wait_for(lambda: not chain.stopped(), 20)  # resumed: following again
+    finally:
+        wanted.close()
+
+
+async def _ws_status(url: str, protocols: list[str], origin: str | None) -> int:
+    from tornado.httpclient import HTTPClientError, HTTPRequest
+    from tornado.websocket import websocket_connect
+
+    headers = {"Origin": origin} if origin else {}
+    try:
+        conn = await websocket_connect(HTTPRequest(url, headers=headers), subprotocols=protocols)
+    except HTTPClientError as exc:
+        return exc.code
+    conn.close()
+    return 101
+
+
+async def _ws_exchange(url: str, origin: str, messages: list[str]) -> list[dict]:
+    from tornado.httpclient import HTTPRequest
+    from tornado.websocket import websocket_connect
+
+    conn = await websocket_connect(
+        HTTPRequest(url, headers={"Origin": origin}), subprotocols=["operator", "token." + TOKEN]
+    )
+    replies = []
+    await conn.read_message()  # the state sent on connect
+    for text in messages:
+        conn.write_message(text)
+        while True:
+            reply = json.loads(await conn.read_message())
+            if reply["type"] != "state":
+                replies.append(reply)
+                break
+    conn.close()
+    return replies
+
+
+def test_requests_without_the_token_are_refused_and_move_nothing(chain: Chain, browser) -> None:  # noqa: ANN001
+    from selenium.webdriver.common.keys import Keys
+
+    base = f"http://127.0.0.1:{chain.port}"
+    ws = f"ws://127.0.0.1:{chain.port}/ws/control"
+    for path, headers in (
+        ("/api/state", {}),
+        ("/snapshot.jpg", {}),
+        ("/api/state", {"Authorization": "Bearer wrong-token-0123456789"}),
+        ("/api/state", {"Cookie": f"token={TOKEN}"}),  # a cookie is no credential here
+    ):
+        with pytest.raises(urllib.error.HTTPError) as err:
+            urllib.request.urlopen(urllib.request.Request(base + path, headers=headers), timeout=5)
+        assert err.value.code == 401, (path, headers)
+    assert asyncio.run(_ws_status(ws, ["operator"], base)) == 401
+    assert asyncio.run(_ws_status(ws, ["operator", "token.nope-nope-nope-nope"], base)) == 401
+    # The right token from another site's page: refused by the Origin check.
+    assert asyncio.run(_ws_status(ws, ["operator", "token." + TOKEN], "http://evil.example")) == 403
+    # Malformed requests: 4xx answers, and nothing changes.
+    replies = asyncio.run(
+        _ws_exchange(
+            ws,
+            base,
+            [
+                "not json",
+                '{"type": "drive", "linear": 5, "angular": 0}',
+                '{"type": "drive", "linear": "1", "angular": 0}',
+                '{"type": "fly"}',
+                '{"type": "mode", "mode": "warp"}',
+                '{"type": "select", "id": -3}',
+            ],
+        )
+    )
+    assert [r["status"] for r in replies] == [400] * 6, replies
+    # The page opened without the token: its keys drive nothing.
+    browser.get("about:blank")
+    browser.get(f"{base}/#token=wrong")
+    time.sleep(1.0)
+    assert browser.execute_script("return window.operator.state") is None
+    _hold(browser, Keys.ARROW_UP)
+    time.sleep(1.0)
+    _lift(browser, Keys.ARROW_UP)
+    with urllib.request.urlopen(
+        urllib.request.Request(base + "/api/state", headers={"Authorization": f"Bearer {TOKEN}"}),
+        timeout=5,
+    ) as resp:
+        state = json.load(resp)
+    assert state["mode"] == "follow" and not state["estop"], state
+
+
+def _drive_in_new_tab(chain: Chain, browser):  # noqa: ANN001, ANN202
+    from selenium.webdriver.common.keys import Keys
+
+    browser.switch_to.new_window("tab")
+    browser.get(chain.url)
+    wait_for(lambda: browser.execute_script("return window.operator.state"), 20)
+    browser.find_element("id", "resume").click()
+    _hold(browser, Keys.ARROW_UP)
+    wait_for(lambda: all(v > MOVING_MPS for v in chain.wheels()), 5)
+
+
+def test_closing_the_tab_while_driving_stops_the_wheels_within_half_a_second(
+    chain: Chain,
+    browser,  # noqa: ANN001
+) -> None:
+    first = browser.current_window_handle
+    _drive_in_new_tab(chain, browser)
+    t0 = time.monotonic()
+    browser.close()
+    wait_for(chain.stopped, 3, period_s=0.01)
+    stopped_after_s = time.monotonic() - t0
+    browser.switch_to.window(first)
+    assert stopped_after_s <= STOP_WITHIN_S, f"stopped {stopped_after_s:.2f} s after the close"
+
+
+def test_a_frozen_page_stops_the_wheels_by_the_robot_side_timeout(chain: Chain, browser) -> None:  # noqa: ANN001
+    """The page is frozen (its timers stop), its WebSocket stays open and says nothing."""
+    first = browser.current_window_handle
+    _drive_in_new_tab(chain, browser)
+    t0 = time.monotonic()
+    browser.execute_cdp_cmd("Page.setWebLifecycleState", {"state": "frozen"})
+    wait_for(chain.stopped, 3, period_s=0.01)
+    stopped_after_s = time.monotonic() - t0
+    browser.execute_cdp_cmd("Page.setWebLifecycleState", {"state": "active"})
+    browser.close()
+    browser.switch_to.window(first)
+    assert stopped_after_s <= STOP_WITHIN_S + 0.3, f"stopped {stopped_after_s:.2f} s after"
