@@ -23,6 +23,7 @@ def test_command_line_strings_and_ints_are_coerced():
         ({"confidence": "high"}, "confidence"),
         ({"input_size_px": 415.5}, "input_size_px"),
         ({"stale_timeout_s": 0}, "stale_timeout_s"),
+        ({"manual_timeout_s": 0}, "manual_timeout_s"),
         ({"linear_speed_mps": -0.3}, "linear_speed_mps"),
         ({"focal_length_px": -1}, "focal_length_px"),
         ({"calibration": "/nonexistent.yaml"}, "calibration"),
