@@ -2,7 +2,7 @@
 SHELL := /bin/bash
 ENV   := source scripts/env.sh &&
 
-.PHONY: help setup demo test lint firmware bench report follow-sim clean
+.PHONY: help setup demo test lint firmware bench report follow-sim bench-operator clean
 help:        ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/' | column -t -s $$'\t'
 
@@ -27,6 +27,9 @@ firmware:    ## build the Mega firmware and the simulator (make -C arduino)
 
 bench: setup ## time the node's per-frame work against the paper's pipeline (BENCH_FRAMES=bags/walk.bag)
 	@$(ENV) rosrun person_following bench --compare $${BENCH_FRAMES:-bags/walk.bag}
+
+bench-operator: setup ## the operator page: detector fps/CPU with 0 and 5 video clients, bytes/s, stamp->browser latency; docs/operator_page.jpg
+	@$(ENV) python scripts/operator_bench.py --screenshot docs/operator_page.jpg
 
 follow-sim: setup ## closed loop through the real chain, every scenario x both controllers (~8 min; SCENARIOS=, CONTROLLERS= pick), results/follow_sim/
 	@$(ENV) python scripts/follow_sim_report.py $(if $(SCENARIOS),--scenarios $(SCENARIOS)) $(if $(CONTROLLERS),--controllers $(CONTROLLERS))
