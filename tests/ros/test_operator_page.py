@@ -344,6 +344,7 @@ def test_closing_the_tab_while_driving_stops_the_wheels_within_half_a_second(
     wait_for(chain.stopped, 3, period_s=0.01)
     stopped_after_s = time.monotonic() - t0
     browser.switch_to.window(first)
+    print(f"wheels stopped {stopped_after_s:.3f} s after the tab was closed")  # pytest -rP
     assert stopped_after_s <= STOP_WITHIN_S, f"stopped {stopped_after_s:.2f} s after the close"
 
 
@@ -358,4 +359,5 @@ def test_a_frozen_page_stops_the_wheels_by_the_robot_side_timeout(chain: Chain, 
     browser.execute_cdp_cmd("Page.setWebLifecycleState", {"state": "active"})
     browser.close()
     browser.switch_to.window(first)
+    print(f"wheels stopped {stopped_after_s:.3f} s after the page froze")  # pytest -rP
     assert stopped_after_s <= STOP_WITHIN_S + 0.3, f"stopped {stopped_after_s:.2f} s after"

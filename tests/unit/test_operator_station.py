@@ -130,8 +130,7 @@ def test_station_page_left_stops_driving_at_once() -> None:
     st, out = make_station()
     st.apply(parse('{"type": "drive", "linear": 0, "angular": 1}'), 0.0)
     st.tick(0.01)
-    st.page_left()
-    st.tick(0.02)
+    st.page_left(0.015)  # no tick needed: the zero goes out at once
     assert out.log[-1] == ("manual", 0.0, 0.0)
 
 

@@ -126,8 +126,10 @@ document.addEventListener("keyup", (ev) => {
   const key = ev.code in KEYS ? ev.code : ev.key;
   if (key in KEYS) { lift(key); ev.preventDefault(); }
 });
-// A hidden or unfocused page cannot see key-ups: drop every held key.
+// A hidden or unfocused page cannot see key-ups: drop every held key. (The robot does
+// not rely on this: it stops on its own when the repeats stop or the socket closes.)
 window.addEventListener("blur", () => { for (const k of [...held]) lift(k); });
+window.addEventListener("pagehide", () => { held.clear(); driveNow(); });
 
 for (const b of document.querySelectorAll("button.drive")) {
   const key = b.dataset.key;

@@ -193,8 +193,7 @@ def main() -> int:
     )
 
     def stop() -> None:
-        station.page_left()
-        station.tick(time.monotonic())  # the zero that ends a manual motion
+        station.page_left(time.monotonic())  # the zero that ends a manual motion
         loop.add_callback(loop.stop)
 
     rospy.on_shutdown(stop)

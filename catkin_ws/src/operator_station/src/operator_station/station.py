@@ -139,10 +139,12 @@ class Station:
         self.out.select(track_id)
         self._set_mode("follow")
 
-    def page_left(self) -> None:
-        """A page's connection closed: its held keys are released at once."""
+    def page_left(self, now_s: float) -> None:
+        """A page's connection closed: its held keys are released, and the zero goes out
+        now rather than at the next tick."""
         with self._lock:
             self.teleop.release()
+        self.tick(now_s)
 
     def tick(self, now_s: float) -> None:
         """Every 1/command_rate_hz: the manual command while one is held (dead-man inside)."""

@@ -144,7 +144,7 @@ class ControlSocket(_Socket):
     def on_close(self) -> None:
         self.hub.control.discard(self)
         # Robot-side dead-man, fast path: a closed page drives nothing from now on.
-        self.hub.station.page_left()
+        self.hub.station.page_left(time.monotonic())
 
 
 class VideoSocket(_Socket):
