@@ -16,6 +16,16 @@ from rostools import MegaSim
 
 pytestmark = pytest.mark.ros
 CAMERA = "/camera/image_raw/compressed"
+# camera -> /people_and_distance -> /cmd_vel -> /navbot -> /speed, /odom (the camera is a
+# `rosbag play` named /camera_bag).
+FIGURE5_EDGES = {
+    ("/camera_bag", CAMERA),
+    (CAMERA, "/people_and_distance"),
+    ("/people_and_distance", "/cmd_vel"),
+    ("/cmd_vel", "/navbot"),
+    ("/navbot", "/speed"),
+    ("/navbot", "/odom"),
+}
 
 
 def test_node_graph_is_figure_5(ros):
@@ -30,15 +40,7 @@ def test_node_graph_is_figure_5(ros):
 
     def figure5() -> graph.Graph | None:
         g = graph.system_state(hide=("/pytest",))
-        need = {
-            ("/camera_bag", CAMERA),
-            (CAMERA, "/people_and_distance"),
-            ("/people_and_distance", "/cmd_vel"),
-            ("/cmd_vel", "/navbot"),
-            ("/navbot", "/speed"),
-            ("/navbot", "/odom"),
-        }
-        return g if need <= g.edges() else None
+        return g if FIGURE5_EDGES <= g.edges() else None
 
     g = wait_for(figure5, 30, period_s=0.5)
     # Nothing else commands the wheels: /cmd_vel has exactly one publisher and one reader.

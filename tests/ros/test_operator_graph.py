@@ -14,10 +14,10 @@ import pytest
 from conftest import ROOT, free_port, wait_for
 from person_following import graph
 from rostools import MegaSim
+from test_fig5_graph import FIGURE5_EDGES
 from test_navbot_e2e import CmdVel
 
 pytestmark = pytest.mark.ros
-CAMERA = "/camera/image_raw/compressed"
 TOKEN = "graph-token-0123456789abc"
 MOVING_MPS = 0.03
 
@@ -45,13 +45,7 @@ def test_graph_with_the_page_open_keeps_one_cmd_vel_publisher(ros) -> None:  # n
     driver = headless_chromium()
     try:
         driver.get(page_url(port, TOKEN))
-        need = {
-            ("/camera_bag", CAMERA),
-            (CAMERA, "/people_and_distance"),
-            ("/people_and_distance", "/cmd_vel"),
-            ("/cmd_vel", "/navbot"),
-            ("/navbot", "/speed"),
-            ("/navbot", "/odom"),
+        need = FIGURE5_EDGES | {
             ("/operator_station", "/estop"),
             ("/estop", "/people_and_distance"),
             ("/estop", "/navbot"),
