@@ -29,7 +29,7 @@ bench: setup ## time the node's per-frame work against the paper's pipeline (BEN
 	@$(ENV) rosrun person_following bench --compare $${BENCH_FRAMES:-bags/walk.bag}
 
 bench-operator: setup ## the operator page: detector fps/CPU with 0 and 5 video clients, bytes/s, stamp->browser latency; docs/operator_page.jpg
-	@$(ENV) python scripts/operator_bench.py --screenshot docs/operator_page.jpg
+	@$(ENV) python scripts/operator_bench.py --rounds 3 --screenshot docs/operator_page.jpg
 
 follow-sim: setup ## closed loop through the real chain, every scenario x both controllers (~8 min; SCENARIOS=, CONTROLLERS= pick), results/follow_sim/
 	@$(ENV) python scripts/follow_sim_report.py $(if $(SCENARIOS),--scenarios $(SCENARIOS)) $(if $(CONTROLLERS),--controllers $(CONTROLLERS))

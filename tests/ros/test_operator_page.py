@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import time
 import urllib.error
 import urllib.request
@@ -179,15 +180,20 @@ def test_holding_an_arrow_key_turns_the_wheels_and_releasing_stops_them(
     try:
         # Turning left on the spot: left wheel back, right wheel forward.
         wait_for(lambda: (w := chain.wheels())[0] < -MOVING_MPS and w[1] > MOVING_MPS, 5)
-        held_s = time.monotonic() + 1.0
-        while time.monotonic() < held_s:  # and it keeps turning while the key is held
-            left, right = chain.wheels()
-            assert left < -MOVING_MPS / 2 and right > MOVING_MPS / 2, (
-                left,
-                right,
-                [(round(m.linear.x, 3), round(m.angular.z, 3)) for m in cmds.since(0)],
-            )
-            time.sleep(0.05)
+        # And it keeps turning while the key is held (after the PID settled from whatever
+        # the follower was doing: a step from following speed can overshoot once).
+        t0 = time.monotonic() + 0.5
+        time.sleep(1.5)
+        window = [s for _, s in chain.sim.status_between(t0, time.monotonic())]
+        turning = [
+            s
+            for s in window
+            if s["left"]["speed_mps"] < -MOVING_MPS and s["right"]["speed_mps"] > MOVING_MPS
+        ]
+        assert len(window) >= 10 and len(turning) >= 0.9 * len(window), (
+            window[-3:],
+            [(round(m.linear.x, 3), round(m.angular.z, 3)) for m in cmds.since(t0)][-10:],
+        )
         assert page.execute_script("return window.operator.state.mode") == "manual"
     finally:
         _lift(page, Keys.ARROW_LEFT)
@@ -314,12 +320,16 @@ def test_requests_without_the_token_are_refused_and_move_nothing(chain: Chain, b
     _hold(browser, Keys.ARROW_UP)
     time.sleep(1.0)
     _lift(browser, Keys.ARROW_UP)
-    with urllib.request.urlopen(
-        urllib.request.Request(base + "/api/state", headers={"Authorization": f"Bearer {TOKEN}"}),
-        timeout=5,
-    ) as resp:
-        state = json.load(resp)
+    state = _api_state(chain)
     assert state["mode"] == "follow" and not state["estop"], state
+
+
+def _api_state(chain: Chain) -> dict:
+    req = urllib.request.Request(
+        f"http://127.0.0.1:{chain.port}/api/state", headers={"Authorization": f"Bearer {TOKEN}"}
+    )
+    with urllib.request.urlopen(req, timeout=5) as resp:
+        return json.load(resp)
 
 
 def _drive_in_new_tab(chain: Chain, browser):  # noqa: ANN001, ANN202
@@ -337,14 +347,29 @@ def test_closing_the_tab_while_driving_stops_the_wheels_within_half_a_second(
     chain: Chain,
     browser,  # noqa: ANN001
 ) -> None:
+    from geometry_msgs.msg import Twist
+
     first = browser.current_window_handle
     _drive_in_new_tab(chain, browser)
-    t0 = time.monotonic()
-    browser.close()
-    wait_for(chain.stopped, 3, period_s=0.01)
-    stopped_after_s = time.monotonic() - t0
+    cmds = Recorder("/cmd_vel", Twist)
+    try:
+        t0 = time.monotonic()
+        browser.close()
+        wait_for(chain.stopped, 3, period_s=0.01)
+        stopped_after_s = time.monotonic() - t0
+        zero_s = next(
+            (t - t0 for t, m in list(cmds.msgs) if t >= t0 and m.linear.x == 0.0), math.nan
+        )
+    finally:
+        cmds.close()
     browser.switch_to.window(first)
-    print(f"wheels stopped {stopped_after_s:.3f} s after the tab was closed")  # pytest -rP
+    print(  # pytest -rP shows it
+        f"wheels stopped {stopped_after_s:.3f} s after the tab was closed "
+        f"(the zero /cmd_vel after {zero_s:.3f} s)"
+    )
+    # The station sends the zero as soon as the socket closes, not after its timeout; the
+    # rest is navbot, the serial line and the simulated wheels braking.
+    assert zero_s <= 0.25, f"the zero /cmd_vel came {zero_s:.2f} s after the close"
     assert stopped_after_s <= STOP_WITHIN_S, f"stopped {stopped_after_s:.2f} s after the close"
 
 
@@ -352,10 +377,13 @@ def test_a_frozen_page_stops_the_wheels_by_the_robot_side_timeout(chain: Chain, 
     """The page is frozen (its timers stop), its WebSocket stays open and says nothing."""
     first = browser.current_window_handle
     _drive_in_new_tab(chain, browser)
+    pages = _api_state(chain)["pages"]
     t0 = time.monotonic()
     browser.execute_cdp_cmd("Page.setWebLifecycleState", {"state": "frozen"})
     wait_for(chain.stopped, 3, period_s=0.01)
     stopped_after_s = time.monotonic() - t0
+    # The frozen page's socket is still open: the stop came from the robot's timeout.
+    assert _api_state(chain)["pages"] == pages
     browser.execute_cdp_cmd("Page.setWebLifecycleState", {"state": "active"})
     browser.close()
     browser.switch_to.window(first)

@@ -15,8 +15,10 @@ max_fps: 15.0
 manual_max_linear_mps: 0.3
 manual_max_angular_rps: 0.8
 # Robot-side dead-man: the page repeats the held keys every 1/20 s; when nothing has come
-# for this long (tab closed, network lost, browser frozen) the manual command drops to zero, s.
-manual_timeout_s: 0.3
+# for this long (network lost, browser frozen; a closed tab stops at once) the manual command
+# drops to zero, s. Five repeats may be lost; the relay and the wheels' braking take the rest
+# of the 0.5 s the robot has to stop in.
+manual_timeout_s: 0.25
 # Rate of /operator/cmd_vel while a key is held, Hz.
 command_rate_hz: 20.0
 # Rate of the state pushed to each page, Hz.

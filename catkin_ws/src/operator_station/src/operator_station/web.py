@@ -57,10 +57,15 @@ class Hub:
     def token_ok(self, candidate: str) -> bool:
         return hmac.compare_digest(candidate.encode(), self.token.encode())
 
+    def state(self) -> dict:
+        out = self.station.state(time.monotonic())
+        out["pages"] = len(self.control)
+        return out
+
     def broadcast_state(self) -> None:
         if not self.control:
             return
-        text = json.dumps(self.station.state(time.monotonic()))
+        text = json.dumps(self.state())
         for sock in list(self.control):
             sock.send(text)
 
@@ -100,7 +105,7 @@ class _Guarded:
 
 class StateHandler(_Guarded, tornado.web.RequestHandler):
     def get(self) -> None:
-        self.write(self.hub.station.state(time.monotonic()))
+        self.write(self.hub.state())
 
 
 class SnapshotHandler(_Guarded, tornado.web.RequestHandler):
@@ -128,7 +133,7 @@ class _Socket(_Guarded, tornado.websocket.WebSocketHandler):
 class ControlSocket(_Socket):
     def open(self) -> None:
         self.hub.control.add(self)
-        self.send(json.dumps(self.hub.station.state(time.monotonic())))
+        self.send(json.dumps(self.hub.state()))
 
     def on_message(self, message: str | bytes) -> None:
         try:
