@@ -115,3 +115,12 @@ def test_navbot_holds_the_estop_whatever_cmd_vel_says(ros) -> None:  # noqa: ANN
 def _speeds(sim: MegaSim) -> tuple[float, float]:
     s = sim.latest()
     return s["left"]["speed_mps"], s["right"]["speed_mps"]
+
+
+def test_a_bad_parameter_stops_the_station_naming_it(ros) -> None:  # noqa: ANN001
+    proc = ros.rosrun(
+        "operator_station", "operator_station", "operator_station", "_jpeg_quality:=500"
+    )
+    assert proc.wait(30) == 2
+    log = ros.log("operator_station")
+    assert "~jpeg_quality" in log and "Traceback" not in log

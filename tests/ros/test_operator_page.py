@@ -156,7 +156,7 @@ def test_clicking_a_person_makes_that_track_the_target(chain: Chain, page) -> No
         states.close()
 
 
-def _hold(page, key: str):  # noqa: ANN001, ANN202
+def _hold(page, key: str) -> None:  # noqa: ANN001
     from selenium.webdriver.common.action_chains import ActionChains
 
     ActionChains(page).key_down(key).perform()

@@ -16,6 +16,7 @@ import json
 import secrets
 import threading
 import time
+from collections.abc import Callable
 
 import rospy
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
@@ -74,11 +75,13 @@ class RosOutputs:
 class VideoFeed:
     """Subscribes ~annotated while at least one page watches, encodes the newest frame."""
 
-    def __init__(self, topic: str, video: LatestJpeg, loop: IOLoop, hub_ready: object) -> None:
+    def __init__(
+        self, topic: str, video: LatestJpeg, loop: IOLoop, notify: Callable[[], None]
+    ) -> None:
         self.topic = topic
         self.video = video
         self.loop = loop
-        self.notify = hub_ready
+        self.notify = notify  # runs on the IOLoop: a new JPEG is there
         self._lock = threading.Lock()
         self._sub: rospy.Subscriber | None = None
         self.bad_frames = 0
