@@ -37,7 +37,7 @@ from std_msgs.msg import Bool, Empty, Int32, String
 
 from . import params
 from .annotate import annotate
-from .arbitration import Arbiter, ArbitrationError
+from .arbitration import SOURCE_MANUAL, Arbiter, ArbitrationError
 from .control import STOP, Command
 from .detector import DetectorError, PersonDetector
 from .follow import RobotTravel
@@ -262,7 +262,7 @@ class PeopleAndDistance:
             rospy.logwarn_throttle(5.0, f"people_and_distance: {OPERATOR_CMD_TOPIC}: {exc}")
             return
         decision = self.arbiter.select(STOP, time.monotonic())
-        if decision.source == "manual":
+        if decision.source == SOURCE_MANUAL:
             self.cmd_pub.publish(twist(decision.command))  # manual driving is not frame-paced
 
     def publish_command(self, cmd: Command, stamp: rospy.Time | None) -> None:
