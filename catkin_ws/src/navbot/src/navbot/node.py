@@ -34,6 +34,7 @@ import yaml
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry as OdometryMsg
 from roslib.message import get_message_class
+from std_msgs.msg import Bool
 
 from navbot import masterwatch, odometry
 from navbot.command import CommandGate, send_period_s
@@ -54,6 +55,9 @@ CMD_VEL_TOPIC = "cmd_vel"
 SPEED_TOPIC = "speed"
 """Device publication with the measured wheel speeds that /odom integrates."""
 ODOM_TOPIC = "odom"
+ESTOP_TOPIC = "/estop"
+ESTOP_HOLD = "emergency stop"  # the hold reason while /estop is true
+"""std_msgs/Bool lock (latched by the operator station): while true only zeros go out."""
 SPEED_MSG_TYPE = "geometry_msgs/Vector3Stamped"
 
 SERIAL_READ_TIMEOUT_S = 0.02
@@ -201,6 +205,7 @@ class NavbotBridge:
         )
         self._odom_pub = rospy.Publisher(ODOM_TOPIC, OdometryMsg, queue_size=PUBLISHER_QUEUE_SIZE)
         self._cmd_sub = rospy.Subscriber(CMD_VEL_TOPIC, Twist, self._on_cmd_vel, queue_size=1)
+        self._estop_sub = rospy.Subscriber(ESTOP_TOPIC, Bool, self._on_estop, queue_size=4)
 
     # --- ROS callbacks: keep only the newest message ---
 
@@ -225,6 +230,12 @@ class NavbotBridge:
         """Drop a hold; the wheels move again with the next fresh /cmd_vel (thread-safe)."""
         with self._lock:
             self._gate.release(reason)
+
+    def _on_estop(self, msg: Bool) -> None:
+        # The e-stop holds here too, closest to the wheels, whatever /cmd_vel says; after
+        # it is released the wheels move only on a fresh command.
+        (self.hold if msg.data else self.release)(ESTOP_HOLD)
+        rospy.logwarn("navbot: emergency stop %s", "ON" if msg.data else "off")
 
     def _relay(self, topic_name: str) -> Any:
         def callback(msg: Any) -> None:

@@ -252,6 +252,8 @@ def validate(p: dict[str, Any]) -> None:
             f"parameters ~moving_deadband_m ({p['moving_deadband_m']}) and "
             f"~distance_deadband_m ({p['distance_deadband_m']}): need 0 <= moving <= distance"
         )
+    if p["manual_timeout_s"] <= 0:
+        raise ParamError(f"parameter ~manual_timeout_s must be > 0, got {p['manual_timeout_s']}")
     for name in ("focal_length_px", "person_width_m"):
         if p[name] < 0:
             raise ParamError(
