@@ -25,3 +25,11 @@ base_frame: base_link
 # Distance between the two drive wheels' contact points, m (2 x the firmware's
 # wheel offset from the centre; a unit test checks it against arduino/navbot/config.h).
 track_width_m: 0.215
+# "" = velocity commands come on /cmd_vel (geometry_msgs/Twist). A topic name (e.g.
+# /people_and_distance/cmd_stamped) = they come on that geometry_msgs/TwistStamped topic
+# instead, stamped with the robot camera's frame stamp (README "Two machines").
+cmd_stamped_topic: ""
+# With cmd_stamped_topic: a command whose stamp is older than this on this host's clock
+# (or in its future) is refused, so a burst of old ones after a link outage never moves
+# the robot, s. Above the frame-to-command latency (p95 ~0.05 s quiet, ~0.15 s loaded).
+max_cmd_age_s: 0.4

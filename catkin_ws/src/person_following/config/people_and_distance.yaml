@@ -10,6 +10,10 @@ image_topic: /camera/image_raw/compressed  # sensor_msgs/Image (bgr8/rgb8/mono8)
 camera_width_px: 640        # requested capture size when camera is set
 camera_height_px: 480
 stale_timeout_s: 0.5        # no new frame for this long -> publish a zero Twist (and again each period)
+max_frame_delay_s: 0.0      # > 0: drop a frame arriving this much later than the fastest of the
+                            # recent ones (frames a dropped link held back); independent of the
+                            # two hosts' clocks. 0 = off (bags replayed slower than real time
+                            # look ever later). Two hosts: 0.3 (README "Two machines")
 
 # --- detector: a COCO YOLO through OpenCV DNN (the paper's settings) ---
 model: ""                   # "" = the bundled YOLOv3-tiny; or a darknet .weights (the paper's yolov4-tiny) or .onnx

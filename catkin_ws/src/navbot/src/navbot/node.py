@@ -26,7 +26,7 @@ import genpy
 import rospy
 import serial
 import yaml
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry as OdometryMsg
 from roslib.message import get_message_class
 
@@ -80,6 +80,8 @@ class NodeConfig:
     odom_frame: str
     base_frame: str
     track_width_m: float
+    cmd_stamped_topic: str
+    max_cmd_age_s: float
 
 
 def load_defaults(path: Path = CONFIG_FILE) -> dict[str, Any]:
@@ -102,6 +104,12 @@ def _name(name: str, value: Any) -> str:
     return value
 
 
+def _optional_name(name: str, value: Any) -> str:
+    if not isinstance(value, str):
+        raise ConfigError(f"~{name} must be a string (\"\" = off), got {value!r}")
+    return value.strip()
+
+
 def validate(raw: dict[str, Any]) -> NodeConfig:
     """Check every parameter in ``raw`` (name -> value); raises ConfigError naming a bad one."""
     baud = raw["baud"]
@@ -117,6 +125,8 @@ def validate(raw: dict[str, Any]) -> NodeConfig:
         odom_frame=_name("odom_frame", raw["odom_frame"]),
         base_frame=_name("base_frame", raw["base_frame"]),
         track_width_m=_positive_number("track_width_m", raw["track_width_m"]),
+        cmd_stamped_topic=_optional_name("cmd_stamped_topic", raw["cmd_stamped_topic"]),
+        max_cmd_age_s=_positive_number("max_cmd_age_s", raw["max_cmd_age_s"]),
     )
 
 
@@ -177,7 +187,16 @@ class NavbotBridge:
         self._last_speed_s: float | None = None
         self._last_stamp_s: float | None = None
         self._odom_pub = rospy.Publisher(ODOM_TOPIC, OdometryMsg, queue_size=PUBLISHER_QUEUE_SIZE)
-        self._cmd_sub = rospy.Subscriber(CMD_VEL_TOPIC, Twist, self._on_cmd_vel, queue_size=1)
+        self.stale_cmds = 0
+        if config.cmd_stamped_topic:
+            # Commands stamped with the robot camera's frame stamp, judged on this host's
+            # clock (the one that stamped the frame): an old one is never obeyed, whatever
+            # the far side or a TCP buffer delivers after an outage. It replaces /cmd_vel.
+            self._cmd_sub = rospy.Subscriber(
+                config.cmd_stamped_topic, TwistStamped, self._on_cmd_stamped, queue_size=1
+            )
+        else:
+            self._cmd_sub = rospy.Subscriber(CMD_VEL_TOPIC, Twist, self._on_cmd_vel, queue_size=1)
 
     # --- ROS callbacks: keep only the newest message ---
 
@@ -192,6 +211,18 @@ class NavbotBridge:
             command = clamp_twist(msg, self.config.max_linear_mps, self.config.max_angular_rps)
         with self._lock:
             self._pending[CMD_VEL_TOPIC] = command
+
+    def _on_cmd_stamped(self, msg: TwistStamped) -> None:
+        age_s = (rospy.Time.now() - msg.header.stamp).to_sec()
+        if not 0.0 <= age_s <= self.config.max_cmd_age_s:
+            self.stale_cmds += 1
+            rospy.logwarn_throttle(
+                5.0,
+                f"navbot: command {age_s:.2f} s old refused (> ~max_cmd_age_s "
+                f"{self.config.max_cmd_age_s:g} s; {self.stale_cmds} so far)",
+            )
+            return
+        self._on_cmd_vel(msg.twist)
 
     def _relay(self, topic_name: str) -> Any:
         def callback(msg: Any) -> None:

@@ -50,3 +50,11 @@ def decode_compressed(data: bytes) -> np.ndarray:
     if frame is None:
         raise FrameError(f"compressed image could not be decoded ({len(data)} bytes)")
     return frame
+
+
+def encode_jpeg(frame: np.ndarray, quality: int) -> bytes:
+    """HxWx3 BGR uint8 -> JPEG bytes at ``quality`` (1..100), for sensor_msgs/CompressedImage."""
+    ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise FrameError(f"frame of shape {frame.shape} could not be JPEG-encoded")
+    return jpeg.tobytes()

@@ -25,7 +25,6 @@ import threading
 import time
 from collections import deque
 
-import cv2
 import rospy
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -34,12 +33,14 @@ from std_msgs.msg import Empty, Int32, String
 
 from . import params
 from .annotate import annotate
+from .camera_node import JpegPublisher
 from .control import STOP, Command
 from .detector import DetectorError, PersonDetector
 from .follow import RobotTravel
 from .frames import FrameError, decode_compressed, decode_raw
 from .pipeline import FrameResult
 from .source import CameraSource, SourceError
+from .staleness import FrameDelay
 
 NODE_NAME = "people_and_distance"
 CAMERA_JPEG_QUALITY = 90  # republished camera frames: near-lossless, ~50 KB at 640x480
@@ -106,6 +107,10 @@ class PeopleAndDistance:
         if p["robot_speed_topic"]:
             rospy.Subscriber(p["robot_speed_topic"], Odometry, self._on_odometry, queue_size=1)
         self._camera: CameraSource | None = None
+        # Frames from another host are judged late against the stream's own fastest
+        # delay, never against this host's clock (see staleness.py, README "Two machines").
+        self._delay = FrameDelay() if p["max_frame_delay_s"] > 0 else None
+        self.late_frames = 0
         if p["camera"]:
             self._camera = CameraSource(
                 p["camera"],
@@ -117,7 +122,7 @@ class PeopleAndDistance:
             self._camera.start()
             # The frames read from the camera go out on image_topic too (while someone
             # listens), so `rosbag record` of a robot run replays through this node as is.
-            self.camera_pub = rospy.Publisher(p["image_topic"], CompressedImage, queue_size=2)
+            self.camera_pub = JpegPublisher(p["image_topic"], CAMERA_JPEG_QUALITY)
             source = f"camera {p['camera']!r} (republished on {p['image_topic']})"
         else:
             topic = p["image_topic"]
@@ -183,6 +188,8 @@ class PeopleAndDistance:
 
     def handle(self, raw: object, stamp: rospy.Time) -> None:
         self.apply_requests()
+        if self.is_late(stamp):
+            return
         try:
             frame = self.decode(raw)
             result = self.pipeline.process(
@@ -194,8 +201,8 @@ class PeopleAndDistance:
             return
         self.frames += 1
         self.publish_command(result.command, stamp)
-        if self._camera is not None and self.camera_pub.get_num_connections() > 0:
-            self.publish_camera(frame, stamp)
+        if self._camera is not None and self.camera_pub.has_subscribers():
+            self.camera_pub.publish(frame, stamp)
         self.publish_target_state(result, stamp)
         if result.target is not None:
             point = PointStamped()
@@ -208,13 +215,17 @@ class PeopleAndDistance:
             self.publish_annotated(frame, result, stamp)
         self.log_change(result)
 
-    def publish_camera(self, frame, stamp: rospy.Time) -> None:  # noqa: ANN001 - BGR array
-        ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, CAMERA_JPEG_QUALITY])
-        if ok:
-            msg = CompressedImage(format="jpeg", data=jpeg.tobytes())
-            msg.header.stamp = stamp
-            msg.header.frame_id = "camera"
-            self.camera_pub.publish(msg)
+    def is_late(self, stamp: rospy.Time) -> bool:
+        """A frame later than ~max_frame_delay_s (a burst after an outage): dropped, counted,
+        answered with a zero Twist."""
+        if self._delay is None:
+            return False
+        excess_s = self._delay.excess_s(stamp.to_sec(), rospy.get_time())
+        if excess_s is None or excess_s <= self.p["max_frame_delay_s"]:
+            return False
+        self.late_frames += 1
+        self.publish_stop(f"late frame dropped ({excess_s:.2f} s behind the stream)")
+        return True
 
     def decode(self, raw: object):  # noqa: ANN201 - numpy array
         if isinstance(raw, CompressedImage):

@@ -224,6 +224,10 @@ def validate(p: dict[str, Any]) -> None:
     """Checks the constructors do not make, each naming its parameter."""
     if p["stale_timeout_s"] <= 0:
         raise ParamError(f"parameter ~stale_timeout_s must be > 0, got {p['stale_timeout_s']}")
+    if p["max_frame_delay_s"] < 0:
+        raise ParamError(
+            f"parameter ~max_frame_delay_s must be >= 0 (0 = off), got {p['max_frame_delay_s']}"
+        )
     for name in ("focal_length_px", "person_width_m"):
         if p[name] < 0:
             raise ParamError(

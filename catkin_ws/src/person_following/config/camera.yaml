@@ -1,0 +1,12 @@
+# Defaults of `rosrun person_following camera`: the robot's camera as sensor_msgs/CompressedImage
+# (JPEG), so that detection can run on another host. Every parameter is private (~name);
+# override it as _name:=value. The node validates every value, logs the resolved set once,
+# and a bad value stops it with a message naming it.
+
+device: "0"                 # 0 (camera index), /dev/video0, or a video file (played again when it ends)
+width_px: 640               # size asked of the camera; frames of another size are resized to it
+height_px: 480
+rate_hz: 15.0               # frames published per second at most (a file is played at this rate)
+jpeg_quality: 80            # 1..100; 80: ~35-45 KB per 640x480 frame (see README "Two machines")
+topic: /camera/image_raw/compressed  # published here (must end in /compressed)
+frame_id: camera            # header.frame_id of every frame

@@ -1,0 +1,98 @@
+"""The camera node: the robot's camera as sensor_msgs/CompressedImage (JPEG), ROS glue only.
+
+``rosrun person_following camera _device:=/dev/video0`` (parameters: config/camera.yaml).
+Detection can then run on another host (README "Two machines"). Each frame is stamped
+with this host's clock when it is read, so the robot can later judge the age of a
+command computed from it on that same clock. The capture itself is ``source.py``'s,
+shared with ``people_and_distance _camera:=...``, which republishes through
+``JpegPublisher`` as well.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import rospy
+from sensor_msgs.msg import CompressedImage
+
+from .frames import FrameError, encode_jpeg
+from .source import CameraSource, SourceError, camera_config, camera_defaults, fit
+
+NODE_NAME = "camera"
+
+
+class JpegPublisher:
+    """Publishes BGR frames as JPEG CompressedImage on ``topic``."""
+
+    def __init__(self, topic: str, quality: int, frame_id: str = "camera") -> None:
+        self.quality = quality
+        self.frame_id = frame_id
+        # queue_size 1: a slow subscriber (or a link that is down) gets the newest frame
+        # when it is back, not a backlog of old ones.
+        self.pub = rospy.Publisher(topic, CompressedImage, queue_size=1)
+        self.bytes_sent = 0
+
+    def has_subscribers(self) -> bool:
+        return self.pub.get_num_connections() > 0
+
+    def publish(self, frame: np.ndarray, stamp: rospy.Time) -> None:
+        """Encode and publish; a frame that cannot be encoded is logged and skipped."""
+        try:
+            data = encode_jpeg(frame, self.quality)
+        except FrameError as exc:
+            rospy.logwarn_throttle(5.0, f"camera: frame skipped: {exc}")
+            return
+        msg = CompressedImage(format="jpeg", data=data)
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.frame_id
+        self.pub.publish(msg)
+        self.bytes_sent += len(data)
+
+
+def read_config():  # noqa: ANN201 - source.CameraConfig
+    """Private parameters over config/camera.yaml, checked (SourceError names a bad one)."""
+    prefix = rospy.get_name() + "/"
+    names = set(camera_defaults())
+    given = {
+        n[len(prefix) :]: rospy.get_param(n)
+        for n in rospy.get_param_names()
+        if n.startswith(prefix) and ("/" not in n[len(prefix) :] or n[len(prefix) :] in names)
+    }
+    return camera_config(given)
+
+
+def main() -> int:
+    rospy.init_node(NODE_NAME)
+    try:
+        cfg = read_config()
+    except SourceError as exc:
+        rospy.logfatal("camera: %s", exc)
+        return 2
+    rospy.loginfo("camera: parameters %s", cfg)
+    out = JpegPublisher(cfg.topic, cfg.jpeg_quality, cfg.frame_id)
+
+    def on_frame(frame: np.ndarray) -> None:
+        stamp = rospy.Time.now()  # when it was read, on this host's clock
+        out.publish(fit(frame, cfg.width_px, cfg.height_px), stamp)
+
+    source = CameraSource(
+        cfg.device,
+        cfg.width_px,
+        cfg.height_px,
+        on_frame=on_frame,
+        log=lambda text: rospy.logwarn("camera: %s", text),
+        rate_hz=cfg.rate_hz,
+        repeat_file=True,
+        param_name="device",
+    )
+    source.start()
+    rospy.on_shutdown(source.stop)
+    t0 = time.monotonic()
+    while not rospy.is_shutdown():
+        rospy.sleep(1.0)
+    elapsed_s = max(time.monotonic() - t0, 1e-6)
+    rospy.loginfo(
+        "camera: stopped (%d frames, %.0f bytes/s)", source.frames, out.bytes_sent / elapsed_s
+    )
+    return 0
