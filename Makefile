@@ -2,7 +2,7 @@
 SHELL := /bin/bash
 ENV   := source scripts/env.sh &&
 
-.PHONY: help setup demo test lint firmware bench report follow-sim clean
+.PHONY: help setup demo test lint firmware bench report follow-sim two-hosts-bench clean
 help:        ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/' | column -t -s $$'\t'
 
@@ -30,6 +30,9 @@ bench: setup ## time the node's per-frame work against the paper's pipeline (BEN
 
 follow-sim: setup ## closed loop through the real chain, every scenario x both controllers (~8 min; SCENARIOS=, CONTROLLERS= pick), results/follow_sim/
 	@$(ENV) python scripts/follow_sim_report.py $(if $(SCENARIOS),--scenarios $(SCENARIOS)) $(if $(CONTROLLERS),--controllers $(CONTROLLERS))
+
+two-hosts-bench: setup ## root: robot and station in network namespaces vs one host: image KB/s, frame->command latency
+	@$(ENV) python scripts/two_hosts_bench.py $(if $(SECONDS_PER_RUN),--seconds $(SECONDS_PER_RUN))
 
 clean:       ## remove build outputs (keeps .venv)
 	rm -rf catkin_ws/build catkin_ws/devel results

@@ -18,14 +18,15 @@ from person_following.rosproc import RosEnv
 class MegaSim:
     """A rosrun'd mega_sim whose stdout is read here (READY line, then JSON status lines)."""
 
-    def __init__(self, ros: RosEnv, name: str, link: Path) -> None:
+    def __init__(self, ros: RosEnv, name: str, link: Path, prefix: tuple[str, ...] = ()) -> None:
+        """``prefix`` runs it under another command (``ip netns exec robot``)."""
         self.link = link
         self.status: deque[tuple[float, dict]] = deque(maxlen=4000)
         self.ready = threading.Event()
         self.pty = ""
         self.lines: deque[str] = deque(maxlen=200)
         self.proc = subprocess.Popen(
-            ["rosrun", "navbot", "mega_sim", "--link", str(link)],
+            [*prefix, "rosrun", "navbot", "mega_sim", "--link", str(link)],
             env=ros.env,
             stdout=subprocess.PIPE,
             stderr=open(ros.tmp / f"{name}.log", "wb"),  # noqa: SIM115 - closed at exit

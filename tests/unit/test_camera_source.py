@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 from pathlib import Path
@@ -95,7 +96,7 @@ def test_video_file_plays_at_rate_hz_and_again_when_it_ends(tmp_path):
         src.stop()
     times = [t for t, _ in got.frames]
     assert 14 <= len(times) <= 24  # 20 Hz for 1 s, with room for a loaded machine
-    assert min(b - a for a, b in zip(times, times[1:])) > 0.02  # paced, not a burst
+    assert min(b - a for a, b in itertools.pairwise(times)) > 0.02  # paced, not a burst
     values = [int(f[0, 0, 0]) for _, f in got.frames[:7]]
     assert values[5] == values[0]  # the sixth frame is the first one again
     assert sum("end of video, playing it again" in line for line in got.logs) >= 2

@@ -106,7 +106,7 @@ def _name(name: str, value: Any) -> str:
 
 def _optional_name(name: str, value: Any) -> str:
     if not isinstance(value, str):
-        raise ConfigError(f"~{name} must be a string (\"\" = off), got {value!r}")
+        raise ConfigError(f'~{name} must be a string ("" = off), got {value!r}')
     return value.strip()
 
 

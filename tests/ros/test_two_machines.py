@@ -1,0 +1,192 @@
+"""Two real hosts: network namespaces "robot" and "station" joined by a veth pair.
+
+"robot" (10.77.0.1) runs roscore, the camera node on a video of bags/walk.bag (the
+camera's stand-in), navbot and the simulated Mega; "station" (10.77.0.2) runs
+people_and_distance. Every process runs in its namespace with its own ROS_IP; the
+test process (whose rospy lives in the root namespace) only reads mega_sim's stdout,
+the true simulated wheel state, and the nodes' logs. The link is cut with
+``ip link set ... down``, as Wi-Fi drops; there is no netem here.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, wait_for
+from person_following import twohosts
+from person_following.twohosts import Host, NetnsError, TwoHosts
+from rostools import MegaSim
+
+pytestmark = pytest.mark.ros
+
+STOP_WITHIN_S = 0.5  # the issue's bound, from the cut to both wheels stopped
+STOPPED_MPS = 0.03  # |wheel speed| below this is stopped (the PID's rest jitter is ~0.01)
+MOVING_MPS = 0.1
+TURNING_MPS = 0.08  # right minus left wheel (m/s) when turning
+STARTUP_S = 120.0  # model load of the follower on a loaded 2-core machine
+CMD_TOPIC = "/people_and_distance/cmd_stamped"
+
+
+class Rig:
+    def __init__(self, hosts: TwoHosts, tmp: Path) -> None:
+        self.hosts = hosts
+        uri = twohosts.master_uri()
+        self.robot = Host(twohosts.ROBOT_NS, twohosts.ROBOT_IP, uri, tmp / "robot")
+        self.station = Host(twohosts.STATION_NS, twohosts.STATION_IP, uri, tmp / "station")
+        self.robot.start_master()
+        video = twohosts.bag_to_video(ROOT / "bags" / "walk.bag", tmp / "walk.avi")
+        link = tmp / "ttyMEGA"
+        self.sim = MegaSim(self.robot, "mega_sim", link, prefix=tuple(self.robot.argv([])))
+        self.navbot = self.robot.rosrun(
+            "navbot", "navbot", "navbot", f"_port:={link}", f"_cmd_stamped_topic:={CMD_TOPIC}"
+        )
+        self.camera = self.robot.rosrun("camera", "person_following", "camera", f"_device:={video}")
+        self.follower = self.start_follower()
+
+    def start_follower(self) -> subprocess.Popen:
+        # The paper's region controller and policy: every frame gets Table 1's command, so
+        # the wheels' direction says what the follower saw.
+        return self.station.rosrun(
+            "people_and_distance",
+            "person_following",
+            "people_and_distance",
+            "_controller:=region",
+            "_target_policy:=nearest",
+            "_max_frame_delay_s:=0.3",
+        )
+
+    def wheels(self, since: float) -> list[tuple[float, float, float]]:
+        """(arrival time, left m/s, right m/s) of mega_sim's status lines since ``since``."""
+        return [
+            (t, float(s["left"]["speed_mps"]), float(s["right"]["speed_mps"]))
+            for t, s in self.sim.status_between(since, float("inf"))
+        ]
+
+    def moving(self) -> bool:
+        recent = self.wheels(time.monotonic() - 0.2)
+        return bool(recent) and all(max(abs(l_), abs(r)) > MOVING_MPS for _, l_, r in recent)
+
+    def alive(self) -> None:
+        for name, proc in (("navbot", self.navbot), ("camera", self.camera)):
+            assert proc.poll() is None, f"{name} exited: {self.robot.log(name)[-2000:]}"
+
+    def close(self) -> None:
+        self.station.close()
+        self.robot.close()
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
+    hosts = TwoHosts()
+    try:
+        hosts.create()
+    except (NetnsError, OSError) as exc:
+        print(f"two-machine tests skipped: {exc}")
+        pytest.skip(f"cannot make network namespaces: {exc}")
+    rig = None
+    try:
+        rig = Rig(hosts, tmp_path_factory.mktemp("two_hosts"))
+        yield rig
+    finally:
+        if rig is not None:
+            rig.close()
+        hosts.close()
+    assert not {twohosts.ROBOT_NS, twohosts.STATION_NS} & set(
+        subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout.split()
+    )
+
+
+def first_stopped(rig: Rig, t_cut: float) -> float:
+    """Seconds from ``t_cut`` until mega_sim reports both wheels stopped; the wheels must
+    then stay stopped for the next second."""
+    wait_for(lambda: rig.wheels(t_cut + 1.5), 5.0)
+    samples = rig.wheels(t_cut)
+    stop_at = next(
+        (t for t, l_, r in samples if abs(l_) < STOPPED_MPS and abs(r) < STOPPED_MPS), None
+    )
+    assert stop_at is not None, f"wheels never stopped: {samples[:10]}"
+    later = [(t, l_, r) for t, l_, r in samples if stop_at <= t <= stop_at + 1.0]
+    moving = [(t - t_cut, l_, r) for t, l_, r in later if max(abs(l_), abs(r)) >= STOPPED_MPS]
+    assert not moving, f"wheels moved again while the station was away: {moving[:5]}"
+    return stop_at - t_cut
+
+
+def test_wheels_follow_the_person_across_the_hosts(rig: Rig) -> None:
+    wait_for(rig.moving, STARTUP_S, period_s=0.2)
+    rig.alive()
+    t0 = time.monotonic()
+    time.sleep(13.0)  # one pass of the 12 s walk: away, back, a step left, a step right
+    samples = rig.wheels(t0)
+    forward = [s for s in samples if s[1] > MOVING_MPS and s[2] > MOVING_MPS]
+    left = [s for s in samples if s[2] - s[1] > TURNING_MPS]  # left turn: right wheel faster
+    right = [s for s in samples if s[1] - s[2] > TURNING_MPS]
+    assert len(forward) > 0.3 * len(samples), (len(forward), len(samples))
+    assert len(left) >= 5 and len(right) >= 5, (len(left), len(right))
+    # Table 1 turns in place: in the left phase the left wheel goes backward.
+    assert any(l_ < -STOPPED_MPS for _, l_, r in left)
+    log = rig.station.log("people_and_distance")
+    assert "topic /camera/image_raw/compressed" in log and "Traceback" not in log
+
+
+def test_link_down_stops_the_wheels_and_up_resumes_following(rig: Rig) -> None:
+    wait_for(rig.moving, 30.0, period_s=0.05)
+    t_cut = time.monotonic()
+    rig.hosts.set_link(up=False)
+    try:
+        stopped_after_s = first_stopped(rig, t_cut)
+        print(f"link down -> wheels stopped after {stopped_after_s:.3f} s")
+        assert stopped_after_s <= STOP_WITHIN_S
+        time.sleep(1.5)  # a longer outage: commands and frames pile up in TCP buffers
+        t_still = time.monotonic() - 2.0
+        assert all(max(abs(l_), abs(r)) < STOPPED_MPS for t, l_, r in rig.wheels(t_still + 1.0))
+    finally:
+        rig.hosts.set_link(up=True)
+    t_up = time.monotonic()
+    # No node restarted: the same processes follow again once fresh frames get through.
+    wait_for(lambda: rig.wheels(t_up) and rig.moving(), 20.0, period_s=0.05)
+    print(f"link up -> following again after {time.monotonic() - t_up:.2f} s")
+    rig.alive()
+    assert rig.follower.poll() is None
+
+
+def pub_stamped(rig: Rig, stamp: str, rate_hz: float = 30.0) -> subprocess.Popen:
+    """rostopic pub of a forward TwistStamped on navbot's input, in the robot namespace."""
+    msg = f"{{header: {{stamp: {stamp}}}, twist: {{linear: {{x: 0.3}}}}}}"
+    return rig.robot.spawn(
+        "rostopic_pub",
+        ["rostopic", "pub", "-s", "-r", str(rate_hz), CMD_TOPIC, "geometry_msgs/TwistStamped", msg],
+    )
+
+
+def test_station_killed_stops_the_wheels_and_old_commands_never_move_them(rig: Rig) -> None:
+    wait_for(rig.moving, 30.0, period_s=0.05)
+    t_cut = time.monotonic()
+    os.killpg(rig.follower.pid, signal.SIGKILL)
+    stopped_after_s = first_stopped(rig, t_cut)
+    print(f"station SIGKILL -> wheels stopped after {stopped_after_s:.3f} s")
+    assert stopped_after_s <= STOP_WITHIN_S
+    rig.alive()
+    # A burst of commands stamped 2 s ago (as a TCP buffer delivers them after an outage):
+    # navbot judges them on the robot's clock and never moves.
+    old_s = time.time() - 2.0
+    stale = pub_stamped(rig, f"{{secs: {int(old_s)}, nsecs: {int(old_s % 1 * 1e9)}}}")
+    t_stale = time.monotonic()
+    try:
+        wait_for(lambda: "old refused" in rig.robot.log("navbot"), 20.0)
+        time.sleep(1.0)
+        samples = rig.wheels(t_stale)
+        assert samples and all(max(abs(l_), abs(r)) < STOPPED_MPS for _, l_, r in samples)
+    finally:
+        rig.robot.stop(stale)
+    # The same command stamped now does move them: the check above could have failed.
+    fresh = pub_stamped(rig, "now")
+    try:
+        wait_for(lambda: rig.wheels(time.monotonic() - 0.3) and rig.moving(), 20.0)
+    finally:
+        rig.robot.stop(fresh)
