@@ -57,20 +57,23 @@ def probe(seconds: float, out: Path) -> int:
     first = rospy.wait_for_message(CMD_TOPIC, TwistStamped, timeout=180.0)
     del first  # the follower is up (model loaded): start counting
     rospy.sleep(2.0)  # and warm
+    tx0 = veth_tx_bytes()
     recording[0] = True
     t0 = time.monotonic()
     rospy.sleep(seconds)
     recording[0] = False
     elapsed_s = time.monotonic() - t0
+    tx_bytes = veth_tx_bytes() - tx0
     out.write_text(
         json.dumps({"elapsed_s": elapsed_s, "latencies_s": latencies_s, "image_bytes": image_bytes})
     )
     return 0
 
 
-def veth_tx_bytes(ns: str) -> int:
+def veth_tx_bytes() -> int:
+    """Bytes sent so far by this namespace's end of the link (the robot's: robot -> station)."""
     done = subprocess.run(
-        ["ip", "-n", ns, "-j", "-s", "link", "show", "veth0"],
+        ["ip", "-j", "-s", "link", "show", "veth0"],
         capture_output=True,
         text=True,
         check=True,
@@ -102,16 +105,12 @@ def run(two_hosts: bool, seconds: float, tmp: Path) -> dict:
                 "_max_frame_delay_s:=0.3",
             )
             out = tmp / "probe.json"
-            tx0 = veth_tx_bytes(twohosts.ROBOT_NS)
-            t0 = time.monotonic()
             probe_proc = robot.spawn(
                 "probe",
                 [sys.executable, __file__, "--probe", "--seconds", str(seconds), "--out", str(out)],
             )
             if probe_proc.wait(seconds + 240) != 0:
                 raise RuntimeError(f"probe failed: {robot.log('probe')[-2000:]}")
-            # The veth counters span the whole probe run (warm-up included): per second of it.
-            tx_bps = (veth_tx_bytes(twohosts.ROBOT_NS) - tx0) / (time.monotonic() - t0)
             data = json.loads(out.read_text())
         finally:
             station.close()
@@ -123,7 +122,7 @@ def run(two_hosts: bool, seconds: float, tmp: Path) -> dict:
         "image_fps": len(frames) / data["elapsed_s"],
         "image_kbytes_per_frame": statistics.mean(frames) / 1000 if frames else 0.0,
         "image_kbytes_per_s": sum(frames) / data["elapsed_s"] / 1000,
-        "veth_tx_kbytes_per_s": tx_bps / 1000 if two_hosts else 0.0,
+        "veth_tx_kbytes_per_s": data["veth_tx_bytes"] / data["elapsed_s"] / 1000,
         "commands": len(lat_ms),
         "latency_p50_ms": statistics.median(lat_ms) if lat_ms else float("nan"),
         "latency_p95_ms": lat_ms[int(0.95 * (len(lat_ms) - 1))] if lat_ms else float("nan"),
@@ -151,7 +150,7 @@ def main() -> int:
     )
     print("|---|---|---|---|---|---|---|")
     for r in rows:
-        veth = f"{r['veth_tx_kbytes_per_s']:.0f}" if r["veth_tx_kbytes_per_s"] else "-"
+        veth = f"{r['veth_tx_kbytes_per_s']:.0f}" if r["setup"].startswith("two") else "-"
         print(
             f"| {r['setup']} | {r['image_fps']:.1f} | {r['image_kbytes_per_frame']:.1f} "
             f"| {r['image_kbytes_per_s']:.0f} | {veth} | {r['commands']} "

@@ -17,21 +17,19 @@ from person_following.source import (
     camera_config,
     camera_defaults,
     fit,
+    write_video,
 )
 from person_following.staleness import FrameDelay
 
 
-def write_video(path: Path, frames: int, fps: float = 30.0, size=(64, 48)) -> Path:
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, size)
-    for i in range(frames):
-        writer.write(np.full((size[1], size[0], 3), i * 10 % 250, np.uint8))
-    writer.release()
-    return path
+def video(path: Path, frames: int, size: tuple[int, int] = (64, 48)) -> Path:
+    """A test video whose frame i is uniformly grey i*10 (so a replay is recognisable)."""
+    grey = (np.full((size[1], size[0], 3), i * 10 % 250, np.uint8) for i in range(frames))
+    return write_video(grey, path, 30.0)
 
 
 def test_defaults_are_valid_and_documented(tmp_path):
-    video = write_video(tmp_path / "v.avi", 3)
-    cfg = camera_config({"device": str(video)})
+    cfg = camera_config({"device": str(video(tmp_path / "v.avi", 3))})
     assert (cfg.width_px, cfg.height_px, cfg.rate_hz) == (640, 480, 15.0)
     assert cfg.jpeg_quality == camera_defaults()["jpeg_quality"]
     assert cfg.topic == "/camera/image_raw/compressed"
@@ -86,9 +84,9 @@ class Collect:
 
 
 def test_video_file_plays_at_rate_hz_and_again_when_it_ends(tmp_path):
-    video = write_video(tmp_path / "v.avi", 5)
+    path = video(tmp_path / "v.avi", 5)
     got = Collect()
-    src = CameraSource(str(video), 64, 48, got.frame, got.log, rate_hz=20.0, repeat_file=True)
+    src = CameraSource(str(path), 64, 48, got.frame, got.log, rate_hz=20.0, repeat_file=True)
     src.start()
     try:
         time.sleep(1.0)
@@ -104,9 +102,9 @@ def test_video_file_plays_at_rate_hz_and_again_when_it_ends(tmp_path):
 
 
 def test_video_file_without_repeat_stops_at_its_end(tmp_path):
-    video = write_video(tmp_path / "v.avi", 3)
+    path = video(tmp_path / "v.avi", 3)
     got = Collect()
-    src = CameraSource(str(video), 64, 48, got.frame, got.log, rate_hz=100.0)
+    src = CameraSource(str(path), 64, 48, got.frame, got.log, rate_hz=100.0)
     src.start()
     src._thread.join(3.0)
     assert not src._thread.is_alive() and len(got.frames) == 3
@@ -165,3 +163,8 @@ def test_frame_delay_forgets_a_stepped_clock_after_its_window():
     assert delay.excess_s(100.0 + 16 - 5.0, 100.02 + 16) < 0.01
     with pytest.raises(ValueError):
         FrameDelay(window=0)
+
+
+def test_write_video_needs_frames(tmp_path):
+    with pytest.raises(SourceError, match="no frames"):
+        write_video([], tmp_path / "empty.avi")

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -115,6 +115,25 @@ def fit(frame: np.ndarray, width_px: int, height_px: int) -> np.ndarray:
     if frame.shape[1] == width_px and frame.shape[0] == height_px:
         return frame
     return cv2.resize(frame, (width_px, height_px), interpolation=cv2.INTER_AREA)
+
+
+def write_video(frames: Iterable[np.ndarray], out: Path, fps: float = 15.0) -> Path:
+    """BGR frames (all of one size) as an MJPG AVI at ``out``: a camera's stand-in.
+
+    Raises SourceError if there is no frame or OpenCV cannot write ``out``.
+    """
+    writer = None
+    for frame in frames:
+        if writer is None:
+            h, w = frame.shape[:2]
+            writer = cv2.VideoWriter(str(out), cv2.VideoWriter_fourcc(*"MJPG"), fps, (w, h))
+            if not writer.isOpened():
+                raise SourceError(f"cannot write a video to {out}")
+        writer.write(frame)
+    if writer is None:
+        raise SourceError(f"no frames to write to {out}")
+    writer.release()
+    return out
 
 
 class CameraSource:

@@ -14,10 +14,9 @@ import subprocess
 import time
 from pathlib import Path
 
-import cv2
-
 from .bagio import read_frames
 from .rosproc import RosEnv
+from .source import write_video
 
 ROBOT_NS, STATION_NS = "robot", "station"
 ROBOT_IP, STATION_IP = "10.77.0.1", "10.77.0.2"
@@ -152,13 +151,4 @@ def master_uri() -> str:
 
 def bag_to_video(bag: Path, out: Path, fps: float = 15.0) -> Path:
     """The camera frames of ``bag`` as an MJPG AVI: the robot camera's stand-in."""
-    writer = None
-    for frame in read_frames(bag):
-        if writer is None:
-            h, w = frame.frame_bgr.shape[:2]
-            writer = cv2.VideoWriter(str(out), cv2.VideoWriter_fourcc(*"MJPG"), fps, (w, h))
-        writer.write(frame.frame_bgr)
-    if writer is None:
-        raise NetnsError(f"{bag}: no camera frames")
-    writer.release()
-    return out
+    return write_video((f.frame_bgr for f in read_frames(bag)), out, fps)
