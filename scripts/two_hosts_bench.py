@@ -65,7 +65,14 @@ def probe(seconds: float, out: Path) -> int:
     elapsed_s = time.monotonic() - t0
     tx_bytes = veth_tx_bytes() - tx0
     out.write_text(
-        json.dumps({"elapsed_s": elapsed_s, "latencies_s": latencies_s, "image_bytes": image_bytes})
+        json.dumps(
+            {
+                "elapsed_s": elapsed_s,
+                "latencies_s": latencies_s,
+                "image_bytes": image_bytes,
+                "veth_tx_bytes": tx_bytes,
+            }
+        )
     )
     return 0
 
