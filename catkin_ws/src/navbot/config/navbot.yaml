@@ -40,5 +40,6 @@ cmd_timeout_s: 0.25
 cmd_stamped_topic: ""
 # With cmd_stamped_topic: a command whose stamp is older than this on this host's clock
 # (or in its future) is refused, so a burst of old ones after a link outage never moves
-# the robot, s. Above the frame-to-command latency (p95 ~0.05 s quiet, ~0.15 s loaded).
-max_cmd_age_s: 0.4
+# the robot, s. Above the frame-to-command latency (p95 ~0.05 s quiet, up to ~0.3 s on
+# a 2-core machine at load 10).
+max_cmd_age_s: 0.5

@@ -298,10 +298,11 @@ class PeopleAndDistance:
         self.cmd_pub.publish(twist(STOP))
         time.sleep(0.1)  # let the zero Twist leave before the publisher closes
         rospy.loginfo(
-            "people_and_distance: stopped (%d frames, %d dropped, %d bad)",
+            "people_and_distance: stopped (%d frames, %d dropped, %d bad, %d late)",
             self.frames,
             self.mailbox.dropped,
             self.bad_frames,
+            self.late_frames,
         )
 
 
