@@ -26,11 +26,14 @@ from rostools import MegaSim
 pytestmark = pytest.mark.ros
 
 STOP_WITHIN_S = 0.5  # the issue's bound, from the cut to both wheels stopped
+# The wheels coast from 0.35 m/s to below STOPPED_MPS in ~0.25 s once zero is sent, so
+# the 0.5 s leave navbot's command timeout 0.15 s, not its 0.25 s default (README).
+CMD_TIMEOUT_S = 0.15
 STOPPED_MPS = 0.03  # |wheel speed| below this is stopped (the PID's rest jitter is ~0.01)
 MOVING_MPS = 0.1
 TURNING_MPS = 0.08  # right minus left wheel (m/s) when turning
 STARTUP_S = 120.0  # model load of the follower on a loaded 2-core machine
-CMD_TOPIC = "/people_and_distance/cmd_stamped"
+STAMP_TOPIC = "/people_and_distance/cmd_stamped"  # the frame stamps the follower answered
 
 
 class Rig:
@@ -44,7 +47,12 @@ class Rig:
         link = tmp / "ttyMEGA"
         self.sim = MegaSim(self.robot, "mega_sim", link, prefix=tuple(self.robot.argv([])))
         self.navbot = self.robot.rosrun(
-            "navbot", "navbot", "navbot", f"_port:={link}", f"_cmd_stamped_topic:={CMD_TOPIC}"
+            "navbot",
+            "navbot",
+            "navbot",
+            f"_port:={link}",
+            f"_frame_stamp_topic:={STAMP_TOPIC}",
+            f"_cmd_timeout_s:={CMD_TIMEOUT_S}",
         )
         self.camera = self.robot.rosrun("camera", "person_following", "camera", f"_device:={video}")
         self.follower = self.start_follower()
@@ -103,8 +111,8 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
 
 
 def first_stopped(rig: Rig, t_cut: float) -> float:
-    """Seconds from ``t_cut`` until mega_sim reports both wheels stopped; the wheels must
-    then stay stopped for the next second."""
+    """Seconds from ``t_cut`` until mega_sim reports both wheels stopped, at most
+    STOP_WITHIN_S; the wheels must then stay stopped for the next second."""
     wait_for(lambda: rig.wheels(t_cut + 1.5), 5.0)
     samples = rig.wheels(t_cut)
     stop_at = next(
@@ -114,7 +122,10 @@ def first_stopped(rig: Rig, t_cut: float) -> float:
     later = [(t, l_, r) for t, l_, r in samples if stop_at <= t <= stop_at + 1.0]
     moving = [(t - t_cut, l_, r) for t, l_, r in later if max(abs(l_), abs(r)) >= STOPPED_MPS]
     assert not moving, f"wheels moved again while the station was away: {moving[:5]}"
-    return stop_at - t_cut
+    stopped_s = stop_at - t_cut
+    timeline = [(round(t - t_cut, 3), round(l_, 3), round(r, 3)) for t, l_, r in samples[:12]]
+    assert stopped_s <= STOP_WITHIN_S, f"stopped after {stopped_s:.3f} s: {timeline}"
+    return stopped_s
 
 
 def test_wheels_follow_the_person_across_the_hosts(rig: Rig) -> None:
@@ -141,7 +152,6 @@ def test_link_down_stops_the_wheels_and_up_resumes_following(rig: Rig) -> None:
     try:
         stopped_after_s = first_stopped(rig, t_cut)
         print(f"link down -> wheels stopped after {stopped_after_s:.3f} s")
-        assert stopped_after_s <= STOP_WITHIN_S
         time.sleep(1.5)  # a longer outage: commands and frames pile up in TCP buffers
         t_still = time.monotonic() - 2.0
         assert all(max(abs(l_), abs(r)) < STOPPED_MPS for t, l_, r in rig.wheels(t_still + 1.0))
@@ -155,13 +165,9 @@ def test_link_down_stops_the_wheels_and_up_resumes_following(rig: Rig) -> None:
     assert rig.follower.poll() is None
 
 
-def pub_stamped(rig: Rig, stamp: str, rate_hz: float = 30.0) -> subprocess.Popen:
-    """rostopic pub of a forward TwistStamped on navbot's input, in the robot namespace."""
-    msg = f"{{header: {{stamp: {stamp}}}, twist: {{linear: {{x: 0.3}}}}}}"
-    return rig.robot.spawn(
-        "rostopic_pub",
-        ["rostopic", "pub", "-s", "-r", str(rate_hz), CMD_TOPIC, "geometry_msgs/TwistStamped", msg],
-    )
+def publish(rig: Rig, name: str, topic: str, msg_type: str, msg: str) -> subprocess.Popen:
+    """rostopic pub at 30 Hz in the robot namespace (``now`` substituted per message)."""
+    return rig.robot.spawn(name, ["rostopic", "pub", "-s", "-r", "30", topic, msg_type, msg])
 
 
 def test_station_killed_stops_the_wheels_and_old_commands_never_move_them(rig: Rig) -> None:
@@ -170,23 +176,32 @@ def test_station_killed_stops_the_wheels_and_old_commands_never_move_them(rig: R
     os.killpg(rig.follower.pid, signal.SIGKILL)
     stopped_after_s = first_stopped(rig, t_cut)
     print(f"station SIGKILL -> wheels stopped after {stopped_after_s:.3f} s")
-    assert stopped_after_s <= STOP_WITHIN_S
     rig.alive()
-    # A burst of commands stamped 2 s ago (as a TCP buffer delivers them after an outage):
-    # navbot judges them on the robot's clock and never moves.
+    # What a TCP buffer delivers after an outage: forward commands, answering frames
+    # stamped 2 s ago. navbot judges the stamps on the robot's clock and never moves.
+    forward = publish(rig, "cmd_vel", "/cmd_vel", "geometry_msgs/Twist", "{linear: {x: 0.3}}")
     old_s = time.time() - 2.0
-    stale = pub_stamped(rig, f"{{secs: {int(old_s)}, nsecs: {int(old_s % 1 * 1e9)}}}")
-    t_stale = time.monotonic()
+    old = f"{{secs: {int(old_s)}, nsecs: {int(old_s % 1 * 1e9)}}}"
+    stamps = publish(
+        rig,
+        "old_stamps",
+        STAMP_TOPIC,
+        "geometry_msgs/TwistStamped",
+        f"{{header: {{stamp: {old}}}}}",
+    )
     try:
-        wait_for(lambda: "old refused" in rig.robot.log("navbot"), 20.0)
+        t_old = time.monotonic()
+        wait_for(lambda: "/cmd_vel refused" in rig.robot.log("navbot"), 20.0)
         time.sleep(1.0)
-        samples = rig.wheels(t_stale)
+        samples = rig.wheels(t_old)
         assert samples and all(max(abs(l_), abs(r)) < STOPPED_MPS for _, l_, r in samples)
-    finally:
-        rig.robot.stop(stale)
-    # The same command stamped now does move them: the check above could have failed.
-    fresh = pub_stamped(rig, "now")
-    try:
+        rig.robot.stop(stamps)
+        # The same commands with answers to a frame of now do move them: the check above
+        # could have failed.
+        stamps = publish(
+            rig, "new_stamps", STAMP_TOPIC, "geometry_msgs/TwistStamped", "{header: {stamp: now}}"
+        )
         wait_for(lambda: rig.wheels(time.monotonic() - 0.3) and rig.moving(), 20.0)
     finally:
-        rig.robot.stop(fresh)
+        rig.robot.stop(stamps)
+        rig.robot.stop(forward)

@@ -40,8 +40,8 @@ def test_yaml_documents_exactly_the_node_parameters() -> None:
         ("port", ""),
         ("odom_frame", 3),
         ("base_frame", "  "),
-        ("cmd_stamped_topic", 3),
-        ("max_cmd_age_s", 0),
+        ("frame_stamp_topic", 3),
+        ("max_frame_age_s", 0),
     ],
 )
 def test_bad_values_are_refused_by_name(name: str, value: object) -> None:

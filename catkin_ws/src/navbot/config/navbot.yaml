@@ -34,12 +34,13 @@ max_wheel_speed_mps: 0.8
 # watchdog (CMD_TIMEOUT_MS), so a cut ROS link stops the wheels within about 0.3 s;
 # the controller must publish faster than this (people_and_distance: every frame).
 cmd_timeout_s: 0.25
-# "" = velocity commands come on /cmd_vel (geometry_msgs/Twist). A topic name (e.g.
-# /people_and_distance/cmd_stamped) = they come on that geometry_msgs/TwistStamped topic
-# instead, stamped with the robot camera's frame stamp (README "Two machines").
-cmd_stamped_topic: ""
-# With cmd_stamped_topic: a command whose stamp is older than this on this host's clock
-# (or in its future) is refused, so a burst of old ones after a link outage never moves
-# the robot, s. Above the frame-to-command latency (p95 ~0.05 s quiet, up to ~0.3 s on
-# a 2-core machine at load 10).
-max_cmd_age_s: 0.5
+# "" = off. A topic (e.g. /people_and_distance/cmd_stamped, geometry_msgs/TwistStamped)
+# whose header stamps are the camera frames (stamped on this host) that the controller has
+# answered: /cmd_vel is then obeyed only while the newest of them is fresh (below), so
+# after a link outage no command held back in a TCP buffer, or computed from an old frame,
+# moves the robot (README "Two machines"). Needs a live camera stamped on this host.
+frame_stamp_topic: ""
+# With frame_stamp_topic: /cmd_vel is refused while the newest answered frame is older
+# than this on this host's clock, s. Above one frame period plus the frame-to-command
+# latency (p95 ~0.05 s quiet, up to ~0.3 s on a 2-core machine at load 10).
+max_frame_age_s: 0.5

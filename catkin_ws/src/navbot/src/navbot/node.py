@@ -94,8 +94,8 @@ class NodeConfig:
     track_width_m: float
     max_wheel_speed_mps: float
     cmd_timeout_s: float
-    cmd_stamped_topic: str
-    max_cmd_age_s: float
+    frame_stamp_topic: str
+    max_frame_age_s: float
 
 
 def load_defaults(path: Path = CONFIG_FILE) -> dict[str, Any]:
@@ -141,8 +141,8 @@ def validate(raw: dict[str, Any]) -> NodeConfig:
         track_width_m=_positive_number("track_width_m", raw["track_width_m"]),
         max_wheel_speed_mps=_positive_number("max_wheel_speed_mps", raw["max_wheel_speed_mps"]),
         cmd_timeout_s=_positive_number("cmd_timeout_s", raw["cmd_timeout_s"]),
-        cmd_stamped_topic=_optional_name("cmd_stamped_topic", raw["cmd_stamped_topic"]),
-        max_cmd_age_s=_positive_number("max_cmd_age_s", raw["max_cmd_age_s"]),
+        frame_stamp_topic=_optional_name("frame_stamp_topic", raw["frame_stamp_topic"]),
+        max_frame_age_s=_positive_number("max_frame_age_s", raw["max_frame_age_s"]),
     )
 
 
@@ -209,20 +209,21 @@ class NavbotBridge:
             config.track_width_m, config.max_wheel_speed_mps, ODOM_MAX_DT_S
         )
         self._odom_pub = rospy.Publisher(ODOM_TOPIC, OdometryMsg, queue_size=PUBLISHER_QUEUE_SIZE)
+        self._cmd_sub = rospy.Subscriber(CMD_VEL_TOPIC, Twist, self._on_cmd_vel, queue_size=1)
+        # The newest camera frame stamp the controller has answered (~frame_stamp_topic):
+        # made by this host's camera, so judged on this host's clock, never the far side's.
+        self._newest_frame_s = -math.inf
         self.stale_cmds = 0
-        if config.cmd_stamped_topic:
-            # Commands stamped with the robot camera's frame stamp, judged on this host's
-            # clock (the one that stamped the frame): an old one is never obeyed, whatever
-            # the far side or a TCP buffer delivers after an outage. It replaces /cmd_vel.
-            self._cmd_sub = rospy.Subscriber(
-                config.cmd_stamped_topic, TwistStamped, self._on_cmd_stamped, queue_size=1
+        if config.frame_stamp_topic:
+            rospy.Subscriber(
+                config.frame_stamp_topic, TwistStamped, self._on_frame_stamp, queue_size=1
             )
-        else:
-            self._cmd_sub = rospy.Subscriber(CMD_VEL_TOPIC, Twist, self._on_cmd_vel, queue_size=1)
 
     # --- ROS callbacks: keep only the newest message ---
 
     def _on_cmd_vel(self, msg: Twist) -> None:
+        if self.config.frame_stamp_topic and not self._controller_sees_now():
+            return  # not offered: the gate's timeout stops the wheels, nothing old drives
         if not is_finite_twist(msg):
             with self._lock:
                 self._gate.refuse()
@@ -244,17 +245,28 @@ class NavbotBridge:
         with self._lock:
             self._gate.release(reason)
 
-    def _on_cmd_stamped(self, msg: TwistStamped) -> None:
-        age_s = (rospy.Time.now() - msg.header.stamp).to_sec()
-        if not 0.0 <= age_s <= self.config.max_cmd_age_s:
-            self.stale_cmds += 1
-            rospy.logwarn_throttle(
-                5.0,
-                f"navbot: command {age_s:.2f} s old refused (> ~max_cmd_age_s "
-                f"{self.config.max_cmd_age_s:g} s; {self.stale_cmds} so far)",
-            )
-            return
-        self._on_cmd_vel(msg.twist)
+    def _on_frame_stamp(self, msg: TwistStamped) -> None:
+        with self._lock:
+            self._newest_frame_s = max(self._newest_frame_s, msg.header.stamp.to_sec())
+
+    def _controller_sees_now(self) -> bool:
+        """True while the controller has answered a frame at most ~max_frame_age_s old.
+
+        After a link outage the commands TCP held back, and those computed from frames it
+        held back, arrive before any answer to a fresh frame: all are refused here.
+        """
+        with self._lock:
+            age_s = rospy.get_time() - self._newest_frame_s
+        if age_s <= self.config.max_frame_age_s:
+            return True
+        self.stale_cmds += 1
+        self.faults(
+            "stale_cmd_vel",
+            f"navbot: /cmd_vel refused: the controller's newest frame is {age_s:.2f} s old "
+            f"(> ~max_frame_age_s {self.config.max_frame_age_s:g} s; "
+            f"{self.stale_cmds} refused so far)",
+        )
+        return False
 
     def _relay(self, topic_name: str) -> Any:
         def callback(msg: Any) -> None:
