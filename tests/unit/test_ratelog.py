@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from navbot.ratelog import LogLimiter, RateLimitedLog
+from navbot.ratelog import LogLimiter, RateLimitedLog, reason_of
 
 
 class Clock:
@@ -56,7 +56,7 @@ def test_flush_reports_what_was_held_back_once_the_period_is_over() -> None:
     assert lines == ["x happened"]  # period not over yet
     clock.now_s += 5.0
     log.flush()
-    assert lines[-1] == "x: 2 more like it in the last 5.0 s"
+    assert lines[-1] == "x happened (2 more like it in the last 5.0 s)"
     log.flush()
     assert len(lines) == 2  # reported once
     clock.now_s += 5.0
@@ -76,3 +76,10 @@ def test_state_is_bounded() -> None:
 def test_bad_settings_are_refused() -> None:
     with pytest.raises(ValueError):
         LogLimiter(0.0)
+
+
+def test_numbers_do_not_make_new_reasons() -> None:
+    assert reason_of("image data truncated: 1200 bytes, need 921600") == reason_of(
+        "image data truncated: 13 bytes, need 921600"
+    )
+    assert reason_of("no frame for 0.50 s") != reason_of("bad frame (empty compressed image)")

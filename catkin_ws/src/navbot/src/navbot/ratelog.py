@@ -16,6 +16,8 @@ Used by the navbot node and by people_and_distance (``person_following`` depends
 
 from __future__ import annotations
 
+import re
+import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -27,9 +29,16 @@ MAX_REASONS = 64
 """Reasons remembered at once; the least recently seen one is forgotten beyond that."""
 
 
+def reason_of(text: str) -> str:
+    """A reason key for a free-text fault line: the text with its numbers masked, so
+    "truncated: 1200 bytes" and "truncated: 1300 bytes" are one reason, not two."""
+    return re.sub(r"\d+(\.\d+)?", "#", text)
+
+
 @dataclass
 class _Reason:
     last_line_s: float
+    text: str
     held_back: int = 0
 
 
@@ -37,6 +46,7 @@ class LogLimiter:
     """Decides which fault lines to log: at most one per reason per ``period_s``.
 
     ``clock_s`` is a monotonic clock in seconds. State is bounded by ``max_reasons``.
+    Thread-safe: nodes report faults from callbacks and from their loops.
     """
 
     def __init__(
@@ -51,6 +61,7 @@ class LogLimiter:
         self.clock_s = clock_s
         self.max_reasons = max_reasons
         self._reasons: OrderedDict[str, _Reason] = OrderedDict()
+        self._lock = threading.Lock()
 
     def admit(self, reason: str, text: str) -> str | None:
         """The line to log now for one occurrence of ``reason``, or None to hold it back.
@@ -58,32 +69,36 @@ class LogLimiter:
         The line is ``text``, followed by the number of lines of this reason held back
         since the last one logged.
         """
+        with self._lock:
+            return self._admit(reason, text)
+
+    def _admit(self, reason: str, text: str) -> str | None:
         now = self.clock_s()
         state = self._reasons.get(reason)
         if state is not None:
             self._reasons.move_to_end(reason)
+            state.text = text
             if now - state.last_line_s < self.period_s:
                 state.held_back += 1
                 return None
             line = _with_count(text, state.held_back, now - state.last_line_s)
             state.last_line_s, state.held_back = now, 0
             return line
-        self._reasons[reason] = _Reason(now)
+        self._reasons[reason] = _Reason(now, text)
         while len(self._reasons) > self.max_reasons:
             self._reasons.popitem(last=False)
         return text
 
     def expired(self) -> list[str]:
-        """Summaries of the lines held back whose period is over (then reset)."""
+        """Lines held back whose period is over: the latest text of each such reason with
+        its count (then reset)."""
         now = self.clock_s()
         out = []
-        for reason, state in self._reasons.items():
-            if state.held_back and now - state.last_line_s >= self.period_s:
-                out.append(
-                    f"{reason}: {state.held_back} more like it "
-                    f"in the last {now - state.last_line_s:.1f} s"
-                )
-                state.last_line_s, state.held_back = now, 0
+        with self._lock:
+            for state in self._reasons.values():
+                if state.held_back and now - state.last_line_s >= self.period_s:
+                    out.append(_with_count(state.text, state.held_back, now - state.last_line_s))
+                    state.last_line_s, state.held_back = now, 0
         return out
 
     def held_back(self, reason: str) -> int:
