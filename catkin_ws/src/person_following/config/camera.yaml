@@ -7,6 +7,6 @@ device: "0"                 # 0 (camera index), /dev/video0, or a video file (pl
 width_px: 640               # size asked of the camera; frames of another size are resized to it
 height_px: 480
 rate_hz: 15.0               # frames published per second at most (a file is played at this rate)
-jpeg_quality: 80            # 1..100; 80: ~35-45 KB per 640x480 frame (see README "Two machines")
+jpeg_quality: 80            # 1..100; 80: ~28 KB per 640x480 frame of the bags, 3.4 Mbit/s at 15 Hz (README "Two machines")
 topic: /camera/image_raw/compressed  # published here (must end in /compressed)
 frame_id: camera            # header.frame_id of every frame
