@@ -168,3 +168,52 @@ def test_frame_delay_forgets_a_stepped_clock_after_its_window():
 def test_write_video_needs_frames(tmp_path):
     with pytest.raises(SourceError, match="no frames"):
         write_video([], tmp_path / "empty.avi")
+
+
+class FlakyCamera:
+    """Stands in for /dev/video0 (no V4L device here): 3 frames, then unplugged for two
+    opens, then back."""
+
+    opens = 0
+
+    def __init__(self, _source: object) -> None:
+        FlakyCamera.opens += 1
+        self.n = 0
+        self.present = FlakyCamera.opens not in (2, 3)
+
+    def isOpened(self) -> bool:  # noqa: N802 - cv2's name
+        return self.present
+
+    def set(self, *_: object) -> bool:
+        return True
+
+    def read(self) -> tuple[bool, np.ndarray | None]:
+        self.n += 1
+        if FlakyCamera.opens == 1 and self.n > 3:
+            return False, None  # pulled out while streaming
+        time.sleep(0.005)
+        return True, np.zeros((48, 64, 3), np.uint8)
+
+    def release(self) -> None:
+        pass
+
+
+def test_a_camera_that_vanishes_is_reported_once_and_comes_back(monkeypatch):
+    import person_following.source as source
+
+    monkeypatch.setattr(source, "RETRY_PERIOD_S", 0.05)
+    monkeypatch.setattr(source.cv2, "VideoCapture", FlakyCamera)
+    FlakyCamera.opens = 0
+    got = Collect()
+    src = CameraSource("/dev/video0", 64, 48, got.frame, got.log)
+    src.start()
+    wait_until = time.monotonic() + 3.0
+    while len(got.frames) < 10 and time.monotonic() < wait_until:
+        time.sleep(0.02)
+    src.stop()
+    assert len(got.frames) >= 10  # 3 before, the rest after it came back
+    outage = [line for line in got.logs if "retrying" in line]
+    assert len(outage) == 1 and "read failed (unplugged?)" in outage[0]
+    assert [line for line in got.logs if line.endswith("opened")] == [
+        "camera '/dev/video0' opened"
+    ] * 2
