@@ -54,35 +54,30 @@ def test_late_frames_are_dropped_with_a_zero_twist_whatever_the_clock_offset(ros
         pub.publish(msg)
         return msg.header.stamp
 
+    def answered(count: int, lag_s: float = 0.0, period_s: float = PERIOD_S) -> list:
+        """Send ``count`` frames ``lag_s`` late, one per period; the answers to them."""
+        sent = set()
+        for _ in range(count):
+            sent.add(send(lag_s))
+            time.sleep(period_s)
+        time.sleep(0.5)
+        return [m for m in answers.take() if m.header.stamp in sent]
+
     try:
         wait_for(lambda: pub.get_num_connections() > 0, 30)
         # The model loads: keep sending until the first answer.
         wait_for(lambda: answers.msgs or send() is None, 90, period_s=PERIOD_S)
-        fresh = []
-        for _ in range(20):
-            fresh.append(send())
-            time.sleep(PERIOD_S)
-        time.sleep(0.5)
         # The 40 s offset does not matter. (A loaded machine answers fewer than all: the
         # node drops what arrives while it is busy, never queues it.)
-        answered = [m for m in answers.take() if m.header.stamp in set(fresh)]
-        assert len(answered) >= 5 and all(m.twist.linear.x > 0 for m in answered)
+        fresh = answered(20)
+        assert len(fresh) >= 5 and all(m.twist.linear.x > 0 for m in fresh)
         cmd.take()
-        late = []
-        for _ in range(5):  # a burst of frames 2 s old
-            late.append(send(lag_s=2.0))
-            time.sleep(0.15)  # one by one, so the mailbox does not merge them
-        time.sleep(0.5)
-        assert not {m.header.stamp for m in answers.take()} & set(late)
+        # A burst of frames 2 s old, one by one so the node's mailbox does not merge them.
+        assert not answered(5, lag_s=2.0, period_s=0.15)
         zeros = cmd.take()
         assert len(zeros) >= 3 and all(m.linear.x == 0 and m.angular.z == 0 for m in zeros)
         assert "late frame dropped" in ros.log("people_and_distance")
-        again = []
-        for _ in range(10):
-            again.append(send())
-            time.sleep(PERIOD_S)
-        time.sleep(0.5)
-        back = [m for m in answers.take() if m.header.stamp in set(again)]
+        back = answered(10)
         assert len(back) >= 3 and all(m.twist.linear.x > 0 for m in back)
     finally:
         pub.unregister()
