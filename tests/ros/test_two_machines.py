@@ -42,6 +42,13 @@ class Rig:
         uri = twohosts.master_uri()
         self.robot = Host(twohosts.ROBOT_NS, twohosts.ROBOT_IP, uri, tmp / "robot")
         self.station = Host(twohosts.STATION_NS, twohosts.STATION_IP, uri, tmp / "station")
+        try:
+            self.start(tmp)
+        except BaseException:
+            self.close()  # what started before the failure, before its namespace goes
+            raise
+
+    def start(self, tmp: Path) -> None:
         self.robot.start_master()
         video = twohosts.bag_to_video(ROOT / "bags" / "walk.bag", tmp / "walk.avi")
         link = tmp / "ttyMEGA"
