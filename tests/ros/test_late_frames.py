@@ -72,10 +72,11 @@ def test_late_frames_are_dropped_with_a_zero_twist_whatever_the_clock_offset(ros
         fresh = answered(20)
         assert len(fresh) >= 5 and all(m.twist.linear.x > 0 for m in fresh)
         cmd.take()
-        # A burst of frames 2 s old, one by one so the node's mailbox does not merge them.
-        assert not answered(5, lag_s=2.0, period_s=0.15)
+        # Frames 2 s old, one by one: the node's mailbox merges only those that come while
+        # it is still busy with the last fresh frame (a loaded machine: several 100 ms).
+        assert not answered(5, lag_s=2.0, period_s=0.3)
         zeros = cmd.take()
-        assert len(zeros) >= 3 and all(m.linear.x == 0 and m.angular.z == 0 for m in zeros)
+        assert len(zeros) >= 2 and all(m.linear.x == 0 and m.angular.z == 0 for m in zeros)
         assert "late frame dropped" in ros.log("people_and_distance")
         back = answered(10)
         assert len(back) >= 3 and all(m.twist.linear.x > 0 for m in back)

@@ -181,6 +181,8 @@ def test_link_down_stops_the_wheels_and_up_resumes_following(rig: Rig) -> None:
     print(f"link up -> following again after {time.monotonic() - t_up:.2f} s")
     rig.alive()
     assert rig.follower.poll() is None
+    for host, name in ((rig.station, "people_and_distance"), (rig.robot, "navbot")):
+        assert "Traceback" not in host.log(name), host.log(name)[-3000:]
 
 
 def publish(rig: Rig, name: str, topic: str, msg_type: str, msg: str) -> subprocess.Popen:

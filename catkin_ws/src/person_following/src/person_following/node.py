@@ -248,9 +248,7 @@ class PeopleAndDistance:
         if excess_s is None or excess_s <= self.p["max_frame_delay_s"]:
             return False
         self.late_frames += 1
-        self.publish_stop(
-            f"late frame dropped ({excess_s:.2f} s behind the stream)", reason="late_frame"
-        )
+        self.publish_stop(f"late frame dropped ({excess_s:.2f} s behind the stream)")
         return True
 
     def decode(self, raw: object):  # noqa: ANN201 - numpy array
