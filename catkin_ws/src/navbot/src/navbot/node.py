@@ -31,7 +31,7 @@ import genpy
 import rospy
 import serial
 import yaml
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry as OdometryMsg
 from roslib.message import get_message_class
 from std_msgs.msg import Bool
@@ -98,6 +98,8 @@ class NodeConfig:
     track_width_m: float
     max_wheel_speed_mps: float
     cmd_timeout_s: float
+    frame_stamp_topic: str
+    max_frame_age_s: float
 
 
 def load_defaults(path: Path = CONFIG_FILE) -> dict[str, Any]:
@@ -120,6 +122,12 @@ def _name(name: str, value: Any) -> str:
     return value
 
 
+def _optional_name(name: str, value: Any) -> str:
+    if not isinstance(value, str):
+        raise ConfigError(f'~{name} must be a string ("" = off), got {value!r}')
+    return value.strip()
+
+
 def validate(raw: dict[str, Any]) -> NodeConfig:
     """Check every parameter in ``raw`` (name -> value); raises ConfigError naming a bad one."""
     baud = raw["baud"]
@@ -137,6 +145,8 @@ def validate(raw: dict[str, Any]) -> NodeConfig:
         track_width_m=_positive_number("track_width_m", raw["track_width_m"]),
         max_wheel_speed_mps=_positive_number("max_wheel_speed_mps", raw["max_wheel_speed_mps"]),
         cmd_timeout_s=_positive_number("cmd_timeout_s", raw["cmd_timeout_s"]),
+        frame_stamp_topic=_optional_name("frame_stamp_topic", raw["frame_stamp_topic"]),
+        max_frame_age_s=_positive_number("max_frame_age_s", raw["max_frame_age_s"]),
     )
 
 
@@ -206,10 +216,20 @@ class NavbotBridge:
         self._odom_pub = rospy.Publisher(ODOM_TOPIC, OdometryMsg, queue_size=PUBLISHER_QUEUE_SIZE)
         self._cmd_sub = rospy.Subscriber(CMD_VEL_TOPIC, Twist, self._on_cmd_vel, queue_size=1)
         self._estop_sub = rospy.Subscriber(ESTOP_TOPIC, Bool, self._on_estop, queue_size=4)
+        # The newest camera frame stamp the controller has answered (~frame_stamp_topic):
+        # made by this host's camera, so judged on this host's clock, never the far side's.
+        self._newest_frame_s = -math.inf
+        self.stale_cmds = 0
+        if config.frame_stamp_topic:
+            rospy.Subscriber(
+                config.frame_stamp_topic, TwistStamped, self._on_frame_stamp, queue_size=1
+            )
 
     # --- ROS callbacks: keep only the newest message ---
 
     def _on_cmd_vel(self, msg: Twist) -> None:
+        if self.config.frame_stamp_topic and not self._controller_sees_now():
+            return  # not offered: the gate's timeout stops the wheels, nothing old drives
         if not is_finite_twist(msg):
             with self._lock:
                 self._gate.refuse()
@@ -236,6 +256,29 @@ class NavbotBridge:
         # it is released the wheels move only on a fresh command.
         (self.hold if msg.data else self.release)(ESTOP_HOLD)
         rospy.logwarn("navbot: emergency stop %s", "ON" if msg.data else "off")
+
+    def _on_frame_stamp(self, msg: TwistStamped) -> None:
+        with self._lock:
+            self._newest_frame_s = max(self._newest_frame_s, msg.header.stamp.to_sec())
+
+    def _controller_sees_now(self) -> bool:
+        """True while the controller has answered a frame at most ~max_frame_age_s old.
+
+        After a link outage the commands TCP held back, and those computed from frames it
+        held back, arrive before any answer to a fresh frame: all are refused here.
+        """
+        with self._lock:
+            age_s = rospy.get_time() - self._newest_frame_s
+        if age_s <= self.config.max_frame_age_s:
+            return True
+        self.stale_cmds += 1
+        self.faults(
+            "stale_cmd_vel",
+            f"navbot: /cmd_vel refused: the controller's newest frame is {age_s:.2f} s old "
+            f"(> ~max_frame_age_s {self.config.max_frame_age_s:g} s; "
+            f"{self.stale_cmds} refused so far)",
+        )
+        return False
 
     def _relay(self, topic_name: str) -> Any:
         def callback(msg: Any) -> None:

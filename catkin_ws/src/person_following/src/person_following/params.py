@@ -235,6 +235,10 @@ def validate(p: dict[str, Any]) -> None:
             f"parameter ~stale_timeout_s must be in (0, {MAX_STALE_TIMEOUT_S:g}], "
             f"got {p['stale_timeout_s']}"
         )
+    if p["max_frame_delay_s"] < 0:
+        raise ParamError(
+            f"parameter ~max_frame_delay_s must be >= 0 (0 = off), got {p['max_frame_delay_s']}"
+        )
     # Checked here, before the objects they build, so the error names what the user typed
     # (the tracker calls ~confidence "high_score").
     for name in ("confidence", "track_low_confidence", "nms"):
