@@ -2,7 +2,7 @@
 SHELL := /bin/bash
 ENV   := source scripts/env.sh &&
 
-.PHONY: help setup demo test lint firmware bench report compare follow-sim clean
+.PHONY: help setup demo test lint firmware bench report compare follow-sim selftest-sim faults bench-operator two-hosts-bench clean
 help:        ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/' | column -t -s $$'\t'
 
@@ -31,8 +31,20 @@ firmware:    ## build the Mega firmware and the simulator (make -C arduino)
 bench: setup ## time the node's per-frame work against the paper's pipeline (BENCH_FRAMES=bags/walk.bag)
 	@$(ENV) rosrun person_following bench --compare $${BENCH_FRAMES:-bags/walk.bag}
 
+bench-operator: setup ## the operator page: detector fps/CPU with 0 and 5 video clients, bytes/s, stamp->browser latency; docs/operator_page.jpg
+	@$(ENV) python scripts/operator_bench.py --rounds 3 --screenshot docs/operator_page.jpg
+
 follow-sim: setup ## closed loop through the real chain, every scenario x both controllers (~8 min; SCENARIOS=, CONTROLLERS= pick), results/follow_sim/
 	@$(ENV) python scripts/follow_sim_report.py $(if $(SCENARIOS),--scenarios $(SCENARIOS)) $(if $(CONTROLLERS),--controllers $(CONTROLLERS))
+
+selftest-sim: setup ## the bring-up self-test on the simulated Mega (FAULTS="--invert-motor left" adds a wiring fault); docs/selftest_step_response.png
+	@bash scripts/selftest_sim.sh _plot:=docs/selftest_step_response.png
+
+faults: setup ## inject the issue-10 faults into the running chain and print what the wheels did (~2 min)
+	@set -o pipefail; $(ENV) python -m pytest -s -q tests/ros/test_navbot_e2e.py tests/ros/test_master_restart.py tests/firmware/test_firmware.py -k "handshake or burst or master or far_beyond or drive_stop" 2>&1 | grep -E "corrupted one|burst at|roscore killed|mixed good|after the last|NaN twist|navbot shutdown| passed| failed"
+
+two-hosts-bench: setup ## root: robot and station in network namespaces vs one host: image KB/s, frame->command latency
+	@$(ENV) python scripts/two_hosts_bench.py $(if $(SECONDS_PER_RUN),--seconds $(SECONDS_PER_RUN))
 
 clean:       ## remove build outputs (keeps .venv)
 	rm -rf catkin_ws/build catkin_ws/devel results

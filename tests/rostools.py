@@ -14,18 +14,25 @@ from pathlib import Path
 from person_following.bagio import read_frames
 from person_following.rosproc import RosEnv
 
+CMD_RATE_HZ = 10.0
+"""/cmd_vel rate of CmdVel, as a controller publishes."""
+
 
 class MegaSim:
     """A rosrun'd mega_sim whose stdout is read here (READY line, then JSON status lines)."""
 
-    def __init__(self, ros: RosEnv, name: str, link: Path) -> None:
+    def __init__(
+        self, ros: RosEnv, name: str, link: Path, *extra: str, prefix: tuple[str, ...] = ()
+    ) -> None:
+        """``extra``: more mega_sim options (the wiring faults: ``--invert-motor left``...);
+        ``prefix`` runs it under another command (``ip netns exec robot``)."""
         self.link = link
         self.status: deque[tuple[float, dict]] = deque(maxlen=4000)
         self.ready = threading.Event()
         self.pty = ""
         self.lines: deque[str] = deque(maxlen=200)
         self.proc = subprocess.Popen(
-            ["rosrun", "navbot", "mega_sim", "--link", str(link)],
+            [*prefix, "rosrun", "navbot", "mega_sim", "--link", str(link), *extra],
             env=ros.env,
             stdout=subprocess.PIPE,
             stderr=open(ros.tmp / f"{name}.log", "wb"),  # noqa: SIM115 - closed at exit
@@ -70,6 +77,36 @@ class MegaSim:
         os.killpg(self.proc.pid, signal.SIGTERM)
         self.proc.wait(5)
         ros.procs = [(n, p) for n, p in ros.procs if p is not self.proc]
+
+
+class CmdVel:
+    """Publishes a Twist on /cmd_vel at 10 Hz while ``command`` is set."""
+
+    def __init__(self) -> None:
+        import rospy
+        from geometry_msgs.msg import Twist
+
+        self._twist_cls = Twist
+        self.pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
+        self.command: tuple[float, float] | None = None
+        self.last_sent = 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(1.0 / CMD_RATE_HZ):
+            command = self.command
+            if command is not None:
+                msg = self._twist_cls()
+                msg.linear.x, msg.angular.z = command
+                self.pub.publish(msg)
+                self.last_sent = time.monotonic()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.pub.unregister()
 
 
 class Recorder:

@@ -33,6 +33,15 @@
 #define CMD_VEL_TOPIC_NAME "cmd_vel"
 #define CMD_VEL_MSG_TYPE "geometry_msgs/Twist"
 #define CMD_VEL_MSG_MD5 "9f195f881246fdfa2798d1d3eebca84a"
+/* Bring-up diagnostic (rosrun navbot selftest): what "speed" cannot show, the
+ * raw encoder counts and the duty the PID applies, so a dead encoder (duty
+ * high, no counts) and a runaway loop (duty saturating) are seen from the
+ * host. data = [left ticks, right ticks, left duty, right duty], duty signed
+ * -PWM_MAX..PWM_MAX, positive = forward; published with "speed". */
+#define TOPIC_ID_WHEEL_DIAG 102 /* publisher "wheel_diag" std_msgs/Int32MultiArray */
+#define WHEEL_DIAG_TOPIC_NAME "wheel_diag"
+#define WHEEL_DIAG_MSG_TYPE "std_msgs/Int32MultiArray"
+#define WHEEL_DIAG_MSG_MD5 "1d99f79f8b325b44fee908053e9c945b"
 
 /* ---- Timing (all compared wrap-safe: (uint32_t)(now - last) >= period) --- */
 #define CONTROL_PERIOD_MS 10UL       /* PID loop, as the paper */
@@ -74,6 +83,12 @@ enum { WHEEL_LEFT = 0, WHEEL_RIGHT = 1, WHEEL_COUNT = 2 };
 #define MAX_WHEEL_SPEED_MPS 0.8f /* below the motors' ~1 m/s so PID has headroom */
 #define MAX_LINEAR_MPS 0.6f
 #define MAX_ANGULAR_RADPS 2.0f
+/* A Twist component beyond this many times its limit (MAX_LINEAR_MPS for the
+ * linear ones, MAX_ANGULAR_RADPS for the angular ones) is not an order to go at
+ * full speed but evidence of corruption that passed the 8-bit checksum: it is
+ * dropped, never refreshes the watchdog, and stops the motors as a NaN does.
+ * Within it the limits clamp (the paper's 2 m/s, 4 rad/s still just clamp). */
+#define TWIST_CORRUPT_FACTOR 4.0f
 #define PWM_MAX 255
 
 /* ---- Wheel speed PID (duty counts out, m/s in) --------------------------- */

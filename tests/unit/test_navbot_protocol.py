@@ -262,6 +262,17 @@ def test_device_topics_and_md5s_match_config_h() -> None:
     assert defines["CMD_VEL_MSG_TYPE"].strip('"') == Twist._type
 
 
+def test_wheel_diag_topic_matches_config_h() -> None:
+    from navbot import selftest
+    from std_msgs.msg import Int32MultiArray
+
+    defines = _c_defines(CONFIG_H)
+    assert int(_c_number(defines["TOPIC_ID_WHEEL_DIAG"])) >= protocol.FIRST_DEVICE_TOPIC
+    assert defines["WHEEL_DIAG_MSG_MD5"].strip('"') == Int32MultiArray._md5sum
+    assert defines["WHEEL_DIAG_MSG_TYPE"].strip('"') == Int32MultiArray._type
+    assert defines["WHEEL_DIAG_TOPIC_NAME"].strip('"') == selftest.DIAG_TOPIC
+
+
 def test_node_defaults_match_config_h() -> None:
     defines = _c_defines(CONFIG_H)
     params = yaml.safe_load(NAVBOT_YAML.read_text())
@@ -270,6 +281,9 @@ def test_node_defaults_match_config_h() -> None:
     assert math.isclose(params["max_linear_mps"], _c_number(defines["MAX_LINEAR_MPS"]))
     assert math.isclose(params["max_angular_rps"], _c_number(defines["MAX_ANGULAR_RADPS"]))
     assert params["baud"] == int(_c_number(defines["SERIAL_BAUD"]))
+    assert math.isclose(params["max_wheel_speed_mps"], _c_number(defines["MAX_WHEEL_SPEED_MPS"]))
+    # The host's command timeout stops the wheels before the firmware's watchdog would.
+    assert params["cmd_timeout_s"] * 1000 < _c_number(defines["CMD_TIMEOUT_MS"])
     # A quiet device only time-syncs; the host must wait longer than that before re-syncing.
     assert params["sync_timeout_s"] * 1000 > _c_number(defines["TIME_SYNC_PERIOD_MS"])
 

@@ -12,6 +12,12 @@ before the next frame, so the pipeline is only ever touched by one thread.
 ``~robot_speed_topic`` (nav_msgs/Odometry, navbot's /odom) gives the robot's measured
 forward speed; its mean between two frames' stamps lets the pipeline tell the target's
 own speed from the robot's.
+A speed on it that no wheel can reach (corruption) is dropped, as navbot drops it.
+While the ROS master is gone every frame gets a zero Twist; a new master restarts the node
+in place (navbot.masterwatch). Repeated fault lines are rate-limited per reason.
+The operator station's ``/estop`` (std_msgs/Bool lock), ``/operator/mode`` (String) and
+``/operator/cmd_vel`` (Twist) are inputs of an arbiter (arbitration.py: e-stop > manual
+> following) between the follower and /cmd_vel, so this node stays its only publisher.
 ``~target_state`` (std_msgs/String, JSON {"id", "state", "stamp_ns"}) is
 published for every processed frame; ``~people`` (JSON) lists the tracks in
 view with their ids, for an operator to pick one to ``~select``.
@@ -25,25 +31,35 @@ import threading
 import time
 from collections import deque
 
-import cv2
 import rospy
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
+from navbot import masterwatch
+from navbot.node import load_defaults as navbot_defaults
+from navbot.odometry import plausible_speed, speed_bound_mps
+from navbot.ratelog import RateLimitedLog, reason_of
 from sensor_msgs.msg import CompressedImage, Image
-from std_msgs.msg import Empty, Int32, String
+from std_msgs.msg import Bool, Empty, Int32, String
 
 from . import params
 from .annotate import annotate
+from .arbitration import SOURCE_MANUAL, Arbiter, ArbitrationError
+from .camera_node import JpegPublisher
 from .control import STOP, Command
 from .detection import DetectorError, make_detector
 from .follow import RobotTravel
 from .frames import FrameError, decode_compressed, decode_raw
 from .pipeline import FrameResult
 from .source import CameraSource, SourceError
+from .staleness import FrameDelay
 
 NODE_NAME = "people_and_distance"
 CAMERA_JPEG_QUALITY = 90  # republished camera frames: near-lossless, ~50 KB at 640x480
 MAX_PENDING_REQUESTS = 8  # operator requests between two frames; older ones are dropped
+# The operator station's inputs (arbitrated here, e-stop > manual > follow).
+ESTOP_TOPIC = "/estop"
+OPERATOR_MODE_TOPIC = "/operator/mode"
+OPERATOR_CMD_TOPIC = "/operator/cmd_vel"
 
 
 class LatestFrame:
@@ -84,6 +100,8 @@ class PeopleAndDistance:
         self.pipeline = params.pipeline(p, self.detector, self.calibration)
         self.regions = self.pipeline.regions.cfg  # drawn on ~annotated
         self.cmd_pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
+        self.arbiter = Arbiter(p["manual_timeout_s"])
+        self._subscribe_operator()
         self.target_pub = rospy.Publisher("~target", PointStamped, queue_size=1)
         self.state_pub = rospy.Publisher("~target_state", String, queue_size=10)
         self.people_pub = rospy.Publisher("~people", String, queue_size=1)
@@ -103,21 +121,30 @@ class PeopleAndDistance:
         self._travel = RobotTravel()
         self._travel_lock = threading.Lock()
         self._last_frame_s = math.nan
+        self.faults = RateLimitedLog(rospy.logwarn)
+        # The same bound as navbot's on the wheel speeds: a forward speed beyond it is not
+        # the robot's (navbot drops those; another publisher of the topic may not).
+        self._speed_bound_mps = speed_bound_mps(navbot_defaults()["max_wheel_speed_mps"])
+        self.master_lost = threading.Event()
         if p["robot_speed_topic"]:
             rospy.Subscriber(p["robot_speed_topic"], Odometry, self._on_odometry, queue_size=1)
         self._camera: CameraSource | None = None
+        # Frames from another host are judged late against the stream's own fastest
+        # delay, never against this host's clock (see staleness.py, README "Two machines").
+        self._delay = FrameDelay() if p["max_frame_delay_s"] > 0 else None
+        self.late_frames = 0
         if p["camera"]:
             self._camera = CameraSource(
                 p["camera"],
                 p["camera_width_px"],
                 p["camera_height_px"],
                 on_frame=lambda f: self.mailbox.put(f, rospy.Time.now()),
-                log=rospy.logwarn,
+                log=lambda text: self.faults(reason_of(text), text),
             )
             self._camera.start()
             # The frames read from the camera go out on image_topic too (while someone
             # listens), so `rosbag record` of a robot run replays through this node as is.
-            self.camera_pub = rospy.Publisher(p["image_topic"], CompressedImage, queue_size=2)
+            self.camera_pub = JpegPublisher(p["image_topic"], CAMERA_JPEG_QUALITY)
             source = f"camera {p['camera']!r} (republished on {p['image_topic']})"
         else:
             topic = p["image_topic"]
@@ -146,6 +173,7 @@ class PeopleAndDistance:
     def spin(self) -> None:
         stale_s = self.p["stale_timeout_s"]
         while not rospy.is_shutdown():
+            self.faults.flush()
             item = self.mailbox.take(stale_s)
             if item is None:
                 self.publish_stop(f"no frame for {stale_s:.2f} s")
@@ -170,6 +198,14 @@ class PeopleAndDistance:
                 self.pipeline.release()
 
     def _on_odometry(self, msg: Odometry) -> None:
+        if not plausible_speed(msg.twist.twist.linear.x, self._speed_bound_mps):
+            self.faults(
+                "impossible_odom",
+                f"people_and_distance: dropped an impossible robot speed on "
+                f"{self.p['robot_speed_topic']}: {msg.twist.twist.linear.x:.3g} m/s "
+                f"(bound {self._speed_bound_mps:g} m/s)",
+            )
+            return
         with self._travel_lock:
             self._travel.add(msg.header.stamp.to_sec(), msg.twist.twist.linear.x)
 
@@ -182,7 +218,12 @@ class PeopleAndDistance:
         return speed
 
     def handle(self, raw: object, stamp: rospy.Time) -> None:
+        if self.master_lost.is_set():
+            self.publish_stop("ROS master gone", stamp)
+            return
         self.apply_requests()
+        if self.is_late(stamp):
+            return
         try:
             frame = self.decode(raw)
             result = self.pipeline.process(
@@ -194,8 +235,8 @@ class PeopleAndDistance:
             return
         self.frames += 1
         self.publish_command(result.command, stamp)
-        if self._camera is not None and self.camera_pub.get_num_connections() > 0:
-            self.publish_camera(frame, stamp)
+        if self._camera is not None and self.camera_pub.has_subscribers():
+            self.camera_pub.publish(frame, stamp)
         self.publish_target_state(result, stamp)
         if result.target is not None:
             point = PointStamped()
@@ -208,13 +249,17 @@ class PeopleAndDistance:
             self.publish_annotated(frame, result, stamp)
         self.log_change(result)
 
-    def publish_camera(self, frame, stamp: rospy.Time) -> None:  # noqa: ANN001 - BGR array
-        ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, CAMERA_JPEG_QUALITY])
-        if ok:
-            msg = CompressedImage(format="jpeg", data=jpeg.tobytes())
-            msg.header.stamp = stamp
-            msg.header.frame_id = "camera"
-            self.camera_pub.publish(msg)
+    def is_late(self, stamp: rospy.Time) -> bool:
+        """A frame later than ~max_frame_delay_s (a burst after an outage): dropped, counted,
+        answered with a zero Twist."""
+        if self._delay is None:
+            return False
+        excess_s = self._delay.excess_s(stamp.to_sec(), rospy.get_time())
+        if excess_s is None or excess_s <= self.p["max_frame_delay_s"]:
+            return False
+        self.late_frames += 1
+        self.publish_stop(f"late frame dropped ({excess_s:.2f} s behind the stream)")
+        return True
 
     def decode(self, raw: object):  # noqa: ANN201 - numpy array
         if isinstance(raw, CompressedImage):
@@ -223,13 +268,48 @@ class PeopleAndDistance:
             return decode_raw(raw.encoding, raw.width, raw.height, raw.step, bytes(raw.data))
         return raw  # a BGR frame from the camera thread
 
+    # --- the operator's inputs (operator_station): see arbitration.py ----------------
+    def _subscribe_operator(self) -> None:
+        # This node stays the only /cmd_vel publisher: the operator's commands are inputs
+        # of its arbiter. With no operator node these topics are silent and change nothing.
+        rospy.Subscriber(ESTOP_TOPIC, Bool, self._on_estop, queue_size=4)
+        rospy.Subscriber(OPERATOR_MODE_TOPIC, String, self._on_mode, queue_size=4)
+        rospy.Subscriber(OPERATOR_CMD_TOPIC, Twist, self._on_manual, queue_size=1)
+
+    def _on_estop(self, msg: Bool) -> None:
+        self.arbiter.set_estop(msg.data)
+        rospy.logwarn("people_and_distance: emergency stop %s", "ON" if msg.data else "off")
+        if msg.data:
+            self.cmd_pub.publish(twist(STOP))  # at once, not at the next frame
+
+    def _on_mode(self, msg: String) -> None:
+        try:
+            self.arbiter.set_mode(msg.data)
+        except ArbitrationError as exc:
+            rospy.logwarn_throttle(5.0, f"people_and_distance: {OPERATOR_MODE_TOPIC}: {exc}")
+            return
+        rospy.loginfo("people_and_distance: operator mode %s", msg.data)
+
+    def _on_manual(self, msg: Twist) -> None:
+        try:
+            self.arbiter.set_manual(msg.linear.x, msg.angular.z, time.monotonic())
+        except ArbitrationError as exc:
+            rospy.logwarn_throttle(5.0, f"people_and_distance: {OPERATOR_CMD_TOPIC}: {exc}")
+            return
+        decision = self.arbiter.select(STOP, time.monotonic())
+        if decision.source == SOURCE_MANUAL and not self.master_lost.is_set():
+            self.cmd_pub.publish(twist(decision.command))  # manual driving is not frame-paced
+
     def publish_command(self, cmd: Command, stamp: rospy.Time | None) -> None:
-        self.cmd_pub.publish(twist(cmd))
+        # /cmd_vel carries the arbitrated command; ~cmd_stamped the follower's own decision
+        # for this frame (the same while no operator intervenes). The stamped one goes first:
+        # navbot's ~frame_stamp_topic gate judges the /cmd_vel after it by its frame's age.
         if stamp is not None:
             msg = TwistStamped(twist=twist(cmd))
             msg.header.stamp = stamp
             msg.header.frame_id = "base_link"
             self.cmd_stamped_pub.publish(msg)
+        self.cmd_pub.publish(twist(self.arbiter.select(cmd, time.monotonic()).command))
 
     def publish_target_state(self, result: FrameResult, stamp: rospy.Time) -> None:
         stamp_ns = stamp.to_nsec()
@@ -247,8 +327,10 @@ class PeopleAndDistance:
             self._last_state = (result.target_state, result.target_id)
 
     def publish_stop(self, why: str, stamp: rospy.Time | None = None) -> None:
+        """A zero Twist, and at most one line per reason every 5 s: each kind of bad frame
+        is its own reason, whatever sizes its message quotes."""
         self.publish_command(STOP, stamp)
-        rospy.logwarn_throttle(5.0, f"people_and_distance: stopping: {why}")
+        self.faults(reason_of(why), f"people_and_distance: stopping: {why}")
         self._last_label = "stop"
 
     def publish_annotated(self, frame, result: FrameResult, stamp: rospy.Time) -> None:  # noqa: ANN001
@@ -287,10 +369,11 @@ class PeopleAndDistance:
         self.cmd_pub.publish(twist(STOP))
         time.sleep(0.1)  # let the zero Twist leave before the publisher closes
         rospy.loginfo(
-            "people_and_distance: stopped (%d frames, %d dropped, %d bad)",
+            "people_and_distance: stopped (%d frames, %d dropped, %d bad, %d late)",
             self.frames,
             self.mailbox.dropped,
             self.bad_frames,
+            self.late_frames,
         )
 
 
@@ -323,5 +406,12 @@ def main() -> int:
         "people_and_distance: parameters %s", ", ".join(f"{k}={v!r}" for k, v in sorted(p.items()))
     )
     rospy.on_shutdown(node.shutdown)
+    masterwatch.supervise(
+        rospy.get_name(),
+        on_lost=lambda _why: node.master_lost.set(),
+        on_back=node.master_lost.clear,
+        before_restart=node.shutdown,
+        log=lambda text: rospy.logwarn("people_and_distance: %s", text),
+    )
     node.spin()
     return 0
