@@ -126,26 +126,36 @@ def test_clicking_a_person_makes_that_track_the_target(chain: Chain, page) -> No
     states = Recorder("/people_and_distance/target_state", String)
     try:
         wait_for(lambda: states.since(0), 10)
-        current = json.loads(states.since(0)[-1].data)["id"]
-        people = [p for p in _people(chain) if "track_id" in p]
-        # The one not followed now, so the click has to change something.
-        person = next(p for p in people if p["track_id"] != current)
-        img = page.find_element("id", "video")
-        natural_w, shown_w = page.execute_script(
-            "const i = arguments[0]; return [i.naturalWidth, i.clientWidth];", img
-        )
-        scale = shown_w / natural_w
-        left, top, width, height = person["box"]
-        cx, cy = (left + width / 2) * scale, (top + height / 2) * scale
-        rect = img.rect
-        ActionChains(page).move_to_element_with_offset(
-            img, int(cx - rect["width"] / 2), int(cy - rect["height"] / 2)
-        ).click().perform()
-        t0 = time.monotonic()
-        wait_for(
-            lambda: any(json.loads(m.data)["id"] == person["track_id"] for m in states.since(t0)),
-            10,
-        )
+        # People walk and tracks come and go, so a click can land where a track has just
+        # left: click again on a fresh list, at most three times; one must select.
+        for attempt in range(3):
+            current = json.loads(states.since(0)[-1].data)["id"]
+            people = [p for p in _people(chain) if "track_id" in p]
+            # The one not followed now, so the click has to change something.
+            person = next(p for p in people if p["track_id"] != current)
+            img = page.find_element("id", "video")
+            natural_w, shown_w = page.execute_script(
+                "const i = arguments[0]; return [i.naturalWidth, i.clientWidth];", img
+            )
+            scale = shown_w / natural_w
+            left, top, width, height = person["box"]
+            cx, cy = (left + width / 2) * scale, (top + height / 2) * scale
+            rect = img.rect
+            ActionChains(page).move_to_element_with_offset(
+                img, int(cx - rect["width"] / 2), int(cy - rect["height"] / 2)
+            ).click().perform()
+            t0 = time.monotonic()
+            try:
+                wait_for(
+                    lambda want=person["track_id"], t0=t0: any(
+                        json.loads(m.data)["id"] == want for m in states.since(t0)
+                    ),
+                    5,
+                )
+                break
+            except AssertionError:
+                if attempt == 2:
+                    raise
         wait_for(
             lambda: (
                 page.execute_script("return window.operator.state.target.id") == person["track_id"]
