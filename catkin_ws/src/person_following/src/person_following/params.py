@@ -20,7 +20,8 @@ from .control import (
     SafetyConfig,
     SearchConfig,
 )
-from .detector import DetectorConfig, DetectorError, PersonDetector
+from .detection import Detector, DetectorConfig, DetectorError
+from .detection import validate as validate_detector
 from .distance import Calibration, CalibrationError
 from .follow import DistanceFilterConfig
 from .pipeline import Pipeline, TrackingConfig
@@ -39,7 +40,15 @@ _PARAM_OF_FIELD = {
     "lookahead_s": "safety_lookahead_s",
     "person_height_m": "safety_person_height_m",
     "reaction_s": "safety_reaction_s",
+    # The tracker's thresholds are the detector's: name what the user typed.
+    "high_score": "confidence",
+    "low_score": "track_low_confidence",
+    "new_track_score": "confidence",
 }
+MAX_THREADS = 64
+"""More inference threads than this is a typo, not a machine."""
+MAX_STALE_TIMEOUT_S = 10.0
+"""A longer frame timeout would keep a stale command alive: refused."""
 
 
 def _named(exc: Exception) -> ParamError:
@@ -103,6 +112,7 @@ def resolve(overrides: dict[str, Any]) -> dict[str, Any]:
 def detector_config(p: dict[str, Any]) -> DetectorConfig:
     # The detector runs at the low threshold: low-score boxes may continue a track.
     return DetectorConfig(
+        detector=p["detector"],
         model=p["model"],
         config=p["model_config"],
         input_size_px=p["input_size_px"],
@@ -118,8 +128,16 @@ def detector_config(p: dict[str, Any]) -> DetectorConfig:
     )
 
 
+def default_calibration(detector: str) -> Path:
+    """The shipped calibration for a detector family: each draws its own box width, so
+    each was calibrated on its own boxes (`calibrate --detector NAME`, bags/calibration/)."""
+    if detector == "yolo":
+        return DEFAULT_CALIBRATION
+    return CONFIG_DIR / f"calibration_{detector}.yaml"
+
+
 def calibration(p: dict[str, Any]) -> Calibration:
-    path = Path(p["calibration"]) if p["calibration"] else DEFAULT_CALIBRATION
+    path = Path(p["calibration"]) if p["calibration"] else default_calibration(p["detector"])
     try:
         cal = Calibration.load(path)
         if p["focal_length_px"] or p["person_width_m"]:
@@ -228,7 +246,7 @@ def safety_config(p: dict[str, Any]) -> SafetyConfig:
         raise _named(exc) from None
 
 
-def pipeline(p: dict[str, Any], detector: PersonDetector, calibration: Calibration) -> Pipeline:
+def pipeline(p: dict[str, Any], detector: Detector, calibration: Calibration) -> Pipeline:
     """The node's Pipeline: tracking on, the controller ~controller names."""
     regions = RegionController(region_config(p, calibration.image_width_px))
     if p["controller"] == "region":
@@ -244,8 +262,34 @@ def pipeline(p: dict[str, Any], detector: PersonDetector, calibration: Calibrati
 
 def validate(p: dict[str, Any]) -> None:
     """Checks the constructors do not make, each naming its parameter."""
-    if p["stale_timeout_s"] <= 0:
-        raise ParamError(f"parameter ~stale_timeout_s must be > 0, got {p['stale_timeout_s']}")
+    if not 0 < p["stale_timeout_s"] <= MAX_STALE_TIMEOUT_S:
+        raise ParamError(
+            f"parameter ~stale_timeout_s must be in (0, {MAX_STALE_TIMEOUT_S:g}], "
+            f"got {p['stale_timeout_s']}"
+        )
+    if p["max_frame_delay_s"] < 0:
+        raise ParamError(
+            f"parameter ~max_frame_delay_s must be >= 0 (0 = off), got {p['max_frame_delay_s']}"
+        )
+    # Checked here, before the objects they build, so the error names what the user typed
+    # (the tracker calls ~confidence "high_score").
+    for name in ("confidence", "track_low_confidence", "nms"):
+        if not 0.0 <= p[name] <= 1.0:
+            raise ParamError(f"parameter ~{name} must be in [0, 1], got {p[name]}")
+    if not 0 <= p["threads"] <= MAX_THREADS:
+        raise ParamError(
+            f"parameter ~threads must be in [0, {MAX_THREADS}] (0 = the library's choice), "
+            f"got {p['threads']}"
+        )
+    if p["track_lost_frames"] < 0:
+        raise ParamError(f"parameter ~track_lost_frames must be >= 0, got {p['track_lost_frames']}")
+    if not 0.0 <= p["moving_deadband_m"] <= p["distance_deadband_m"]:
+        raise ParamError(
+            f"parameters ~moving_deadband_m ({p['moving_deadband_m']}) and "
+            f"~distance_deadband_m ({p['distance_deadband_m']}): need 0 <= moving <= distance"
+        )
+    if p["manual_timeout_s"] <= 0:
+        raise ParamError(f"parameter ~manual_timeout_s must be > 0, got {p['manual_timeout_s']}")
     for name in ("focal_length_px", "person_width_m"):
         if p[name] < 0:
             raise ParamError(
@@ -277,8 +321,6 @@ def validate(p: dict[str, Any]) -> None:
     if p["camera_width_px"] <= 0 or p["camera_height_px"] <= 0:
         raise ParamError("parameters ~camera_width_px/~camera_height_px must be > 0")
     try:
-        from .detector import validate as validate_detector
-
         validate_detector(detector_config(p))
     except DetectorError as exc:
         raise ParamError(f"parameter ~{exc}") from None
