@@ -12,6 +12,7 @@ from person_following.target import (
     LOST,
     OCCLUDED,
     SEARCHING,
+    SELECT_WAIT_S,
     TargetConfig,
     TargetSelector,
 )
@@ -174,6 +175,25 @@ def test_select_locks_any_track_in_view_at_once():
     for _ in range(20):
         status = clock.step(sel, [track(1, BLUE), track(2, RED, x=20)])
     assert status.track.track_id == 2
+
+
+def test_select_of_a_track_not_yet_describable_waits_for_its_view():
+    sel, clock = locked_on_blue()
+    sel.select(2)
+    hidden = track(2, None, x=20)  # tracked, but cut by the edge: no appearance yet
+    status = clock.step(sel, [track(1, BLUE), hidden], eligible={})
+    assert status.target_id == 1
+    status = clock.step(sel, [track(1, BLUE), track(2, RED, x=20)], eligible={})
+    assert status.state == LOCKED and status.target_id == 2
+
+
+def test_select_waits_at_most_select_wait_s():
+    sel, clock = locked_on_blue()
+    sel.select(2)
+    for _ in range(int(SELECT_WAIT_S / DT) + 2):
+        clock.step(sel, [track(1, BLUE), track(2, None, x=20)], eligible={})
+    status = clock.step(sel, [track(1, BLUE), track(2, RED, x=20)], eligible={})
+    assert status.target_id == 1  # the old request was dropped, not applied late
 
 
 def test_select_of_an_unknown_id_changes_nothing():

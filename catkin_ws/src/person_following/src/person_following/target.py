@@ -47,6 +47,9 @@ IDLE, LOCKED, OCCLUDED, SEARCHING, LOST = "idle", "locked", "occluded", "searchi
 AMBIGUOUS = "ambiguous"  # a look-alike in view and motion and size cannot tell: wait
 STATES = (IDLE, LOCKED, OCCLUDED, AMBIGUOUS, SEARCHING, LOST)
 GEOMETRY_VIEWS = 30  # the target's recent boxes kept for the look-alike rule
+# An operator's ~select of a track that is tracked but not describable this frame (hidden,
+# or cut by the image edge) waits this long for a view of it, then is dropped.
+SELECT_WAIT_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -155,6 +158,7 @@ class TargetSelector:
         self.last_seen_s = math.nan
         self.last_center_x_px = math.nan
         self._pending_select: int | None = None
+        self._select_since_s = math.nan
         self._eligible_since: dict[int, float] = {}
         self._reacquire_hits: dict[int, int] = {}
         self._mismatches = 0
@@ -166,6 +170,7 @@ class TargetSelector:
     def select(self, track_id: int) -> None:
         """Follow ``track_id`` from the next update() on (ignored if it is not in view)."""
         self._pending_select = int(track_id)
+        self._select_since_s = math.nan
 
     # --- per frame ---------------------------------------------------------------
     def update(
@@ -191,11 +196,17 @@ class TargetSelector:
         visible = {t.track_id: t for t in tracks if t.visible}
         # 1. Operator requests win over everything.
         if self._pending_select is not None:
-            wanted, self._pending_select = self._pending_select, None
+            wanted = self._pending_select
+            if math.isnan(self._select_since_s):
+                self._select_since_s = now_s
             track = visible.get(wanted)
             if track is not None and track.features is not None:
+                self._pending_select = None
                 self._lock(track, now_s, fresh_model=True)
                 return self._status(track, 1.0, now_s)
+            tracked = any(t.track_id == wanted for t in tracks)
+            if not tracked or now_s - self._select_since_s > SELECT_WAIT_S:
+                self._pending_select = None  # gone, or never seen clearly: ignored
         # 2. No target: time the candidates for auto-lock.
         if self.state == IDLE:
             return self._auto_lock(visible, eligible, now_s)
