@@ -1,4 +1,9 @@
 from catkin_pkg.python_setup import generate_distutils_setup
 from setuptools import setup
 
-setup(**generate_distutils_setup(packages=["person_following"], package_dir={"": "src"}))
+setup(
+    **generate_distutils_setup(
+        packages=["person_following", "person_following.detection", "person_following.sim"],
+        package_dir={"": "src"},
+    )
+)
