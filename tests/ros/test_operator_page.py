@@ -11,6 +11,7 @@ import math
 import time
 import urllib.error
 import urllib.request
+from collections import deque
 from collections.abc import Iterator
 
 import cv2
@@ -104,19 +105,35 @@ def test_video_frames_arrive_and_change(page) -> None:  # noqa: ANN001
     assert first.std() > 10, "the video element shows a flat picture"
 
 
-def _people(chain: Chain) -> list[dict]:
+def _standing_person(not_id: int) -> dict:
+    """A tracked person other than ``not_id`` who has stood still for 0.4 s (~people), so
+    a click on where they are now still finds them when it reaches the station."""
     import rospy
     from std_msgs.msg import String
 
-    got: list[dict] = []
-    sub = rospy.Subscriber(
-        "/people_and_distance/people", String, lambda m: got.append(json.loads(m.data))
-    )
+    got: deque[tuple[float, dict[int, list]]] = deque(maxlen=100)
+
+    def on_people(m: String) -> None:
+        people = json.loads(m.data)["people"]
+        got.append((time.monotonic(), {p["track_id"]: p["box"] for p in people if "track_id" in p}))
+
+    def standing() -> dict | None:
+        if not got:
+            return None
+        now_s, latest = got[-1]
+        for track_id, box in latest.items():
+            if track_id == not_id:
+                continue
+            earlier = [b[track_id] for t, b in got if now_s - t >= 0.4 and track_id in b]
+            if earlier and all(abs(e - v) <= 8 for e, v in zip(earlier[-1], box, strict=True)):
+                return {"track_id": track_id, "box": box}
+        return None
+
+    sub = rospy.Subscriber("/people_and_distance/people", String, on_people)
     try:
-        wait_for(lambda: any(len(g["people"]) >= 2 for g in got), 20)
+        return wait_for(standing, 30)
     finally:
         sub.unregister()
-    return next(g for g in reversed(got) if len(g["people"]) >= 2)["people"]
 
 
 def test_clicking_a_person_makes_that_track_the_target(chain: Chain, page) -> None:  # noqa: ANN001
@@ -126,36 +143,25 @@ def test_clicking_a_person_makes_that_track_the_target(chain: Chain, page) -> No
     states = Recorder("/people_and_distance/target_state", String)
     try:
         wait_for(lambda: states.since(0), 10)
-        # People walk and tracks come and go, so a click can land where a track has just
-        # left: click again on a fresh list, at most three times; one must select.
-        for attempt in range(3):
-            current = json.loads(states.since(0)[-1].data)["id"]
-            people = [p for p in _people(chain) if "track_id" in p]
-            # The one not followed now, so the click has to change something.
-            person = next(p for p in people if p["track_id"] != current)
-            img = page.find_element("id", "video")
-            natural_w, shown_w = page.execute_script(
-                "const i = arguments[0]; return [i.naturalWidth, i.clientWidth];", img
-            )
-            scale = shown_w / natural_w
-            left, top, width, height = person["box"]
-            cx, cy = (left + width / 2) * scale, (top + height / 2) * scale
-            rect = img.rect
-            ActionChains(page).move_to_element_with_offset(
-                img, int(cx - rect["width"] / 2), int(cy - rect["height"] / 2)
-            ).click().perform()
-            t0 = time.monotonic()
-            try:
-                wait_for(
-                    lambda want=person["track_id"], t0=t0: any(
-                        json.loads(m.data)["id"] == want for m in states.since(t0)
-                    ),
-                    5,
-                )
-                break
-            except AssertionError:
-                if attempt == 2:
-                    raise
+        current = json.loads(states.since(0)[-1].data)["id"]
+        # The one not followed now, so the click has to change something.
+        person = _standing_person(current)
+        img = page.find_element("id", "video")
+        natural_w, shown_w = page.execute_script(
+            "const i = arguments[0]; return [i.naturalWidth, i.clientWidth];", img
+        )
+        scale = shown_w / natural_w
+        left, top, width, height = person["box"]
+        cx, cy = (left + width / 2) * scale, (top + height / 2) * scale
+        rect = img.rect
+        ActionChains(page).move_to_element_with_offset(
+            img, int(cx - rect["width"] / 2), int(cy - rect["height"] / 2)
+        ).click().perform()
+        t0 = time.monotonic()
+        wait_for(
+            lambda: any(json.loads(m.data)["id"] == person["track_id"] for m in states.since(t0)),
+            10,
+        )
         wait_for(
             lambda: (
                 page.execute_script("return window.operator.state.target.id") == person["track_id"]
