@@ -67,6 +67,16 @@ def image_msg(frame: np.ndarray, stamp: rospy.Time, encoding: str = "bgr8") -> I
     return msg
 
 
+def bad_frames() -> list[Image]:
+    """Three kinds of bad frame, each its own stop reason: an unsupported encoding, a
+    data size that does not match the header, an empty image."""
+    return [
+        image_msg(frame_with_person_at(320), rospy.Time.now(), encoding="yuv422"),
+        Image(height=480, width=640, encoding="bgr8", step=1920, data=b"\0" * 1000),
+        Image(height=0, width=0, encoding="bgr8", step=0, data=b""),
+    ]
+
+
 def send_and_answer(raw, cmd, msg) -> Twist:
     """Publish one frame and return the one Twist that answers it."""
     cmd.take()
@@ -129,12 +139,7 @@ def test_bad_frames_give_zero_twist_and_the_node_survives(node, ros):
     proc, raw, cmd, target = node
     lock_and_walk(raw, cmd, 320)
     good = image_msg(frame_with_person_at(320), rospy.Time.now())
-    bad = [
-        image_msg(frame_with_person_at(320), rospy.Time.now(), encoding="yuv422"),
-        Image(height=480, width=640, encoding="bgr8", step=1920, data=b"\0" * 1000),
-        Image(height=0, width=0, encoding="bgr8", step=0, data=b""),
-    ]
-    for msg in bad:
+    for msg in bad_frames():
         answer = send_and_answer(raw, cmd, msg)
         assert (answer.linear.x, answer.angular.z) == (0.0, 0.0)
     assert send_and_answer(raw, cmd, good).linear.x > 0  # still alive and following
@@ -160,12 +165,7 @@ def test_each_stop_reason_gets_its_line_and_impossible_odometry_is_dropped(ros):
     )
     try:
         wait_for(lambda: raw.get_num_connections() > 0 and odom.get_num_connections() > 0, 30)
-        bad = [
-            image_msg(frame_with_person_at(320), rospy.Time.now(), encoding="yuv422"),
-            Image(height=480, width=640, encoding="bgr8", step=1920, data=b"\0" * 1000),
-            Image(height=0, width=0, encoding="bgr8", step=0, data=b""),
-        ]
-        for msg in bad:
+        for msg in bad_frames():
             answer = send_and_answer(raw, cmd, msg)
             assert (answer.linear.x, answer.angular.z) == (0.0, 0.0)
             time.sleep(0.5)
