@@ -20,6 +20,9 @@ from collections.abc import Callable
 
 import rospy
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
+from navbot.node import ESTOP_TOPIC
+from navbot.ratelog import RateLimitedLog
+from person_following.arbitration import OPERATOR_CMD_TOPIC, OPERATOR_MODE_TOPIC
 from person_following.frames import FrameError, decode_raw
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool, Empty, Int32, String
@@ -34,9 +37,8 @@ from .video import LatestJpeg
 from .web import Hub, make_app, start_state_push
 
 NODE_NAME = "operator_station"
-ESTOP_TOPIC = "/estop"
-MODE_TOPIC = "/operator/mode"
-MANUAL_TOPIC = "/operator/cmd_vel"
+# Repeated faults: one line per reason per 5 s, with a count of those held back.
+FAULTS = RateLimitedLog(rospy.logwarn)
 
 
 class RosOutputs:
@@ -44,8 +46,8 @@ class RosOutputs:
 
     def __init__(self, follower: str) -> None:
         self._estop = rospy.Publisher(ESTOP_TOPIC, Bool, queue_size=1, latch=True)
-        self._mode = rospy.Publisher(MODE_TOPIC, String, queue_size=1, latch=True)
-        self._manual = rospy.Publisher(MANUAL_TOPIC, Twist, queue_size=1)
+        self._mode = rospy.Publisher(OPERATOR_MODE_TOPIC, String, queue_size=1, latch=True)
+        self._manual = rospy.Publisher(OPERATOR_CMD_TOPIC, Twist, queue_size=1)
         self._select = rospy.Publisher(follower + "/select", Int32, queue_size=4)
         self._release = rospy.Publisher(follower + "/release", Empty, queue_size=4)
 
@@ -104,7 +106,7 @@ class VideoFeed:
             bgr = decode_raw(msg.encoding, msg.width, msg.height, msg.step, bytes(msg.data))
         except FrameError as exc:
             self.bad_frames += 1
-            rospy.logwarn_throttle(5.0, f"operator_station: bad frame on {self.topic}: {exc}")
+            FAULTS("bad_frame", f"operator_station: bad frame on {self.topic}: {exc}")
             return
         if self.video.put(bgr, msg.header.stamp.to_nsec(), now_s) is not None:
             self.loop.add_callback(self.notify)
@@ -125,13 +127,13 @@ def _subscribe_telemetry(cfg: OperatorConfig, tel: Telemetry) -> None:
         try:
             tel.target_state(json.loads(msg.data))
         except (json.JSONDecodeError, TypeError, ValueError, AttributeError):
-            rospy.logwarn_throttle(5.0, "operator_station: unreadable ~target_state")
+            FAULTS("bad_target_state", "operator_station: unreadable ~target_state")
 
     def on_people(msg: String) -> None:
         try:
             people = json.loads(msg.data).get("people", [])
         except (json.JSONDecodeError, AttributeError):
-            rospy.logwarn_throttle(5.0, "operator_station: unreadable ~people")
+            FAULTS("bad_people", "operator_station: unreadable ~people")
             return
         tel.set_people(people if isinstance(people, list) else [])
 

@@ -20,6 +20,11 @@ from dataclasses import dataclass
 
 from .control import STOP, Command
 
+# The operator station publishes these inputs; people_and_distance arbitrates them (the
+# e-stop topic is navbot's: navbot.node.ESTOP_TOPIC, honoured there too).
+OPERATOR_MODE_TOPIC = "/operator/mode"  # std_msgs/String, latched: one of MODES
+OPERATOR_CMD_TOPIC = "/operator/cmd_vel"  # geometry_msgs/Twist, only while a key is held
+
 MODE_FOLLOW = "follow"
 MODE_MANUAL = "manual"
 MODES = (MODE_FOLLOW, MODE_MANUAL)

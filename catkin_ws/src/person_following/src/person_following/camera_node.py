@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import rospy
+from navbot.ratelog import RateLimitedLog
 from sensor_msgs.msg import CompressedImage
 
 from .frames import FrameError, encode_jpeg
@@ -32,6 +33,7 @@ class JpegPublisher:
         # when it is back, not a backlog of old ones.
         self.pub = rospy.Publisher(topic, CompressedImage, queue_size=1)
         self.bytes_sent = 0
+        self.faults = RateLimitedLog(rospy.logwarn)
 
     def has_subscribers(self) -> bool:
         return self.pub.get_num_connections() > 0
@@ -41,7 +43,7 @@ class JpegPublisher:
         try:
             data = encode_jpeg(frame, self.quality)
         except FrameError as exc:
-            rospy.logwarn_throttle(5.0, f"camera: frame skipped: {exc}")
+            self.faults("jpeg_encode", f"camera: frame skipped: {exc}")
             return
         msg = CompressedImage(format="jpeg", data=data)
         msg.header.stamp = stamp

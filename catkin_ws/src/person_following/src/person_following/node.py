@@ -35,6 +35,7 @@ import rospy
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from navbot import masterwatch
+from navbot.node import ESTOP_TOPIC
 from navbot.node import load_defaults as navbot_defaults
 from navbot.odometry import plausible_speed, speed_bound_mps
 from navbot.ratelog import RateLimitedLog, reason_of
@@ -43,7 +44,13 @@ from std_msgs.msg import Bool, Empty, Int32, String
 
 from . import params
 from .annotate import annotate
-from .arbitration import SOURCE_MANUAL, Arbiter, ArbitrationError
+from .arbitration import (
+    OPERATOR_CMD_TOPIC,
+    OPERATOR_MODE_TOPIC,
+    SOURCE_MANUAL,
+    Arbiter,
+    ArbitrationError,
+)
 from .camera_node import JpegPublisher
 from .control import STOP, Command
 from .detection import DetectorError, make_detector
@@ -56,10 +63,6 @@ from .staleness import FrameDelay
 NODE_NAME = "people_and_distance"
 CAMERA_JPEG_QUALITY = 90  # republished camera frames: near-lossless, ~50 KB at 640x480
 MAX_PENDING_REQUESTS = 8  # operator requests between two frames; older ones are dropped
-# The operator station's inputs (arbitrated here, e-stop > manual > follow).
-ESTOP_TOPIC = "/estop"
-OPERATOR_MODE_TOPIC = "/operator/mode"
-OPERATOR_CMD_TOPIC = "/operator/cmd_vel"
 
 
 class LatestFrame:
@@ -286,7 +289,7 @@ class PeopleAndDistance:
         try:
             self.arbiter.set_mode(msg.data)
         except ArbitrationError as exc:
-            rospy.logwarn_throttle(5.0, f"people_and_distance: {OPERATOR_MODE_TOPIC}: {exc}")
+            self.faults("operator_mode", f"people_and_distance: {OPERATOR_MODE_TOPIC}: {exc}")
             return
         rospy.loginfo("people_and_distance: operator mode %s", msg.data)
 
@@ -294,7 +297,7 @@ class PeopleAndDistance:
         try:
             self.arbiter.set_manual(msg.linear.x, msg.angular.z, time.monotonic())
         except ArbitrationError as exc:
-            rospy.logwarn_throttle(5.0, f"people_and_distance: {OPERATOR_CMD_TOPIC}: {exc}")
+            self.faults("operator_cmd", f"people_and_distance: {OPERATOR_CMD_TOPIC}: {exc}")
             return
         decision = self.arbiter.select(STOP, time.monotonic())
         if decision.source == SOURCE_MANUAL and not self.master_lost.is_set():
