@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import yaml
 from person_following.sim import config, scenarios
-from person_following.sim.world import Pose2D, relative
+from person_following.sim.world import Anchors, Pose2D, people_at, relative
 
 STEP_S = 0.05
 CI_MAX_S = 30.0  # a CI scenario runs in real time; the issue bounds each at 30 s
@@ -73,6 +73,25 @@ def test_the_occluder_stands_square_between_a_good_follower_and_the_target() -> 
         o = relative(robot, *occluder.walk.position(t))
         g = relative(robot, *s.target.walk.position(t))
         assert o.lateral_m == pytest.approx(0.0) and 0.5 < o.forward_m < g.forward_m
+
+
+def test_the_crossing_distractor_crosses_between_robot_and_target_ahead_of_the_robot() -> None:
+    """woman_red's line is placed from the robot's x when she sets off (anchor_s): in
+    front of a robot that drove on behind the target, at more than personal space, and
+    still short of the target."""
+    s = scenarios.get("crossing")
+    red = next(a for a in s.actors if a.name == "woman_red")
+    assert red.anchor_s is not None
+    anchors = Anchors()
+    follow_s = s.target.walk.position  # a robot 1.5 m behind her, along x
+    for k in range(round(s.duration_s / STEP_S)):
+        t = k * STEP_S
+        robot = Pose2D(follow_s(t)[0] - scenarios.START_DISTANCE_M, 0.0, 0.0)
+        states = {p.actor.name: p for p in people_at(s.actors, robot, t, anchors)}
+        r, g = states["woman_red"].rel, states["woman_blue"].rel
+        if abs(r.lateral_m) < 0.05:  # on the robot's axis
+            assert 0.8 < r.forward_m < g.forward_m - 0.3, (t, r, g)
+        assert r.range_m > 0.8
 
 
 def test_unknown_scenario_names_the_known_ones() -> None:

@@ -9,6 +9,8 @@ from navbot.node import load_defaults
 from person_following.scene import Camera
 from person_following.sim.world import (
     MAX_EXTRAPOLATION_S,
+    Actor,
+    Anchors,
     Pose2D,
     Walk,
     WalkBuilder,
@@ -16,6 +18,7 @@ from person_following.sim.world import (
     WorldError,
     drawable,
     in_view,
+    people_at,
     relative,
 )
 
@@ -137,3 +140,25 @@ def test_view_is_the_pinhole_field_of_view() -> None:
     # Just outside by the centre, a shoulder still shows: drawn, not "in view".
     assert drawable(outside, CAMERA)
     assert not drawable(relative(Pose2D(), d, d * math.tan(half) + 1.0), CAMERA)
+
+
+def test_an_anchored_walk_is_placed_where_the_robot_was_when_it_starts() -> None:
+    walk = WalkBuilder(1.5, -2.0).wait(5.0).go(1.5, 2.0, 1.0).build()
+    floor, anchored = Actor(1, "woman_blue", walk), Actor(2, "woman_red", walk, anchor_s=5.0)
+    anchors = Anchors()
+
+    def at(robot_x_m: float, t_s: float):
+        return people_at((floor, anchored), Pose2D(robot_x_m, 0.0, 0.0), t_s, anchors)
+
+    # Before anchor_s she keeps pace with the robot (1.5 m ahead of it); the other is fixed.
+    f, a = at(0.4, 1.0)
+    assert (f.x_m, a.x_m) == (pytest.approx(1.5), pytest.approx(1.9))
+    assert a.rel.forward_m == pytest.approx(1.5)
+    at(0.7, 5.0)  # she sets off: her line is 1.5 m ahead of the robot's x now
+    f, a = at(1.2, 7.0)  # the robot drove on: her line stays on the floor
+    assert a.x_m == pytest.approx(2.2) and a.y_m == pytest.approx(0.0)
+    assert a.rel.forward_m == pytest.approx(1.0) and f.x_m == pytest.approx(1.5)
+    # Without anchors (no robot to refer to) the walk is read as in world coordinates.
+    assert people_at((anchored,), Pose2D(3.0, 0.0, 0.0), 7.0)[0].x_m == pytest.approx(1.5)
+    anchors.reset()
+    assert at(0.0, 7.0)[1].x_m == pytest.approx(1.5)  # frozen anew, at the robot's x then

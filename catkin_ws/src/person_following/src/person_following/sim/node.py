@@ -41,7 +41,7 @@ from . import scenarios
 from .backdrop import Panorama
 from .metrics import MetricsError, NodeFrame, PersonSample, TruthFrame, compute, node_frame
 from .plot import plot_run
-from .world import WheelRobot, WorldError, drawable, in_view, people_at
+from .world import Anchors, WheelRobot, WorldError, drawable, in_view, people_at
 
 NODE_NAME = "follow_sim"
 WORLD_FRAME = "world"
@@ -95,6 +95,7 @@ class FollowSim:
         )
         self.panorama = Panorama(background, self.camera) if cfg.pan_background else None
         self.robot = WheelRobot(_track_width_m(cfg.navbot_node))
+        self.anchors = Anchors()  # where robot-anchored people walk (Actor.anchor_s)
         self._from_behind: dict[int, bool] = {}  # actor id -> seen from behind (bounded: cast)
         self._backs: dict[str, Cutout] = {}
         self._lock = threading.Lock()
@@ -164,7 +165,7 @@ class FollowSim:
         """Render, publish and (if ``record``) keep the frame of scenario time ``t_s``."""
         with self._lock:
             pose = self.robot.pose_at(stamp.to_sec())
-        states = people_at(self.scenario.actors, pose, t_s)
+        states = people_at(self.scenario.actors, pose, t_s, self.anchors)
         drawn = [s for s in states if drawable(s.rel, self.camera)]
         scene = [
             Person(

@@ -28,6 +28,8 @@ START_DISTANCE_M = 1.5
 SETTLE_S = 3.0
 MIN_WALK_SPEED_MPS = 0.3  # the range the issue asks for
 MAX_WALK_SPEED_MPS = 1.2
+# crossing: woman_red's line, ahead of the robot's x when she sets off (world.Actor.anchor_s)
+CROSSING_AHEAD_M = 1.65
 
 
 @dataclass(frozen=True)
@@ -103,8 +105,14 @@ def stop_and_go() -> Scenario:
 def crossing() -> Scenario:
     target = _target().go(4.8, 0.0, 0.3).build()  # 11 s at 0.3 m/s
     # woman_red (the look-alike that the tracker finds hardest) crosses right to left
-    # between the robot and the target, ~1.2 m in front of a robot that follows well.
-    front = WalkBuilder(1.9, -2.5).wait(5.0).go(1.9, 2.5, 1.0).build()
+    # between the robot and the target. Her line is placed relative to the robot, not the
+    # floor: CROSSING_AHEAD_M ahead of where it is when she sets off at t = 5 s (she waits
+    # out of view 2.5 m to its right, keeping pace), so she crosses its axis 2.5 s later
+    # ~0.9 m ahead of a robot that drove on behind the target at her 0.3 m/s, ~0.5 m in
+    # front of the target. A line fixed on the floor is crossed wherever the controller
+    # happens to be: 0.55 m ahead of a close follower, where the camera's 71 deg view is
+    # 0.78 m wide, so she is seen only ~0.7 m away, too late for anyone to stop.
+    front = WalkBuilder(CROSSING_AHEAD_M, -2.5).wait(5.0).go(CROSSING_AHEAD_M, 2.5, 1.0).build()
     # man_grey crosses left to right ~1.5 m behind the target.
     behind = WalkBuilder(5.5, 3.0).wait(9.0).go(5.5, -3.0, 1.2).build()
     return Scenario(
@@ -113,7 +121,7 @@ def crossing() -> Scenario:
         "man_grey behind at 1.2 m/s",
         (
             Actor(TARGET_ID, TARGET, target, True),
-            Actor(2, "woman_red", front),
+            Actor(2, "woman_red", front, anchor_s=5.0),
             Actor(3, "man_grey", behind),
         ),
         25.0,

@@ -146,12 +146,20 @@ class WalkBuilder:
 
 @dataclass(frozen=True)
 class Actor:
-    """One person of a scenario: a cast name (bags/people/people.yaml), an id, a walk."""
+    """One person of a scenario: a cast name (bags/people/people.yaml), an id, a walk.
+
+    anchor_s: None = the walk is in world coordinates. Else its x is ahead of the robot:
+    until scenario time anchor_s the person keeps pace with the robot (world x = the
+    robot's x + the walk's x), and from then on the walk is fixed where the robot was at
+    anchor_s (Anchors). A crossing line placed so stays the same distance in front of
+    the robot however closely the controller follows.
+    """
 
     id: int
     name: str
     walk: Walk
     target: bool = False
+    anchor_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -246,11 +254,37 @@ class PersonState:
         return math.hypot(self.vx_mps, self.vy_mps)
 
 
-def people_at(actors: Sequence[Actor], robot: Pose2D, t_s: float) -> list[PersonState]:
-    """Every actor's state at scenario time ``t_s`` seen from ``robot``."""
+class Anchors:
+    """Where each robot-anchored actor's walk lies (Actor.anchor_s): its shift along x
+    (m), the robot's x until anchor_s, then frozen at the robot's x then. One float per
+    actor (bounded by the cast); reset() for a new run."""
+
+    def __init__(self) -> None:
+        self._frozen: dict[int, float] = {}
+
+    def reset(self) -> None:
+        self._frozen.clear()
+
+    def shift_m(self, actor: Actor, robot: Pose2D, t_s: float) -> float:
+        if actor.anchor_s is None:
+            return 0.0
+        if actor.id in self._frozen:
+            return self._frozen[actor.id]
+        if t_s >= actor.anchor_s:
+            self._frozen[actor.id] = robot.x_m
+        return robot.x_m
+
+
+def people_at(
+    actors: Sequence[Actor], robot: Pose2D, t_s: float, anchors: Anchors | None = None
+) -> list[PersonState]:
+    """Every actor's state at scenario time ``t_s`` seen from ``robot``; robot-anchored
+    actors are placed by ``anchors`` (without it, as if the robot stood at the origin)."""
     out = []
     for a in actors:
         x, y = a.walk.position(t_s)
+        if anchors is not None:
+            x += anchors.shift_m(a, robot, t_s)
         vx, vy = a.walk.velocity(t_s)
         out.append(PersonState(a, x, y, vx, vy, relative(robot, x, y)))
     return out
