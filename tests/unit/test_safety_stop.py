@@ -15,6 +15,7 @@ from person_following.control import (
     ProportionalController,
     RegionController,
     SafetyConfig,
+    obstacle_distance_m,
     safe_command,
 )
 
@@ -157,3 +158,53 @@ def test_the_robot_s_own_reaction_time_is_driven_first():
     moving = safe_command(FORWARD, [Obstacle(1.2, 0.0)], CFG, robot_speed_mps=0.6)
     assert moving.linear_mps < at_rest.linear_mps
     assert moving.linear_mps <= 1.2 - 0.6 * CFG.reaction_s - CFG.personal_space_m + 1e-9
+
+
+IMAGE_PX = (640, 480)
+FOCAL_PX = 450.0
+
+
+def test_a_box_cut_at_the_side_and_the_top_is_someone_very_near():
+    # woman_red 0.55 m away, stepping in from the right: her box is a 269 px slice of her,
+    # cut at the top, the bottom and the right side; Eq. 5 reads it 1.0 m.
+    box = (371.0, 0.0, 269.0, 480.0)
+    d = obstacle_distance_m(box, 1.0, IMAGE_PX, FOCAL_PX, CFG)
+    # Her head is above the image: nearer than a 1.55 m person's head at the top row.
+    top_row_m = FOCAL_PX * (CFG.person_height_m - CFG.camera_height_m) / (IMAGE_PX[1] / 2)
+    assert d == pytest.approx(top_row_m) and d < CFG.personal_space_m
+    # Cut at the side with the head in view: the head row; a whole box: Eq. 5 as it is.
+    side = (500.0, 150.0, 140.0, 330.0)
+    head_row_m = FOCAL_PX * (CFG.person_height_m - CFG.camera_height_m) / (240.0 - 150.0)
+    assert obstacle_distance_m(side, 2.0, IMAGE_PX, FOCAL_PX, CFG) == pytest.approx(head_row_m)
+    whole = (250.0, 150.0, 140.0, 300.0)
+    assert obstacle_distance_m(whole, 2.0, IMAGE_PX, FOCAL_PX, CFG) == 2.0
+
+
+def test_someone_coming_in_at_the_image_side_counts_as_stepping_in_until_seen_whole():
+    """woman_red stepping in from the right in `crossing` (the node's sightings, 7.5 fps):
+    while her box is cut by the image's side its head row puts her ~0.8 m away, then in
+    full view Eq. 5 reads 1.3 m. Taken together the two read as her walking away at 2 m/s
+    and nothing was cut while she walked into the path. Cut sightings give no velocity."""
+    dt = 0.133
+    cut = [(0.78, -0.48), (0.81, -0.475), (0.81, -0.43)]
+    whole = [(1.32, -0.47), (1.32, -0.40), (1.29, -0.36)]
+    motion, naive = PeopleMotion(CFG), PeopleMotion(CFG)
+    for k, (f, lat) in enumerate(cut + whole):
+        at_side = {2} if k < len(cut) else set()
+        out = motion.update(k * dt, [(2, f, lat)], 0.0, 0.0, at_side)
+        taken = naive.update(k * dt, [(2, f, lat)], 0.0, 0.0)
+        if k < len(cut) + 2:  # cut, or too few sightings in full view: may be stepping in
+            assert not out[0].moving_known
+            # Taken as on the axis within the second: what keeps 0.8 m from her then.
+            sent = safe_command(FORWARD, out, CFG)
+            assert sent.safety in (SAFETY_SLOW, SAFETY_STOP)
+            assert sent.linear_mps <= max(0.0, f - CFG.personal_space_m) / CFG.lookahead_s + 1e-9
+    # Measured from the sightings in full view only: crossing, in the path 1.3 m ahead.
+    (o,) = out
+    assert o.moving_known and o.lateral_mps > 0.3  # toward the left, across the path
+    assert abs(o.forward_mps) < 0.3
+    slowed = safe_command(FORWARD, out, CFG)
+    assert slowed.safety in (SAFETY_SLOW, SAFETY_STOP) and slowed.linear_mps < 0.5
+    # The failure: every sighting at face value, she "walks away" and is not stopped for.
+    assert taken[0].forward_mps > 1.0
+    assert safe_command(FORWARD, taken, CFG) is FORWARD

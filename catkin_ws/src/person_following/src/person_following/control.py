@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Collection
 from dataclasses import dataclass
 
 LEFT, MIDDLE, RIGHT = "left", "middle", "right"
@@ -426,21 +427,35 @@ def obstacle_distance_m(
 ) -> float:
     """A person's distance (m) for the safety check: ``width_distance_m`` (Eq. 5), or
     nearer when the box is cut by the image's left or right side (or, nearer than NEAR_M,
-    at the bottom) and the head row (top of a box not cut at the top, above the horizon)
-    says so. image_size_px: (width, height)."""
+    at the bottom) and the head row says so: the top of the box, above the horizon, or,
+    when the box is cut at the top too, the image's top row (the head is above it, so
+    they are nearer still). image_size_px: (width, height)."""
     x, y, w, h = box_tlwh
     width_px, height_px = image_size_px
     margin = cfg.edge_margin_px
-    cut_side = x <= margin or x + w >= width_px - margin
+    cut_side = box_at_side(box_tlwh, width_px, cfg)
     # Near, YOLO's box of a person cut at the bottom is narrower than they are too.
     near_cut = y + h >= height_px - margin and width_distance_m <= NEAR_M
     if not (cut_side or near_cut):
         return width_distance_m
-    rise_px = height_px / 2.0 - y  # head above the horizon row, px
+    # Head above the horizon row, px. Cut at the top, the head is at least this high: a
+    # person that near (0.3-0.7 m for 1.55-1.78 m tall) fills the frame, their box is a
+    # side of them, and Eq. 5 read 1.0 m for woman_red 0.55 m away.
+    rise_px = height_px / 2.0 - (y if y > margin else 0.0)
     above_m = cfg.person_height_m - cfg.camera_height_m
-    if y <= margin or rise_px <= 0 or above_m <= 0:
+    if rise_px <= 0 or above_m <= 0:
         return width_distance_m
     return min(width_distance_m, focal_length_px * above_m / rise_px)
+
+
+def box_at_side(
+    box_tlwh: tuple[float, float, float, float], image_width_px: int, cfg: SafetyConfig
+) -> bool:
+    """Whether the box is cut by the image's left or right side (within edge_margin_px):
+    the person is partly out of view, so the box's width, centre and their changes say
+    little about where they are or where they go."""
+    x, _, w, _ = box_tlwh
+    return x <= cfg.edge_margin_px or x + w >= image_width_px - cfg.edge_margin_px
 
 
 def _arc(linear_mps: float, angular_rps: float, t_s: float) -> tuple[float, float, float]:
@@ -511,6 +526,9 @@ def safe_command(
     return Command(linear, angular, _label(linear, angular), safety)
 
 
+Sighting = tuple[float, float, float, bool]  # stamp s, x m, y m (local frame), cut at a side
+
+
 class PeopleMotion:
     """Every track's velocity in the robot's frame, with the robot's own motion taken out.
 
@@ -532,7 +550,7 @@ class PeopleMotion:
     def reset(self) -> None:
         self._pose = (0.0, 0.0, 0.0)  # x, y, yaw of the robot in the local frame
         self._stamp_s = math.nan
-        self._seen: dict[int, deque[tuple[float, float, float]]] = {}
+        self._seen: dict[int, deque[Sighting]] = {}
 
     def update(
         self,
@@ -540,9 +558,18 @@ class PeopleMotion:
         people: list[tuple[int, float, float]],
         linear_mps: float,
         angular_rps: float,
+        at_side: Collection[int] = (),
     ) -> list[Obstacle]:
         """Obstacles for ``people`` [(track_id, forward_m, lateral_m)] seen at ``stamp_s``
-        (s) after the robot drove at (linear_mps, angular_rps) since the last frame."""
+        (s) after the robot drove at (linear_mps, angular_rps) since the last frame.
+
+        at_side: track ids whose box is cut by the image's left or right side. Someone
+        stepping in from outside the view shows there first, and their cut box grows
+        and shifts as they come in: its positions give no velocity (woman_red crossing
+        read as coming at the robot at 2 m/s with hardly any sideways motion, so outside
+        the path throughout). Such a sighting is kept for where they are, never for how
+        they move: while cut, and until sightings in full view give a velocity, they
+        count as just seen (assumed to step into the path)."""
         dt = stamp_s - self._stamp_s if math.isfinite(self._stamp_s) else 0.0
         if not 0.0 <= dt <= 2.0 * self.cfg.velocity_window_s:
             self.reset()  # a gap or a stamp going back: old sightings say nothing now
@@ -555,20 +582,29 @@ class PeopleMotion:
             self._pose = (x + c * ax - s * ay, y + s * ax + c * ay, yaw + ayaw)
         x, y, yaw = self._pose
         c, s = math.cos(yaw), math.sin(yaw)
-        seen: dict[int, deque[tuple[float, float, float]]] = {}
+        seen: dict[int, deque[Sighting]] = {}
         out = []
         for track_id, forward_m, lateral_m in people:
             if not (math.isfinite(forward_m) and math.isfinite(lateral_m)):
                 continue
             history = self._seen.get(track_id, deque(maxlen=self.MAX_SAMPLES))
+            cut = track_id in at_side
             history.append(
-                (stamp_s, x + c * forward_m - s * lateral_m, y + s * forward_m + c * lateral_m)
+                (
+                    stamp_s,
+                    x + c * forward_m - s * lateral_m,
+                    y + s * forward_m + c * lateral_m,
+                    cut,
+                )
             )
             while history[0][0] < stamp_s - self.cfg.velocity_window_s:
                 history.popleft()
             if track_id >= 0:
                 seen[track_id] = history
-            out.append(self._obstacle(history, stamp_s))
+            o = self._obstacle(history, stamp_s)
+            if cut:
+                o = Obstacle(o.forward_m, o.lateral_m, moving_known=False)
+            out.append(o)
         # Someone last seen near who is not seen now may still be there: the detector
         # misses people closer than ~0.7 m (cut by the frame). They stay obstacles, moved
         # on at their last velocity, for memory_s.
@@ -604,11 +640,11 @@ class PeopleMotion:
         self._seen = seen
         return out
 
-    def _obstacle(self, history: deque[tuple[float, float, float]], stamp_s: float) -> Obstacle:
+    def _obstacle(self, history: deque[Sighting], stamp_s: float) -> Obstacle:
         """The person of ``history`` at ``stamp_s`` in the robot's current frame."""
         x, y, yaw = self._pose
         c, s = math.cos(yaw), math.sin(yaw)
-        t_last, px, py = history[-1]
+        t_last, px, py, _ = history[-1]
         v = self._velocity(history)
         if v is not None:
             px, py = px + v[0] * (stamp_s - t_last), py + v[1] * (stamp_s - t_last)
@@ -618,8 +654,10 @@ class PeopleMotion:
             return Obstacle(forward, lateral, moving_known=False)
         return Obstacle(forward, lateral, c * v[0] + s * v[1], -s * v[0] + c * v[1])
 
-    def _velocity(self, history: deque[tuple[float, float, float]]) -> tuple[float, float] | None:
-        """(vx, vy) m/s in the local frame; None until there is enough to say."""
+    def _velocity(self, history: deque[Sighting]) -> tuple[float, float] | None:
+        """(vx, vy) m/s in the local frame from the sightings in full view (not cut by the
+        image's side); None until there is enough to say."""
+        history = [h for h in history if not h[3]]
         n = len(history)
         if n < 3 or history[-1][0] - history[0][0] < self.cfg.velocity_window_s / 2:
             return None

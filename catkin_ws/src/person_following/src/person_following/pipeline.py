@@ -25,6 +25,7 @@ from .control import (
     RegionController,
     SafetyConfig,
     SearchConfig,
+    box_at_side,
     obstacle_distance_m,
     safe_command,
     search_command,
@@ -305,16 +306,16 @@ class Pipeline:
         size = (shape[1], shape[0])
         f = self.calibration.focal_length_px
         near = []
+        at_side = set()
         for p in people:
             d = obstacle_distance_m(p.detection.box_tlwh, p.distance_m, size, f, self.safety)
             # The lateral offset scales with the distance (offset px x d / f).
             lateral = p.lateral_m * d / p.distance_m if p.distance_m > 0 else p.lateral_m
             near.append((p.track_id, d, lateral))
+            if box_at_side(p.detection.box_tlwh, size[0], self.safety):
+                at_side.add(p.track_id)
         obstacles = self.motion.update(
-            stamp_s,
-            near,
-            robot_speed_mps,
-            self._last_angular_rps,
+            stamp_s, near, robot_speed_mps, self._last_angular_rps, at_side
         )
         sent = safe_command(command, obstacles, self.safety, robot_speed_mps)
         if sent is not command:
