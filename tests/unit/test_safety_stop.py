@@ -208,3 +208,21 @@ def test_someone_coming_in_at_the_image_side_counts_as_stepping_in_until_seen_wh
     # The failure: every sighting at face value, she "walks away" and is not stopped for.
     assert taken[0].forward_mps > 1.0
     assert safe_command(FORWARD, taken, CFG) is FORWARD
+
+
+def test_someone_seen_walking_out_at_the_image_side_is_still_walking_out():
+    """Measured crossing in full view, then cut by the left side as she walks out: her
+    velocity is the one measured, so she is not taken for someone stepping back in (the
+    robot stood 2 s for woman_red after she had gone), and once gone she is predicted on."""
+    motion = PeopleMotion(CFG)
+    dt = 1 / 15
+    for k in range(10):  # in full view, 1.1 m ahead, crossing to the left at 1 m/s
+        out = motion.update(k * dt, [(2, 1.1, 0.1 + k * dt)], 0.0, 0.0)
+    for k in range(10, 14):  # her box cut by the left side, its centre lagging behind her
+        out = motion.update(k * dt, [(2, 1.1, 0.5 + 0.3 * (k - 10) * dt)], 0.0, 0.0, {2})
+    (o,) = out
+    assert o.moving_known and o.lateral_mps == pytest.approx(1.0, abs=0.05)
+    assert safe_command(FORWARD, out, CFG) is FORWARD
+    (ghost,) = motion.update(14 * dt, [], 0.0, 0.0)  # out of view: walking on, out
+    assert ghost.moving_known and ghost.lateral_m > 0.5
+    assert safe_command(FORWARD, [ghost], CFG) is FORWARD

@@ -551,6 +551,8 @@ class PeopleMotion:
         self._pose = (0.0, 0.0, 0.0)  # x, y, yaw of the robot in the local frame
         self._stamp_s = math.nan
         self._seen: dict[int, deque[Sighting]] = {}
+        # track id -> (stamp s, vx, vy m/s local): the newest velocity measured in full view
+        self._measured: dict[int, tuple[float, float, float]] = {}
 
     def update(
         self,
@@ -568,8 +570,9 @@ class PeopleMotion:
         and shifts as they come in: its positions give no velocity (woman_red crossing
         read as coming at the robot at 2 m/s with hardly any sideways motion, so outside
         the path throughout). Such a sighting is kept for where they are, never for how
-        they move: while cut, and until sightings in full view give a velocity, they
-        count as just seen (assumed to step into the path)."""
+        they move: their velocity is the one measured in full view (the newest, up to
+        memory_s old: someone seen walking out is still walking out), and without one
+        they count as just seen (assumed to step into the path)."""
         dt = stamp_s - self._stamp_s if math.isfinite(self._stamp_s) else 0.0
         if not 0.0 <= dt <= 2.0 * self.cfg.velocity_window_s:
             self.reset()  # a gap or a stamp going back: old sightings say nothing now
@@ -601,17 +604,14 @@ class PeopleMotion:
                 history.popleft()
             if track_id >= 0:
                 seen[track_id] = history
-            o = self._obstacle(history, stamp_s)
-            if cut:
-                o = Obstacle(o.forward_m, o.lateral_m, moving_known=False)
-            out.append(o)
+            out.append(self._obstacle(history, stamp_s, track_id))
         # Someone last seen near who is not seen now may still be there: the detector
         # misses people closer than ~0.7 m (cut by the frame). They stay obstacles, moved
         # on at their last velocity, for memory_s.
         for track_id, history in self._seen.items():
             if track_id in seen or len(seen) >= self.MAX_GHOSTS:
                 continue
-            ghost = self._obstacle(history, stamp_s)
+            ghost = self._obstacle(history, stamp_s, track_id)
             unseen_s = stamp_s - history[-1][0]
             # Nearer than the detector sees, their absence is no evidence that they left:
             # they are kept longer (still bounded) than someone the camera could see.
@@ -626,7 +626,7 @@ class PeopleMotion:
             # Lost from view while near: most likely nearer still (too near to detect),
             # not gone away; a receding estimate there is a distance that saturated.
             if ghost.forward_mps > 0:
-                seen_last = self._obstacle(history, history[-1][0])
+                seen_last = self._obstacle(history, history[-1][0], track_id)
                 ghost = Obstacle(
                     min(ghost.forward_m, seen_last.forward_m),
                     ghost.lateral_m,
@@ -638,14 +638,21 @@ class PeopleMotion:
                 seen[track_id] = history
                 out.append(ghost)
         self._seen = seen
+        self._measured = {k: v for k, v in self._measured.items() if k in seen}
         return out
 
-    def _obstacle(self, history: deque[Sighting], stamp_s: float) -> Obstacle:
+    def _obstacle(self, history: deque[Sighting], stamp_s: float, track_id: int) -> Obstacle:
         """The person of ``history`` at ``stamp_s`` in the robot's current frame."""
         x, y, yaw = self._pose
         c, s = math.cos(yaw), math.sin(yaw)
         t_last, px, py, _ = history[-1]
         v = self._velocity(history)
+        if v is not None and track_id >= 0:
+            self._measured[track_id] = (t_last, *v)
+        elif v is None and track_id in self._measured:
+            t_v, vx, vy = self._measured[track_id]
+            if stamp_s - t_v <= self.cfg.memory_s:
+                v = (vx, vy)
         if v is not None:
             px, py = px + v[0] * (stamp_s - t_last), py + v[1] * (stamp_s - t_last)
         dx, dy = px - x, py - y
