@@ -129,3 +129,29 @@ def test_a_yolo_file_given_to_another_family_is_refused():
         params.validate(params.resolve({"detector": "ssdlite", "model": str(weights)}))
     # The paper's own files drop in with the paper's detector.
     params.validate(params.resolve({"detector": "yolo", "model": str(weights)}))
+
+
+def test_ssdlite_grey_pass_finds_the_grey_man_the_colour_pass_misses():
+    """man_grey (a grey-scale photo composited into the colour street) standing alone,
+    wholly in view, in reenter.bag: the colour pass scores him below 0.4."""
+    from person_following.bagio import read_frames
+    from person_following.boxes import iou_tlwh
+
+    bag = Path(__file__).resolve().parents[2] / "bags" / "reenter.bag"
+    alone = []
+    for frame in read_frames(bag):
+        seen = [p for p in frame.truth["people"] if p.get("box_tlwh") and p["visible"] >= 0.99]
+        if len(seen) == 1 and seen[0]["name"] == "man_grey":
+            alone.append((frame.frame_bgr, seen[0]["box_tlwh"]))
+    assert len(alone) >= 5
+    colour = make_detector(DetectorConfig(detector="ssdlite", threads=2))
+    both = make_detector(DetectorConfig(detector="ssdlite", threads=2, extra={"grey_pass": True}))
+    assert "+grey" in both.backend
+
+    def found(det, img, box):
+        return any(iou_tlwh(d.box_tlwh, box) >= 0.5 for d in det.detect(img))
+
+    frames = alone[:: max(1, len(alone) // 8)]
+    by_colour = sum(found(colour, img, box) for img, box in frames)
+    by_both = sum(found(both, img, box) for img, box in frames)
+    assert by_both >= by_colour + len(frames) // 2, (by_colour, by_both, len(frames))

@@ -52,6 +52,48 @@ def test_a_box_cut_by_the_image_uses_the_width():
     assert f.update(cut, H, 1.1) == pytest.approx(1.2)
 
 
+def near_box_at(distance_m: float, left_px: float | None = None) -> tuple:
+    """A box cut at the bottom (feet out of view) of a 0.5 m wide person whose head is
+    0.3 m above a level lens; ``left_px`` moves its left edge (box cut there if < 0)."""
+    w = 450.0 * 0.5 / distance_m
+    top = 240.0 - 450.0 * 0.3 / distance_m
+    x = 320 - w / 2 if left_px is None else left_px
+    if x < 0:
+        w, x = w + x, 0.0  # the part left of the image is not seen
+    return (x, top, w, 480.0 - top)
+
+
+def test_a_box_cut_at_the_side_is_not_read_farther_than_her_head_row():
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    for k in range(10):
+        assert f.update(near_box_at(1.5), H, k * 0.1, image_width_px=640) == pytest.approx(1.5)
+    half_out = near_box_at(1.5, left_px=-75.0)  # half of her 150 px width out of view
+    assert CAL.distance_m(half_out[2]) == pytest.approx(3.0)  # what Eq. 5 alone says
+    assert f.update(half_out, H, 1.0, image_width_px=640) == pytest.approx(1.5, rel=0.01)
+    # Nearer while cut: the head row follows her (and never reads farther than Eq. 5).
+    nearer = near_box_at(1.2, left_px=-60.0)
+    assert f.update(nearer, H, 1.1, image_width_px=640) == pytest.approx(1.2, rel=0.01)
+
+
+def test_a_side_cut_box_without_a_learned_head_row_reads_eq5():
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    half_out = near_box_at(1.5, left_px=-75.0)
+    assert f.update(half_out, H, 0.0, image_width_px=640) == pytest.approx(3.0)
+    # ... and the cut views teach it nothing
+    assert len(f._head_rows) == 0
+
+
+def test_the_head_row_never_makes_her_farther():
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    for k in range(10):
+        f.update(near_box_at(2.0), H, k * 0.1, image_width_px=640)
+    # Cut at the side but wider than the head row predicts (arms out): Eq. 5, the nearer.
+    x, y, w, h = near_box_at(2.0, left_px=-10.0)
+    assert f.update((x, y, w * 1.5, h), H, 1.0, image_width_px=640) == pytest.approx(
+        CAL.distance_m(w * 1.5)
+    )
+
+
 def test_low_pass_over_stamps():
     f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.3))
     assert f.update(box_at(2.0), H, 0.0) == pytest.approx(2.0)  # first view: as measured

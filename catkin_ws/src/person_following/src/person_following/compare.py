@@ -54,6 +54,7 @@ VARIANTS: dict[str, dict] = {
     "yolo": {"detector": "yolo", "backend": "opencv", "input_size_px": 416},
     "yolo-320": {"detector": "yolo", "backend": "opencv", "input_size_px": 320},
     "ssdlite": {"detector": "ssdlite"},
+    "ssdlite+grey": {"detector": "ssdlite", "extra": {"grey_pass": True}},
     "hog": {"detector": "hog"},
 }
 

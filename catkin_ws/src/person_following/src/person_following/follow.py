@@ -8,6 +8,13 @@ width is checked against what the height predicts, with the person's own
 width/height ratio learned from views where the two agreed. A width that jumps
 without the height is replaced by the height's prediction. When the box is cut
 vertically (too near, feet out of view) the height says nothing and the width is used.
+
+A box cut by the image's left or right side is narrower than the person, so Eq. 5 puts
+her too far: the unsafe side, a follower drives into her. Her head row does not move when
+she steps half out of view: on a level camera, the rows between her head and the horizon
+(the image's middle row) times her distance is a constant of her and of the lens height,
+learned (median) from views not cut at any side. A side-cut box then reads the nearer of
+Eq. 5 and that head-row distance; before any such view it reads Eq. 5.
 The result is then low-pass filtered with a time constant, over frame stamps.
 
 The target's own speed along the camera axis (what a follower must match) comes from the
@@ -41,7 +48,9 @@ class DistanceFilterConfig:
     width_tolerance: relative width deviation from the height's prediction still believed.
     aspect_window: views of the width/height ratio kept (median; bounded).
     min_aspect_views: views needed before the height may overrule the width.
-    edge_margin_px: a box edge this near the top/bottom of the image is cut.
+    edge_margin_px: a box edge this near an edge of the image is cut.
+    min_head_rise_px: a head fewer rows than this above the horizon gives no head-row distance
+        (the head row's lever is the person's height above the lens: small for a tall lens).
     speed_window_s: the target's speed is the slope over this much of the newest samples.
     min_speed_samples: samples (spanning half the window) needed before a speed is given;
         older ones than the window are kept to make up this number (up to 3 windows old).
@@ -53,6 +62,7 @@ class DistanceFilterConfig:
     aspect_window: int = 30
     min_aspect_views: int = 3
     edge_margin_px: float = 4.0
+    min_head_rise_px: float = 12.0
     speed_window_s: float = 0.8
     min_speed_samples: int = 3
     max_speed_samples: int = 64
@@ -187,6 +197,7 @@ class DistanceFilter:
     def reset(self) -> None:
         self.speed.reset()
         self._aspects: deque[float] = deque(maxlen=self.cfg.aspect_window)
+        self._head_rows: deque[float] = deque(maxlen=self.cfg.aspect_window)  # rise px x m
         self.distance_m = math.nan
         self.width_used_px = math.nan
         self._stamp_s = math.nan
@@ -210,21 +221,48 @@ class DistanceFilter:
         self._aspects.append(w / h)
         return float(w)
 
+    def side_cut_bound_m(
+        self,
+        box_tlwh: tuple[float, float, float, float],
+        width_distance_m: float,
+        image_size_px: tuple[int, int],
+    ) -> float:
+        """``width_distance_m`` (Eq. 5 on the box), or nearer when the box is cut at the
+        image's left or right side and her learned head row says so; learns the head row
+        from boxes not cut at a side. image_size_px: (width, height); width 0 = never cut."""
+        x, y, w, _ = box_tlwh
+        image_width_px, image_height_px = image_size_px
+        margin = self.cfg.edge_margin_px
+        rise_px = image_height_px / 2.0 - y
+        if y <= margin or rise_px < self.cfg.min_head_rise_px:
+            return width_distance_m  # head cut, or too near the horizon to range by
+        cut_side = image_width_px > 0 and (x <= margin or x + w >= image_width_px - margin)
+        if not cut_side:
+            self._head_rows.append(width_distance_m * rise_px)
+            return width_distance_m
+        if len(self._head_rows) < self.cfg.min_aspect_views:
+            return width_distance_m
+        return min(width_distance_m, float(np.median(self._head_rows)) / rise_px)
+
     def update(
         self,
         box_tlwh: tuple[float, float, float, float],
         image_height_px: int,
         stamp_s: float,
         robot_speed_mps: float = 0.0,
+        image_width_px: int = 0,
     ) -> float:
         """Filtered distance (m) of the target whose box is ``box_tlwh`` (px) at ``stamp_s`` (s).
 
         robot_speed_mps: the robot's forward speed (m/s) since the previous frame, for the
         target's speed (``speed_mps``); 0 = standing, as without it.
+        image_width_px: for telling a box cut at the left or right (0 = never cut).
         """
         width = max(self.effective_width_px(box_tlwh, image_height_px), 1.0)
         self.width_used_px = width
-        raw = self.calibration.distance_m(width)
+        raw = self.side_cut_bound_m(
+            box_tlwh, self.calibration.distance_m(width), (image_width_px, image_height_px)
+        )
         # The unfiltered distance: the regression is its own filter, and a low-pass in
         # front of it would only add lag.
         self.speed.update(stamp_s, raw, robot_speed_mps)

@@ -124,7 +124,7 @@ def detector_config(p: dict[str, Any]) -> DetectorConfig:
         nms=p["nms"],
         threads=p["threads"],
         backend=p["backend"],
-        extra={"letterbox": p["letterbox"]},
+        extra={"letterbox": p["letterbox"], "grey_pass": p["grey_pass"]},
     )
 
 

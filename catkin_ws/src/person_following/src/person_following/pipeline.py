@@ -283,7 +283,9 @@ class Pipeline:
             if not t.visible:
                 continue
             if status.track is t:
-                d = self.distance.update(t.detection.box_tlwh, height_px, stamp_s, robot_speed_mps)
+                d = self.distance.update(
+                    t.detection.box_tlwh, height_px, stamp_s, robot_speed_mps, width_px
+                )
                 target = self._person(t.detection, d, width_px, t.track_id)
                 people.append(target)
             else:

@@ -77,10 +77,12 @@ class SsdLite:
         # score = sigmoid(logit) > confidence  <=>  logit > logit(confidence)
         conf = min(max(self.cfg.confidence, 1e-6), 1 - 1e-6)
         self._logit_min = math.log(conf / (1.0 - conf))
+        self.grey_pass = bool(self.cfg.extra.get("grey_pass", False))
 
     @property
     def backend(self) -> str:
-        return f"onnxruntime:{self.model_path.name}@{INPUT_PX}"
+        grey = "+grey" if self.grey_pass else ""
+        return f"onnxruntime:{self.model_path.name}@{INPUT_PX}{grey}"
 
     def heads(self, frame_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(box codes n x 4, pedestrian logits n) of every anchor for one frame."""
@@ -104,12 +106,19 @@ class SsdLite:
         """People in ``frame_bgr`` (HxWx3 uint8), highest score first."""
         check_frame(frame_bgr)
         codes, logits = self.heads(frame_bgr)
+        if self.grey_pass:
+            # The colour pass scores a grey-looking person in a colour scene low (the bags'
+            # man_grey 0.1-0.3); the same frame in grey-scale finds him. NMS merges both.
+            grey = cv2.cvtColor(cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2GRAY), cv2.COLOR_GRAY2BGR)
+            codes_g, logits_g = self.heads(grey)
+            codes = np.concatenate([codes, codes_g])
+            logits = np.concatenate([logits, logits_g])
         idx = np.nonzero(logits > self._logit_min)[0]
         if idx.size == 0:
             return []
         if idx.size > MAX_CANDIDATES:
             idx = idx[np.argsort(-logits[idx])[:MAX_CANDIDATES]]
-        a = self._anchors[idx]
+        a = self._anchors[idx % len(self._anchors)]  # both passes share the anchors
         t = codes[idx] / np.asarray(BOX_CODER_SCALES, np.float32)
         cy = t[:, 0] * a[:, 2] + a[:, 0]
         cx = t[:, 1] * a[:, 3] + a[:, 1]
