@@ -19,6 +19,7 @@ import math
 import cv2
 import numpy as np
 
+from ..boxes import iou_tlwh
 from .base import Detection, DetectorConfig, DetectorError, check_frame, sorted_by_score
 from .ort import make_session
 from .prepare import prepare_ssdlite
@@ -105,26 +106,34 @@ class SsdLite:
     def detect(self, frame_bgr: np.ndarray) -> list[Detection]:
         """People in ``frame_bgr`` (HxWx3 uint8), highest score first."""
         check_frame(frame_bgr)
-        codes, logits = self.heads(frame_bgr)
+        found = self._decode(*self.heads(frame_bgr), frame_bgr.shape)
         if self.grey_pass:
             # The colour pass scores a grey-looking person in a colour scene low (the bags'
-            # man_grey 0.1-0.3); the same frame in grey-scale finds him. NMS merges both.
+            # man_grey 0.1-0.3); the same frame in grey-scale finds him. The grey pass only
+            # adds people: its boxes of people the colour pass found range worse.
             grey = cv2.cvtColor(cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2GRAY), cv2.COLOR_GRAY2BGR)
-            codes_g, logits_g = self.heads(grey)
-            codes = np.concatenate([codes, codes_g])
-            logits = np.concatenate([logits, logits_g])
+            extra = self._decode(*self.heads(grey), frame_bgr.shape)
+            found += [
+                g
+                for g in extra
+                if all(iou_tlwh(g.box_tlwh, c.box_tlwh) < self.cfg.nms for c in found)
+            ]
+        return sorted_by_score(found)
+
+    def _decode(self, codes: np.ndarray, logits: np.ndarray, shape: tuple) -> list[Detection]:
+        """The anchors' boxes above the threshold, after NMS, in a frame of ``shape``."""
         idx = np.nonzero(logits > self._logit_min)[0]
         if idx.size == 0:
             return []
         if idx.size > MAX_CANDIDATES:
             idx = idx[np.argsort(-logits[idx])[:MAX_CANDIDATES]]
-        a = self._anchors[idx % len(self._anchors)]  # both passes share the anchors
+        a = self._anchors[idx]
         t = codes[idx] / np.asarray(BOX_CODER_SCALES, np.float32)
         cy = t[:, 0] * a[:, 2] + a[:, 0]
         cx = t[:, 1] * a[:, 3] + a[:, 1]
         h = np.exp(t[:, 2]) * a[:, 2]
         w = np.exp(t[:, 3]) * a[:, 3]
-        frame_h, frame_w = frame_bgr.shape[:2]
+        frame_h, frame_w = shape[:2]
         x0 = np.clip((cx - w / 2) * frame_w, 0, frame_w - 1)
         y0 = np.clip((cy - h / 2) * frame_h, 0, frame_h - 1)
         x1 = np.clip((cx + w / 2) * frame_w, 0, frame_w)
@@ -133,4 +142,4 @@ class SsdLite:
         boxes = np.round(boxes).astype(int).tolist()
         scores = (1.0 / (1.0 + np.exp(-logits[idx]))).tolist()
         kept = np.ravel(cv2.dnn.NMSBoxes(boxes, scores, 0.0, self.cfg.nms)).astype(int)
-        return sorted_by_score([Detection(tuple(boxes[i]), float(scores[i])) for i in kept])
+        return [Detection(tuple(boxes[i]), float(scores[i])) for i in kept]
