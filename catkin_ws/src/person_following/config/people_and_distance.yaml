@@ -32,7 +32,7 @@ backend: onnxruntime        # opencv = cv2.dnn (the paper's, the reference); onn
                             # onnxruntime-int8 = that export int8-quantized (faster, boxes differ a little)
 letterbox: false            # onnxruntime only: true = keep the aspect (640x480 -> 416x320 at 416,
                             # faster, boxes shift a few px); false = stretch to square as cv2.dnn does
-grey_pass: false            # ssdlite only: true = also run the model on the frame in grey-scale and
+grey_pass: true             # ssdlite only: true = also run the model on the frame in grey-scale and
                             # merge the two (finds people the colour pass scores low, such as the
                             # bags' grey-scale man_grey) at twice the detection cost
 

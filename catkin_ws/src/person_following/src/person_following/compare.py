@@ -53,8 +53,8 @@ THREADS = 2
 VARIANTS: dict[str, dict] = {
     "yolo": {"detector": "yolo", "backend": "opencv", "input_size_px": 416},
     "yolo-320": {"detector": "yolo", "backend": "opencv", "input_size_px": 320},
-    "ssdlite": {"detector": "ssdlite"},
-    "ssdlite+grey": {"detector": "ssdlite", "extra": {"grey_pass": True}},
+    "ssdlite": {"detector": "ssdlite", "extra": {"grey_pass": False}},  # the colour pass alone
+    "ssdlite+grey": {"detector": "ssdlite", "extra": {"grey_pass": True}},  # the default
     "hog": {"detector": "hog"},
 }
 
