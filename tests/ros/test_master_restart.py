@@ -4,11 +4,13 @@ This test runs its OWN roscore on its own free port, not the session's: the pyte
 process's rospy registered with the session master once and cannot survive a master
 restart, so everything here is observed from subprocesses (mega_sim's JSON wheel states,
 the nodes' logs). Chain: ``rosbag play -l walk.bag`` -> people_and_distance -> /cmd_vel ->
-navbot -> the real firmware in mega_sim.
+navbot -> the real firmware in mega_sim (and, for the e-stop, the operator station).
 """
 
 from __future__ import annotations
 
+import asyncio
+import json
 import os
 import signal
 import time
@@ -17,7 +19,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, RosEnv, wait_for
+from conftest import ROOT, RosEnv, free_port, wait_for
 from navbot.masterwatch import master_identity
 from rostools import MegaSim
 
@@ -140,3 +142,92 @@ def test_the_chain_holds_stopped_without_a_master_and_comes_back_by_itself(
             if proc.args[0] != "roscore":
                 env.stop(proc)
         crash_master(env)  # reaches its rosmaster and rosout too
+
+
+TOKEN = "restart-test-token"
+ESTOP_HELD_S = 8.0
+"""Longer than the chain takes to follow again after a new master (4.9 s measured)."""
+
+
+async def _station_says(port: int, messages: list[dict]) -> dict:
+    """Send ``messages`` to the operator station's control socket; its newest state."""
+    from tornado.httpclient import HTTPRequest
+    from tornado.websocket import websocket_connect
+
+    base = f"127.0.0.1:{port}"
+    conn = await websocket_connect(
+        HTTPRequest(f"ws://{base}/ws/control", headers={"Origin": f"http://{base}"}),
+        subprotocols=["operator", "token." + TOKEN],
+    )
+    state = json.loads(await conn.read_message())  # sent on connect
+    for msg in messages:
+        conn.write_message(json.dumps(msg))
+        while (reply := json.loads(await conn.read_message()))["type"] != "state":
+            assert reply["type"] == "ok", reply
+        state = reply
+    conn.close()
+    return state
+
+
+def station_says(port: int, *messages: dict) -> dict | None:
+    from tornado.httpclient import HTTPClientError
+    from tornado.iostream import StreamClosedError
+    from tornado.websocket import WebSocketClosedError
+
+    try:
+        return asyncio.run(asyncio.wait_for(_station_says(port, list(messages)), 5.0))
+    except (TimeoutError, OSError, HTTPClientError, StreamClosedError, WebSocketClosedError):
+        return None  # not serving (yet): restarting
+
+
+def test_an_engaged_estop_holds_through_a_roscore_restart(tmp_path: Path) -> None:
+    with environ_kept():
+        env = RosEnv(tmp_path)
+    try:
+        link = tmp_path / "ttyMEGA"
+        sim = MegaSim(env, "mega_sim", link)
+        env.rosrun("navbot", "navbot", "navbot", f"_port:={link}")
+        env.rosrun("people_and_distance", "person_following", "people_and_distance")
+        port = free_port()
+        station = ["operator_station", f"_port:={port}", f"_token:={TOKEN}"]
+        env.rosrun("operator_station", "operator_station", *station)
+        env.spawn("play_1", ["rosbag", "play", "-q", "-l", str(BAG)])
+        t0 = time.monotonic()
+        wait_for(lambda: first_driven(sim, t0), 60.0)
+        state = wait_for(lambda: station_says(port, {"type": "estop"}), 20.0)
+        assert state["estop"] is True
+        engaged_s = time.monotonic()
+
+        crash_master(env)
+        for name, proc in env.procs:
+            if name == "play_1":
+                env.stop(proc)
+        time.sleep(1.0)
+        new_s = start_master(env, "roscore_2")
+        env.spawn("play_2", ["rosbag", "play", "-q", "-l", str(BAG)])
+        # The station comes back by itself on the new master, still engaged ...
+        state = wait_for(lambda: station_says(port), 20.0)
+        assert state["estop"] is True, state
+        time.sleep(max(0.0, new_s + ESTOP_HELD_S - time.monotonic()))
+        held = sim.status_between(engaged_s + STOPPED_AFTER_LOSS_S, time.monotonic())
+        assert len(held) >= 20, "mega_sim status stopped flowing"
+        assert not [s for _, s in held if driven(s)], "wheels driven while the e-stop was on"
+        for name in ("navbot", "people_and_distance", "operator_station"):
+            assert "new ROS master" in env.log(name), env.log(name)[-2000:]
+        # ... and only the e-stop held the robot: released, the chain follows again.
+        released_s = time.monotonic()
+        state = station_says(port, {"type": "resume"}, {"type": "mode", "mode": "follow"})
+        assert state is not None and state["estop"] is False
+        resumed = wait_for(lambda: first_driven(sim, released_s), 20.0) - released_s
+        print(
+            f"e-stop engaged, roscore killed and restarted: wheels held for "
+            f"{time.monotonic() - engaged_s - resumed:.1f} s; released -> following in "
+            f"{resumed:.1f} s"
+        )
+        for name in ("navbot", "people_and_distance", "operator_station"):
+            assert "Traceback" not in env.log(name), env.log(name)[-3000:]
+    finally:
+        for _, proc in reversed(env.procs):
+            if proc.args[0] != "roscore":
+                env.stop(proc)
+        crash_master(env)

@@ -3,6 +3,7 @@ the real XML-RPC probe against a port where nothing listens."""
 
 from __future__ import annotations
 
+import os
 import threading
 
 from navbot import masterwatch
@@ -50,3 +51,18 @@ def test_the_thread_reports_events_and_stops_after_a_new_master() -> None:
 def test_no_master_answers_none_quickly() -> None:
     uri = f"http://127.0.0.1:{free_port()}"
     assert masterwatch.master_identity(uri, "/test", timeout_s=0.5) is None
+
+
+def test_carried_state_reaches_the_next_process_once(monkeypatch):
+    from navbot import masterwatch
+
+    monkeypatch.delenv(masterwatch.CARRY_PREFIX + "ESTOP", raising=False)
+    assert masterwatch.carried("estop") == ""
+    masterwatch.carry("estop", "1")
+    # what execv hands to the process that replaces this one
+    assert os.environ[masterwatch.CARRY_PREFIX + "ESTOP"] == "1"
+    assert masterwatch.carried("estop") == "1"
+    assert masterwatch.carried("estop") == ""  # read once: a later restart starts clean
+    masterwatch.carry("estop", "1")
+    masterwatch.carry("estop", "")  # released before the restart: nothing carried
+    assert masterwatch.carried("estop") == ""

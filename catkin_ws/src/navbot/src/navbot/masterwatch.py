@@ -115,6 +115,26 @@ class MasterWatch:
         self._stop.set()
 
 
+CARRY_PREFIX = "ROBOT_MASTERWATCH_CARRY_"
+"""State that must outlive a restart (an engaged e-stop) rides in the environment of the
+re-executed process under this prefix: the process that replaces this one reads it once."""
+
+
+def carry(key: str, value: str) -> None:
+    """Hand ``value`` to the process that replaces this one at restart ("" = nothing)."""
+    name = CARRY_PREFIX + key.upper()
+    if value:
+        os.environ[name] = value
+    else:
+        os.environ.pop(name, None)
+
+
+def carried(key: str) -> str:
+    """What the process before this one :func:`carry`'d under ``key`` ("" if nothing);
+    read once: it is removed, so it never reaches a later restart by itself."""
+    return os.environ.pop(CARRY_PREFIX + key.upper(), "")
+
+
 def restart_process() -> NoReturn:
     """Replace this process by a fresh run of the same command line (same pid)."""
     sys.stdout.flush()

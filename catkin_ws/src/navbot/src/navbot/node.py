@@ -251,6 +251,11 @@ class NavbotBridge:
         with self._lock:
             self._gate.release(reason)
 
+    def held(self, reason: str) -> bool:
+        """Whether ``reason`` holds the wheels now (thread-safe)."""
+        with self._lock:
+            return reason in self._gate.holds
+
     def _on_estop(self, msg: Bool) -> None:
         # The e-stop holds here too, closest to the wheels, whatever /cmd_vel says; after
         # it is released the wheels move only on a fresh command.
@@ -536,6 +541,11 @@ def main() -> int:
         return 1
     rospy.loginfo("navbot: parameters %s", config)
     bridge = NavbotBridge(config)
+    if masterwatch.carried("estop"):
+        # Engaged when roscore restarted: the new master has not heard of it (the station's
+        # latched /estop was the old master's), so it holds until /estop false comes again.
+        bridge.hold(ESTOP_HOLD)
+        rospy.logwarn("navbot: emergency stop ON (engaged before the ROS master restarted)")
     worker = threading.Thread(target=bridge.run, name="navbot_serial", daemon=True)
 
     def on_shutdown() -> None:
@@ -548,6 +558,7 @@ def main() -> int:
         # A new master: stop the board and leave the port as at shutdown, so that the
         # process that replaces this one opens it afresh.
         bridge.hold(MASTER_HOLD)
+        masterwatch.carry("estop", "1" if bridge.held(ESTOP_HOLD) else "")
         on_shutdown()
 
     # The serial loop runs on its own thread so that the SIGINT handler (rospy's shutdown,

@@ -20,6 +20,7 @@ from collections.abc import Callable
 
 import rospy
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
+from navbot import masterwatch
 from navbot.node import ESTOP_TOPIC
 from navbot.ratelog import RateLimitedLog
 from person_following.arbitration import OPERATOR_CMD_TOPIC, OPERATOR_MODE_TOPIC
@@ -30,6 +31,7 @@ from tornado.httpserver import HTTPServer
 from tornado.ioloop import IOLoop, PeriodicCallback
 from tornado.netutil import bind_sockets
 
+from .commands import Request
 from .params import ConfigError, OperatorConfig, validate
 from .station import Station, Telemetry
 from .teleop import Teleop
@@ -167,11 +169,15 @@ def main() -> int:
     except ConfigError as exc:
         rospy.logfatal("operator_station: bad parameter: %s", exc)
         return 2
-    token = cfg.token or secrets.token_urlsafe(24)
+    # A token generated before a master restart stays valid: the open pages keep working.
+    token = cfg.token or masterwatch.carried("token") or secrets.token_urlsafe(24)
     loop = IOLoop.current()
     tel = Telemetry(cfg.link_timeout_s)
     teleop = Teleop(cfg.manual_max_linear_mps, cfg.manual_max_angular_rps, cfg.manual_timeout_s)
     station = Station(RosOutputs(cfg.follower), teleop, tel)
+    if masterwatch.carried("estop"):
+        # Engaged before roscore restarted: latch it again on the new master.
+        station.apply(Request("estop"), time.monotonic())
     video = LatestJpeg(cfg.jpeg_quality, cfg.max_fps)
     feed = VideoFeed(cfg.follower + "/annotated", video, loop, lambda: hub.frame_ready())
     hub = Hub(station, video, token, cfg.state_rate_hz, cfg.max_fps, feed.clients)
@@ -201,6 +207,20 @@ def main() -> int:
         station.page_left(time.monotonic())  # the zero that ends a manual motion
         loop.add_callback(loop.stop)
 
+    def before_restart() -> None:
+        # The new master knows none of our topics: re-executed, we register afresh, with
+        # the same e-stop and token.
+        masterwatch.carry("estop", "1" if station.estop else "")
+        masterwatch.carry("token", "" if cfg.token else token)
+        station.page_left(time.monotonic())
+
     rospy.on_shutdown(stop)
+    masterwatch.supervise(
+        rospy.get_name(),
+        on_lost=lambda _why: None,  # navbot and the follower hold the wheels stopped
+        on_back=lambda: None,
+        before_restart=before_restart,
+        log=lambda text: rospy.logwarn("operator_station: %s", text),
+    )
     loop.start()
     return 0

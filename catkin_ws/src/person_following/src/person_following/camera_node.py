@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import rospy
+from navbot import masterwatch
 from navbot.ratelog import RateLimitedLog
 from sensor_msgs.msg import CompressedImage
 
@@ -90,6 +91,15 @@ def main() -> int:
     )
     source.start()
     rospy.on_shutdown(source.stop)
+    # After a roscore restart the new master knows no publisher of ours: re-executed, the
+    # node registers afresh (the follower holds the robot stopped meanwhile: no frames).
+    masterwatch.supervise(
+        rospy.get_name(),
+        on_lost=lambda _why: None,
+        on_back=lambda: None,
+        before_restart=source.stop,
+        log=lambda text: rospy.logwarn("camera: %s", text),
+    )
     t0 = time.monotonic()
     while not rospy.is_shutdown():
         rospy.sleep(1.0)

@@ -409,12 +409,21 @@ def main() -> int:
     rospy.loginfo(
         "people_and_distance: parameters %s", ", ".join(f"{k}={v!r}" for k, v in sorted(p.items()))
     )
+    if masterwatch.carried("estop"):
+        # Engaged when roscore restarted; the new master never heard the station's latch.
+        node.arbiter.set_estop(True)
+        rospy.logwarn("people_and_distance: emergency stop ON (engaged before the master restart)")
+
+    def before_restart() -> None:
+        masterwatch.carry("estop", "1" if node.arbiter.estop else "")
+        node.shutdown()
+
     rospy.on_shutdown(node.shutdown)
     masterwatch.supervise(
         rospy.get_name(),
         on_lost=lambda _why: node.master_lost.set(),
         on_back=node.master_lost.clear,
-        before_restart=node.shutdown,
+        before_restart=before_restart,
         log=lambda text: rospy.logwarn("people_and_distance: %s", text),
     )
     node.spin()
