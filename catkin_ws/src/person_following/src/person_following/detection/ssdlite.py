@@ -19,6 +19,7 @@ import math
 import cv2
 import numpy as np
 
+from ..boxes import iou_tlwh
 from .base import Detection, DetectorConfig, DetectorError, check_frame, sorted_by_score
 from .ort import make_session
 from .prepare import prepare_ssdlite
@@ -77,10 +78,12 @@ class SsdLite:
         # score = sigmoid(logit) > confidence  <=>  logit > logit(confidence)
         conf = min(max(self.cfg.confidence, 1e-6), 1 - 1e-6)
         self._logit_min = math.log(conf / (1.0 - conf))
+        self.grey_pass = bool(self.cfg.extra.get("grey_pass", False))
 
     @property
     def backend(self) -> str:
-        return f"onnxruntime:{self.model_path.name}@{INPUT_PX}"
+        grey = "+grey" if self.grey_pass else ""
+        return f"onnxruntime:{self.model_path.name}@{INPUT_PX}{grey}"
 
     def heads(self, frame_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(box codes n x 4, pedestrian logits n) of every anchor for one frame."""
@@ -103,7 +106,22 @@ class SsdLite:
     def detect(self, frame_bgr: np.ndarray) -> list[Detection]:
         """People in ``frame_bgr`` (HxWx3 uint8), highest score first."""
         check_frame(frame_bgr)
-        codes, logits = self.heads(frame_bgr)
+        found = self._decode(*self.heads(frame_bgr), frame_bgr.shape)
+        if self.grey_pass:
+            # The colour pass scores a grey-looking person in a colour scene low (the bags'
+            # man_grey 0.1-0.3); the same frame in grey-scale finds him. The grey pass only
+            # adds people: its boxes of people the colour pass found range worse.
+            grey = cv2.cvtColor(cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2GRAY), cv2.COLOR_GRAY2BGR)
+            extra = self._decode(*self.heads(grey), frame_bgr.shape)
+            found += [
+                g
+                for g in extra
+                if all(iou_tlwh(g.box_tlwh, c.box_tlwh) < self.cfg.nms for c in found)
+            ]
+        return sorted_by_score(found)
+
+    def _decode(self, codes: np.ndarray, logits: np.ndarray, shape: tuple) -> list[Detection]:
+        """The anchors' boxes above the threshold, after NMS, in a frame of ``shape``."""
         idx = np.nonzero(logits > self._logit_min)[0]
         if idx.size == 0:
             return []
@@ -115,7 +133,7 @@ class SsdLite:
         cx = t[:, 1] * a[:, 3] + a[:, 1]
         h = np.exp(t[:, 2]) * a[:, 2]
         w = np.exp(t[:, 3]) * a[:, 3]
-        frame_h, frame_w = frame_bgr.shape[:2]
+        frame_h, frame_w = shape[:2]
         x0 = np.clip((cx - w / 2) * frame_w, 0, frame_w - 1)
         y0 = np.clip((cy - h / 2) * frame_h, 0, frame_h - 1)
         x1 = np.clip((cx + w / 2) * frame_w, 0, frame_w)
@@ -124,4 +142,4 @@ class SsdLite:
         boxes = np.round(boxes).astype(int).tolist()
         scores = (1.0 / (1.0 + np.exp(-logits[idx]))).tolist()
         kept = np.ravel(cv2.dnn.NMSBoxes(boxes, scores, 0.0, self.cfg.nms)).astype(int)
-        return sorted_by_score([Detection(tuple(boxes[i]), float(scores[i])) for i in kept])
+        return [Detection(tuple(boxes[i]), float(scores[i])) for i in kept]
