@@ -226,3 +226,14 @@ def test_someone_seen_walking_out_at_the_image_side_is_still_walking_out():
     (ghost,) = motion.update(14 * dt, [], 0.0, 0.0)  # out of view: walking on, out
     assert ghost.moving_known and ghost.lateral_m > 0.5
     assert safe_command(FORWARD, [ghost], CFG) is FORWARD
+
+
+def test_a_near_box_ending_just_above_the_image_bottom_counts_as_cut_there():
+    # YOLO's box of woman_blue 1.0 m away, her legs cut by the image's bottom: it ends at
+    # row 472 of 480, and is narrow (Eq. 5: 1.17 m). Her head row says nearer.
+    box = (198.0, 161.0, 230.0, 311.0)
+    head_row_m = FOCAL_PX * (CFG.person_height_m - CFG.camera_height_m) / (240.0 - 161.0)
+    d = obstacle_distance_m(box, 1.17, IMAGE_PX, FOCAL_PX, CFG)
+    assert d == pytest.approx(head_row_m) and d < 1.0
+    # Far, the same box shape is a whole person: Eq. 5 as it is.
+    assert obstacle_distance_m(box, 2.5, IMAGE_PX, FOCAL_PX, CFG) == 2.5

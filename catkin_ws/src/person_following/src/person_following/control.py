@@ -334,6 +334,9 @@ SAFETY_NONE, SAFETY_SLOW, SAFETY_STOP = "", "slow", "stop"
 SAFETY_STEPS = 20  # candidate speeds tried between 0 and the wanted one
 SAFETY_SAMPLES = 10  # points of the next lookahead_s checked on the arc
 NEAR_M = 1.2  # Eq. 5 nearer than this, on a box cut at the bottom: the top row is checked
+# YOLO's box of someone whose legs the image's bottom cuts ends up to 8 px above it (472-475
+# of 480 for woman_blue at 1.0-1.2 m): a bottom this near the image's counts as cut there.
+BOTTOM_CUT_PX = 12.0
 STANDING_MPS = 0.3  # slower than this, someone lost from view near the robot is standing
 
 
@@ -435,7 +438,7 @@ def obstacle_distance_m(
     margin = cfg.edge_margin_px
     cut_side = box_at_side(box_tlwh, width_px, cfg)
     # Near, YOLO's box of a person cut at the bottom is narrower than they are too.
-    near_cut = y + h >= height_px - margin and width_distance_m <= NEAR_M
+    near_cut = y + h >= height_px - max(margin, BOTTOM_CUT_PX) and width_distance_m <= NEAR_M
     if not (cut_side or near_cut):
         return width_distance_m
     # Head above the horizon row, px. Cut at the top, the head is at least this high: a
