@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -28,7 +29,7 @@ CONTROLLERS = ("proportional", "region")
 # The targets for the proportional controller (single-person walks / crowds).
 IN_VIEW_MIN = 0.99
 RMSE_MAX_M = 0.2
-MIN_DISTANCE_M = 0.5
+MIN_DISTANCE_M = 1.0  # to the target, proportional controller (it keeps 1.5 m)
 # Everyone is an obstacle: nobody nearer than the follower's ~personal_space_m (0.8 m),
 # less one frame of the fastest walker (1.2 m/s at 15 Hz: the sim's step).
 PERSONAL_SPACE_M = 0.8
@@ -57,7 +58,8 @@ def verdict(m: dict, crowd: bool, blocked: bool = False) -> str:
         misses.append("drove at someone")
     if m["min_distance_any_m"] < PERSONAL_SPACE_M - SIM_STEP_M:
         misses.append("personal space")
-    if m["min_distance_target_m"] < MIN_DISTANCE_M:
+    floor_m = MIN_DISTANCE_M if m["controller"] == "proportional" else 0.0
+    if m["min_distance_target_m"] < floor_m:
         misses.append("min dist")
     if crowd and m["wrong_person_frames"] > 0:
         misses.append("wrong person")
@@ -69,8 +71,8 @@ def table(runs: list[dict]) -> str:
         "| scenario | controller | in view | RMSE (m) | mean d (m) | min d target (m) | "
         "min d anyone (m) | min d driving at someone (m) | re-acquire (s) | "
         "wrong-person frames | unmatched | "
-        "slowed / stopped for someone (frames) | frames rendered / processed | targets |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "slowed / stopped for someone (frames) | frames rendered / processed | load | targets |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     rows = []
     for r in runs:
@@ -84,7 +86,7 @@ def table(runs: list[dict]) -> str:
             f"{_fmt(m.get('min_distance_driving_at_m'))} | {reacq} | "
             f"{m['wrong_person_frames']} | {m['unmatched_frames']} | "
             f"{m.get('safety_slow_frames', 0)} / {m.get('safety_stop_frames', 0)} | "
-            f"{m['frames']} / {m['node_frames']} | {r['verdict']} |"
+            f"{m['frames']} / {m['node_frames']} | {r.get('load', '-')} | {r['verdict']} |"
         )
     return head + "\n".join(rows) + "\n"
 
@@ -117,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
                     env.tmp = Path(tmp) / f"{name}_{controller}"
                     env.tmp.mkdir(parents=True, exist_ok=True)
                     t0 = time.monotonic()
+                    load_before = os.getloadavg()[0]
                     try:
                         m = rig.run(
                             env,
@@ -139,6 +142,8 @@ def main(argv: list[str] | None = None) -> int:
                             "metrics": m,
                             "verdict": verdict(m, sc.crowd, sc.blocked),
                             "crowd": sc.crowd,
+                            # 1-min load average before / after the run (2-core machine)
+                            "load": f"{load_before:.1f} / {os.getloadavg()[0]:.1f}",
                         }
                     )
                     print(
@@ -158,9 +163,10 @@ def main(argv: list[str] | None = None) -> int:
         f"Produced by `{command.strip()}`. Targets (the issue's, for the proportional "
         f"controller): target in view >= {IN_VIEW_MIN:.0%}, distance RMSE <= {RMSE_MAX_M} m "
         f"while she walks (not where someone blocks the robot by design), never nearer "
-        f"than {MIN_DISTANCE_M} m; crowds: no wrong-person frame; both controllers: nobody "
-        f"nearer than {PERSONAL_SPACE_M} m less the sim's step ({SIM_STEP_M} m). "
-        "Plots: `<scenario>_<controller>.png`.\n\n" + table(runs)
+        f"than {MIN_DISTANCE_M} m to the target; crowds: no wrong-person frame; both "
+        f"controllers: nobody nearer than {PERSONAL_SPACE_M} m less the sim's step "
+        f"({SIM_STEP_M} m). Load: the machine's 1-min load average before / after each run "
+        "(2 cores). Plots: `<scenario>_<controller>.png`.\n\n" + table(runs)
     )
     (args.out / f"{stem}.md").write_text(md)
     print(md)

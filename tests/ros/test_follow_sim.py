@@ -113,16 +113,14 @@ def test_crossing_proportional_never_follows_the_distractors(ros: RosEnv, tmp_pa
     assert m["wrong_person_frames"] == 0
     assert m["in_view_fraction"] >= 0.99
     assert m["distance_rmse_m"] is not None and m["distance_rmse_m"] <= 0.3  # measured 0.10-0.14
-    # Measured 0.68-1.23: she stops at the end and the robot closes in, as Eq. 5 reads a
-    # near, cut box too far (sim/rig.py's calibration); the issue's floor is 0.5 m.
-    assert m["min_distance_target_m"] >= 0.5
-    # Everyone is an obstacle, but here the camera sees woman_red only once she is ~0.7 m
-    # ahead of a robot 1.35 m behind its target (the camera's 71 deg view is 0.5 m wide
-    # there): it stops then (measured 0.57-1.06 m over four runs, 0.51-0.53 before the
-    # safety stop), so the issue's 0.72 m is not asserted; stopping for her is.
+    assert m["min_distance_target_m"] >= 1.0
+    # Everyone is an obstacle: woman_red, stepping in from outside the camera's view
+    # ~0.9 m ahead, is stopped for, and nobody comes nearer than personal space less the
+    # sim's step, whoever walks into whom.
     assert m["safety_stop_frames"] >= 1
-    assert m["min_distance_driving_at_m"] >= 0.5
-    assert m["following_fraction"] >= 0.6  # measured 0.94-0.95
+    assert m["min_distance_any_m"] >= PERSONAL_SPACE_M - SIM_STEP_M
+    assert m["min_distance_driving_at_m"] >= PERSONAL_SPACE_M - SIM_STEP_M
+    assert m["following_fraction"] >= 0.6
 
 
 def test_someone_stopping_in_front_stops_the_robot_at_personal_space(ros: RosEnv, tmp_path) -> None:
@@ -134,11 +132,10 @@ def test_someone_stopping_in_front_stops_the_robot_at_personal_space(ros: RosEnv
     pose = Last("/sim/robot_pose", PoseStamped)
     m = rig.run(ros, "stop_in_front", "proportional", output_dir=tmp_path)
     print("stop_in_front / proportional:", m)
-    # Never drove at her nearer than personal space less the sim's step (measured 0.76-0.82).
-    assert m["min_distance_driving_at_others_m"] >= PERSONAL_SPACE_M - SIM_STEP_M
-    # The target herself: the robot closes in on her when she stops at the end (0.68-0.82 m;
-    # Eq. 5 reads her near, cut box too far), above the issue's 0.5 m floor.
-    assert m["min_distance_any_m"] >= 0.5
+    # Never nearer to her than personal space less the sim's step, nor to the target than
+    # the proportional controller's 1 m floor when it catches up with her at the end.
+    assert m["min_distance_any_m"] >= PERSONAL_SPACE_M - SIM_STEP_M
+    assert m["min_distance_target_m"] >= 1.0
     assert m["safety_stop_frames"] >= 10 and m["safety_slow_frames"] >= 1  # measured 59 / 10
     assert m["wrong_person_frames"] == 0 and m["in_view_fraction"] >= 0.99
     # It drove on after her when the way was clear: past where woman_red stood (x 3.2).
@@ -151,8 +148,20 @@ def test_straight_away_region_controller(ros: RosEnv, tmp_path) -> None:
     m = rig.run(ros, "straight_away", "region", output_dir=tmp_path)
     print("straight_away / region:", m)
     assert m["in_view_fraction"] >= 0.95
-    assert m["min_distance_target_m"] >= 0.5
+    # Table 1 drives up to 1 m of her; the safety stop keeps personal space from her too.
+    assert m["min_distance_target_m"] >= PERSONAL_SPACE_M - SIM_STEP_M
     assert m["distance_rmse_m"] is not None and m["distance_rmse_m"] <= 0.8
+
+
+def test_crossing_region_controller_keeps_personal_space(ros: RosEnv, tmp_path) -> None:
+    """The paper's Table 1 drives at a constant 0.3 m/s up to 1 m of the target, onto
+    the distractor's line; the safety stop (our addition) holds it at personal space
+    from everyone, and the lock never takes the distractor."""
+    m = rig.run(ros, "crossing", "region", output_dir=tmp_path)
+    print("crossing / region:", m)
+    assert m["min_distance_any_m"] >= PERSONAL_SPACE_M - SIM_STEP_M
+    assert m["safety_stop_frames"] >= 1
+    assert m["wrong_person_frames"] == 0 and m["in_view_fraction"] >= 0.95
 
 
 def test_bad_parameter_stops_follow_sim_with_its_name(ros: RosEnv) -> None:
