@@ -310,11 +310,7 @@ class Pipeline:
         near = []
         at_side = set()
         for p in people:
-            # The target's distance is filtered: it lags, and where her box is cut the
-            # filter may read it by her height; the check takes the nearer of it and Eq. 5
-            # on this very box (woman_blue 1.0 m away read 1.62 m filtered, 1.17 m raw).
-            width_m = min(p.distance_m, self._raw_m(p.detection))
-            d = obstacle_distance_m(p.detection.box_tlwh, width_m, size, f, self.safety)
+            d = obstacle_distance_m(p.detection.box_tlwh, p.distance_m, size, f, self.safety)
             # The lateral offset scales with the distance (offset px x d / f).
             lateral = p.lateral_m * d / p.distance_m if p.distance_m > 0 else p.lateral_m
             near.append((p.track_id, d, lateral))
