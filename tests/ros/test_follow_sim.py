@@ -5,25 +5,27 @@ simulated Mega) + `rosrun navbot navbot` + `rosrun person_following people_and_d
 + `rosrun person_following follow_sim`. The robot moves only by the wheel speeds the
 firmware reports, so what is asserted is what the robot did, not what it was told.
 
-Four scenarios in real time (~35 s each with start-up); all of them with both
+Five runs in real time (~35 s each with start-up); all of them with both
 controllers are `make follow-sim`. The bounds are measured values with margin, from runs
 on this 2-core machine while other suites ran (results/follow_sim/metrics.md), with the
 proportional controller's feed-forward of the target's speed (control.py, follow.py), the
 safety stop (control.safe_command), the panned background and people seen from behind,
 and the follower calibrated on those frames (sim/rig.py):
 
-straight_away, proportional: in view 100 %, RMSE 0.13-0.14 m, min 1.12-1.14 m, 0 wrong;
+straight_away, proportional: in view 100 %, RMSE 0.07-0.14 m, min 1.23-1.35 m, 0 wrong;
     asserted in view >= 99 %, RMSE <= 0.25 m (the issue's 0.2 m plus room for a loaded
     machine), min >= 1.0 m, 0 wrong, following >= 80 %.
-crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.13-0.19 m, min to the
-    target 1.06-1.23 m; woman_red, seen only ~0.7 m ahead, is stopped for (12-16 frames)
-    and passes 0.57-1.06 m from the robot; asserted 0 wrong, in view >= 99 %, RMSE <= 0.3 m,
-    min to the target >= 1.0 m, a safety stop, >= 0.5 m while driving at anyone,
+crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.12-0.22 m (0.29 at
+    load 7), min to the target 1.28-1.31 m; woman_red (her line placed from the robot's
+    position, sim/scenarios.py) is stopped for (11-27 frames) and passes 1.05-1.11 m from
+    the robot; asserted 0 wrong, in view >= 99 %, RMSE <= 0.3 m, min to the target >= 1.0
+    m, a safety stop, nobody nearer than 0.72 m (personal space less the sim's step),
     following >= 60 %, and the bag's offline metrics equal the live ones.
-stop_in_front, proportional: closest while driving at her 0.76-0.82 m, 59-103 stop frames;
-    asserted >= 0.72 m (personal space less the sim's step), a stop, and that it went on.
-straight_away, region: in view 100 %, RMSE 0.49-0.58 m, min 0.79-0.86 m;
-    asserted in view >= 95 %, RMSE <= 0.8 m, min >= 0.5 m. The paper's bang-bang
+crossing, region: min to anyone 0.93-0.97 m, 150 stop frames, 0 wrong; asserted >= 0.72 m.
+stop_in_front, proportional: min to her 1.03 m (0.98-1.04), to the target 1.30-1.35 m, 104
+    stop frames; asserted >= 0.72 m and >= 1.0 m, a stop, and that it went on.
+straight_away, region: in view 100 %, RMSE 0.71 m (0.89-1.5 m at load 8-10), min 1.00 m;
+    asserted in view >= 95 %, RMSE <= 1.0 m, min >= 0.72 m. The paper's bang-bang
     controller is kept as it is: it does not meet the RMSE target, and is not asked to.
 """
 
@@ -150,7 +152,10 @@ def test_straight_away_region_controller(ros: RosEnv, tmp_path) -> None:
     assert m["in_view_fraction"] >= 0.95
     # Table 1 drives up to 1 m of her; the safety stop keeps personal space from her too.
     assert m["min_distance_target_m"] >= PERSONAL_SPACE_M - SIM_STEP_M
-    assert m["distance_rmse_m"] is not None and m["distance_rmse_m"] <= 0.8
+    # Table 1's constant 0.3 m/s lags the 0.4 m/s walker by a growing 0.1 m/s, from the
+    # ~1 m where the safety check now holds it (a near person taken for 1.55 m tall):
+    # RMSE 0.71 m on a quiet machine, 0.89-1.5 m with the node starved at load 8-10.
+    assert m["distance_rmse_m"] is not None and m["distance_rmse_m"] <= 1.0
 
 
 def test_crossing_region_controller_keeps_personal_space(ros: RosEnv, tmp_path) -> None:
