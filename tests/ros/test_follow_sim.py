@@ -21,9 +21,10 @@ crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.12-0.22 m (
     the robot; asserted 0 wrong, in view >= 99 %, RMSE <= 0.3 m, min to the target >= 1.0
     m, a safety stop, nobody nearer than 0.72 m (personal space less the sim's step),
     following >= 60 %, and the bag's offline metrics equal the live ones.
-crossing, region: min to anyone 0.93-0.97 m, 150 stop frames, 0 wrong; asserted >= 0.72 m.
-stop_in_front, proportional: min to her 1.03 m (0.98-1.04), to the target 1.30-1.35 m, 104
-    stop frames; asserted >= 0.72 m and >= 1.0 m, a stop, and that it went on.
+crossing, region: min to anyone 0.93-1.00 m, 145-151 stop frames, 0 wrong; asserted >= 0.72 m.
+stop_in_front, proportional: min to her 1.03 m (0.77-0.99 while the code changed), to the
+    target 1.34 m, 104 stop frames; asserted >= 0.72 m and >= 1.0 m, a stop, and that it
+    went on.
 straight_away, region: in view 100 %, RMSE 0.71 m (0.89-1.5 m at load 8-10), min 1.00 m;
     asserted in view >= 95 %, RMSE <= 1.0 m, min >= 0.72 m. The paper's bang-bang
     controller is kept as it is: it does not meet the RMSE target, and is not asked to.
