@@ -15,9 +15,9 @@ and the follower calibrated on those frames (sim/rig.py):
 straight_away, proportional: in view 100 %, RMSE 0.07-0.14 m, min 1.23-1.35 m, 0 wrong;
     asserted in view >= 99 %, RMSE <= 0.25 m (the issue's 0.2 m plus room for a loaded
     machine), min >= 1.0 m, 0 wrong, following >= 80 %.
-crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.12-0.22 m (0.29 at
-    load 7), min to the target 1.28-1.31 m; woman_red (her line placed from the robot's
-    position, sim/scenarios.py) is stopped for (11-27 frames) and passes 1.05-1.11 m from
+crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.11-0.22 m (0.29 at
+    load 7), min to the target 1.28-1.34 m; woman_red (her line placed from the robot's
+    position, sim/scenarios.py) is stopped for (11-27 frames) and passes 1.04-1.11 m from
     the robot; asserted 0 wrong, in view >= 99 %, RMSE <= 0.3 m, min to the target >= 1.0
     m, a safety stop, nobody nearer than 0.72 m (personal space less the sim's step),
     following >= 60 %, and the bag's offline metrics equal the live ones.
