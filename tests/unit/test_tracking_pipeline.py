@@ -203,3 +203,33 @@ def test_someone_stepping_in_front_stops_either_controller_and_it_resumes(scene,
     assert all(r.command.linear_mps == 0.0 and r.command.safety == "stop" for r, _ in blocked)
     assert all(followed_gt_id(r, t) in (1, None) for r, t in blocked)  # never him
     assert after[-1][0].command.linear_mps > 0.2 and not after[-1][0].command.safety
+
+
+def test_the_target_half_out_of_view_is_not_read_farther_in_a_real_bag():
+    """reenter.bag: the node's own pipeline and detector; where her box touches the image's
+    side, Eq. 5 alone puts her far beyond her true distance, the node does not."""
+    from person_following import params
+    from person_following.bagio import read_frames
+    from person_following.boxes import iou_tlwh
+    from person_following.detection import make_detector
+
+    p = params.resolve({})
+    pipe = params.pipeline(p, make_detector(params.detector_config(p)), params.calibration(p))
+    rows = []  # (true, Eq. 5, node) distance of side-cut views of her
+    bag = Path(__file__).resolve().parents[2] / "bags" / "reenter.bag"
+    for frame in read_frames(bag):
+        result = pipe.process(frame.frame_bgr, frame.stamp_ns / 1e9)
+        her = [q for q in frame.truth["people"] if q["target"] and q.get("box_tlwh")]
+        if result.target is None or not her:
+            continue
+        x, _, w, _ = box = result.target.detection.box_tlwh
+        if iou_tlwh(box, her[0]["box_tlwh"]) >= 0.3 and (x <= 4 or x + w >= 636):
+            rows.append(
+                (her[0]["distance_m"], pipe.calibration.distance_m(w), result.target.distance_m)
+            )
+    print("side-cut views (true, Eq. 5, node) m:", [tuple(round(v, 2) for v in r) for r in rows])
+    assert rows
+    assert max(eq5 / true for true, eq5, _ in rows) > 1.3  # what the paper's Eq. 5 says
+    # ... and the node errs near (the low-pass alone, without the head-row bound, read
+    # 2.57 and 2.53 m here for 2.5 m).
+    assert all(node <= true for true, _, node in rows)
