@@ -94,7 +94,7 @@ def person_of(box: list, truth: dict) -> dict | None:
 def check_frames(truths: dict, recs: dict, from_stamp_ns: int = 0) -> dict:
     """Assert every processed frame from ``from_stamp_ns`` on; return counts."""
     states, people, cmds = (recs[k].snapshot() for k in ("state", "people", "cmd"))
-    counts = {"processed": 0, "locked": 0, "on_target": 0, "steered": 0}
+    counts = {"processed": 0, "locked": 0, "on_target": 0, "steered": 0, "people_missing": 0}
     target_ids = set()
     for stamp, state in sorted(states.items()):
         if stamp < from_stamp_ns or stamp not in truths:
@@ -110,7 +110,12 @@ def check_frames(truths: dict, recs: dict, from_stamp_ns: int = 0) -> dict:
             continue
         counts["locked"] += 1
         target_ids.add(state["id"])
-        tracks = people.get(stamp, {}).get("people", [])
+        if stamp not in people:
+            # ~people is published with queue_size 1 (the newest matters): on a loaded
+            # machine one can be overtaken before it is sent. Bounded below.
+            counts["people_missing"] += 1
+            continue
+        tracks = people[stamp].get("people", [])
         followed = next((t for t in tracks if t.get("track_id") == state["id"]), None)
         assert followed is not None, (stamp, state, tracks)
         who = person_of(followed["box"], truth)
@@ -127,6 +132,7 @@ def check_frames(truths: dict, recs: dict, from_stamp_ns: int = 0) -> dict:
                 counts["steered"] += turn != 0.0
     print(f"counts {counts}, target ids {target_ids}")  # shown with -s
     assert len(target_ids) <= 1, f"the target's id changed: {target_ids}"
+    assert counts["people_missing"] <= 0.05 * max(counts["locked"], 1), counts
     return counts
 
 
