@@ -9,6 +9,8 @@ Families (DetectorConfig.detector, the node's ~detector):
   * ssdlite: a one-class pedestrian SSDLite-MobileNetV2 in onnxruntime
     (ssdlite, its ONNX export by ssdlite_export and tf_graph, no TensorFlow).
   * hog: OpenCV's pretrained HOG + linear SVM people detector (hog).
+Beside them, not a detector: keypoints.PoseLandmarker, MediaPipe's pose landmark
+network in one person's box (shoulders for a width poses do not change: posewidth).
 Model files come from pinned packages, checked by sha256; prepare derives the rest.
 """
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import sys
 
 from . import DETECTORS, DetectorConfig, DetectorError, make_detector
+from .keypoints import PoseLandmarker
 from .prepare import PRECISIONS, default_model_paths, prepare_model, prepare_ssdlite
 
 
@@ -20,6 +21,8 @@ def main() -> int:
         print(f"ssdlite ok: frozen graph sha256 verified, onnx {prepare_ssdlite()}")
         for name in DETECTORS:
             make_detector(DetectorConfig(detector=name, threads=1))  # each one loads
+        pose = PoseLandmarker(threads=1)
+        print(f"pose keypoints ok: {pose.model_path.name} (sha256 verified), {pose.backend}")
     except DetectorError as exc:
         print(f"model check FAILED: {exc}", file=sys.stderr)
         return 1

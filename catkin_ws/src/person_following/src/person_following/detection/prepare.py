@@ -115,3 +115,16 @@ def prepare_ssdlite(verify: bool = True) -> Path:
         except ImportError:
             raise DetectorError(f"the onnx package is missing; {SETUP_HINT}") from None
     return out
+
+
+# MediaPipe's pose landmark network (BlazePose full), as the PyPI wheel mediapipe==0.10.21
+# carries it (installed --no-deps: only the file is used, run by ai-edge-litert).
+POSE_PACKAGE = "mediapipe"
+POSE_LANDMARK_MODEL = "modules/pose_landmark/pose_landmark_full.tflite"
+POSE_LANDMARK_SHA256 = "e9a5c5cb17f736fafd4c2ec1da3b3d331d6edbe8a0d32395855aeb2cdfd64b9f"
+
+
+def pose_landmark_path(verify: bool = True) -> Path:
+    """The pose landmark tflite file in the mediapipe package, checked by sha256."""
+    folder = package_dir(POSE_PACKAGE, "pose landmark model")
+    return checked(folder / POSE_LANDMARK_MODEL, POSE_LANDMARK_SHA256, verify)

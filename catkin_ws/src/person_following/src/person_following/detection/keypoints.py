@@ -1,0 +1,211 @@
+"""Body keypoints in one person's box: MediaPipe's pose landmark network, run by LiteRT.
+
+    lm = PoseLandmarker(threads=2)
+    kp = lm.keypoints(frame_bgr, box_tlwh)      # BodyKeypoints
+    kp.shoulder_width_px, kp.shoulder_score
+
+The network is ``pose_landmark_full.tflite`` of the PyPI wheel mediapipe==0.10.21
+(Apache-2.0; installed --no-deps only to carry the file: mediapipe's own runtime needs
+protobuf < 5, ours is pinned at 7), sha256-checked (prepare.pose_landmark_path), and
+run by ai-edge-litert's tflite interpreter. MediaPipe's pose *detector* is not used:
+the person box of our own detector is the landmark network's region of interest.
+What MediaPipe's graph does around the network is done here:
+  * region of interest: MediaPipe's is a square around the whole body, centred between
+    the hips; here it is made from the box (roi_square), upright (no rotation: a
+    followed person stands), zero outside the frame. One pass: MediaPipe's second
+    ROI (from the landmarks) gave no better shoulders on the close-range photos and
+    doubles the cost;
+  * input: that square resized to 256 x 256, RGB, float in [0, 1];
+  * output: 39 landmarks x (x, y, z, visibility, presence), x and y in input pixels;
+    visibility and presence are logits (a sigmoid here); the pose flag is a probability
+    already (it gave 0.03-1.0 on the photos; a logit would go below 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .base import DetectorError, check_frame
+from .prepare import pose_landmark_path
+
+INPUT_PX = 256  # the network's input side
+NUM_LANDMARKS = 39  # 33 body landmarks + 6 auxiliary (ROI) points
+VALUES_PER_LANDMARK = 5  # x, y, z, visibility, presence
+# Adult proportions (shoulders ~1/4 of the height, an upper-body box a little wider
+# than the shoulders): only to centre the first crop, never to range.
+BODY_HEIGHT_PER_WIDTH = 3.3
+BODY_ROI_PER_HEIGHT = 1.45  # MediaPipe: 2 x 1.25 x (hips to above the head, ~0.58 x the height)
+CUT_MARGIN_PX = 4  # a box edge this near the frame's bottom is cut by it
+
+# MediaPipe's BlazePose topology: the landmarks the width needs, by index. "left" is
+# the person's left (the right of the image when they face the camera).
+LANDMARKS = {
+    "nose": 0,
+    "left_ear": 7,
+    "right_ear": 8,
+    "left_shoulder": 11,
+    "right_shoulder": 12,
+    "left_elbow": 13,
+    "right_elbow": 14,
+    "left_wrist": 15,
+    "right_wrist": 16,
+    "left_hip": 23,
+    "right_hip": 24,
+}
+
+
+@dataclass(frozen=True)
+class Keypoint:
+    """One landmark in frame pixels; score = visibility x presence, in [0, 1]."""
+
+    x_px: float
+    y_px: float
+    score: float
+
+
+@dataclass(frozen=True)
+class BodyKeypoints:
+    """The landmarks of LANDMARKS for one person, and the network's pose score in [0, 1]."""
+
+    points: dict[str, Keypoint]
+    pose_score: float
+    roi: tuple[float, float, float]  # the crop the landmarks came from: centre x, y, side (px)
+
+    def _pair_width_px(self, left: str, right: str) -> float:
+        a, b = self.points[left], self.points[right]
+        # The 2-D distance, not |dx|: a person leaning sideways keeps it (the box does not).
+        return math.hypot(a.x_px - b.x_px, a.y_px - b.y_px)
+
+    @property
+    def shoulder_width_px(self) -> float:
+        """Distance between the two shoulder landmarks (px)."""
+        return self._pair_width_px("left_shoulder", "right_shoulder")
+
+    @property
+    def shoulder_score(self) -> float:
+        """The weaker shoulder's score times the pose score: how far the width is believed."""
+        left, right = self.points["left_shoulder"], self.points["right_shoulder"]
+        return min(left.score, right.score) * self.pose_score
+
+    @property
+    def hip_width_px(self) -> float:
+        return self._pair_width_px("left_hip", "right_hip")
+
+    @property
+    def hip_score(self) -> float:
+        left, right = self.points["left_hip"], self.points["right_hip"]
+        return min(left.score, right.score) * self.pose_score
+
+
+def roi_square(
+    box_tlwh: tuple[float, float, float, float], frame_height_px: int
+) -> tuple[float, float, float]:
+    """(centre x, centre y, side) in px of the first crop around a person box.
+
+    MediaPipe's crop is a square around the whole body, centred between the hips, of
+    side ~BODY_ROI_PER_HEIGHT x the body's height. A box standing on the frame's bottom
+    edge shows an upper body only: its body is taken as BODY_HEIGHT_PER_WIDTH x the box
+    width tall (at least the box's height), from the box's top, so the crop reaches
+    below the frame (zeros there), as MediaPipe's does for a webcam at arm's length.
+    """
+    x, y, w, h = box_tlwh
+    body_h = h
+    if y + h >= frame_height_px - CUT_MARGIN_PX:
+        body_h = max(h, BODY_HEIGHT_PER_WIDTH * w)
+    return x + w / 2.0, y + body_h / 2.0, BODY_ROI_PER_HEIGHT * max(body_h, w)
+
+
+def _sigmoid(v: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-np.clip(v, -60.0, 60.0)))
+
+
+class PoseLandmarker:
+    """MediaPipe's full pose landmark network on one person box of a BGR frame."""
+
+    def __init__(self, threads: int = 0, model_path: Path | None = None) -> None:
+        try:
+            from ai_edge_litert.interpreter import Interpreter
+        except ImportError:
+            raise DetectorError(
+                "ai-edge-litert is missing; run `make setup` (scripts/setup.sh)"
+            ) from None
+        self.model_path = model_path or pose_landmark_path()
+        try:
+            self._interp = Interpreter(
+                model_path=str(self.model_path), num_threads=threads if threads > 0 else None
+            )
+            self._interp.allocate_tensors()
+        except (ValueError, RuntimeError) as exc:
+            raise DetectorError(f"cannot load pose model {self.model_path}: {exc}") from None
+        inp = self._interp.get_input_details()[0]
+        if tuple(inp["shape"]) != (1, INPUT_PX, INPUT_PX, 3):
+            raise DetectorError(f"pose model input is {inp['shape']}, expected 1x256x256x3")
+        self._input = inp["index"]
+        by_size = {int(np.prod(o["shape"])): o["index"] for o in self._interp.get_output_details()}
+        try:
+            self._landmarks = by_size[NUM_LANDMARKS * VALUES_PER_LANDMARK]
+            self._flag = by_size[1]
+        except KeyError:
+            raise DetectorError(f"pose model {self.model_path.name}: unexpected outputs") from None
+
+    @property
+    def backend(self) -> str:
+        return f"litert:{self.model_path.name}@{INPUT_PX}"
+
+    def crop(
+        self, frame_bgr: np.ndarray, roi: tuple[float, float, float]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(256 x 256 x 3 float32 RGB input in [0, 1], 2x3 affine input px -> frame px)
+        for the square ``roi`` (centre x, centre y, side; px)."""
+        cx, cy, side = roi
+        scale = INPUT_PX / side
+        x0, y0 = cx - side / 2, cy - side / 2
+        to_input = np.array([[scale, 0.0, -x0 * scale], [0.0, scale, -y0 * scale]])
+        patch = cv2.warpAffine(
+            frame_bgr, to_input, (INPUT_PX, INPUT_PX), flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0),
+        )  # fmt: skip
+        rgb = cv2.cvtColor(patch, cv2.COLOR_BGR2RGB).astype(np.float32) * (1.0 / 255.0)
+        to_frame = np.array([[1 / scale, 0.0, x0], [0.0, 1 / scale, y0]])
+        return rgb, to_frame
+
+    def _run(
+        self, frame_bgr: np.ndarray, roi: tuple[float, float, float]
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """(39 x 2 landmarks in frame px, 39 scores, pose score) for one square crop."""
+        rgb, to_frame = self.crop(frame_bgr, roi)
+        try:
+            self._interp.set_tensor(self._input, rgb[None])
+            self._interp.invoke()
+            raw = self._interp.get_tensor(self._landmarks).reshape(NUM_LANDMARKS, -1)
+            flag = float(self._interp.get_tensor(self._flag).ravel()[0])
+        except (ValueError, RuntimeError) as exc:
+            raise DetectorError(f"pose model failed: {exc}") from None
+        if not math.isfinite(flag):
+            raise DetectorError("pose model gave a non-finite pose score")
+        xy = raw[:, :2] @ to_frame[:, :2].T + to_frame[:, 2]
+        return xy, _sigmoid(raw[:, 3]) * _sigmoid(raw[:, 4]), min(max(flag, 0.0), 1.0)
+
+    def keypoints(
+        self,
+        frame_bgr: np.ndarray,
+        box_tlwh: tuple[float, float, float, float],
+    ) -> BodyKeypoints:
+        """The LANDMARKS of the person in ``box_tlwh`` (x, y, w, h px) of ``frame_bgr``."""
+        check_frame(frame_bgr)
+        if not (len(box_tlwh) == 4 and all(math.isfinite(v) for v in box_tlwh)):
+            raise DetectorError(f"box_tlwh must be 4 finite numbers, got {box_tlwh!r}")
+        if box_tlwh[2] < 2 or box_tlwh[3] < 2:
+            raise DetectorError(f"box too small for keypoints: {box_tlwh!r}")
+        roi = roi_square(box_tlwh, frame_bgr.shape[0])
+        xy, score, flag = self._run(frame_bgr, roi)
+        points = {
+            name: Keypoint(float(xy[i, 0]), float(xy[i, 1]), float(score[i]))
+            for name, i in LANDMARKS.items()
+        }
+        return BodyKeypoints(points, flag, roi)
