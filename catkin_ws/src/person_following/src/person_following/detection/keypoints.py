@@ -93,8 +93,14 @@ class BodyKeypoints:
         return min(left.score, right.score) * self.pose_score
 
     @property
-    def hip_width_px(self) -> float:
-        return self._pair_width_px("left_hip", "right_hip")
+    def torso_length_px(self) -> float:
+        """Shoulders' midpoint to hips' midpoint (px): arms do not change it, nor a turn."""
+        p = self.points
+        sx = (p["left_shoulder"].x_px + p["right_shoulder"].x_px) / 2.0
+        sy = (p["left_shoulder"].y_px + p["right_shoulder"].y_px) / 2.0
+        hx = (p["left_hip"].x_px + p["right_hip"].x_px) / 2.0
+        hy = (p["left_hip"].y_px + p["right_hip"].y_px) / 2.0
+        return math.hypot(sx - hx, sy - hy)
 
     @property
     def hip_score(self) -> float:

@@ -1,0 +1,182 @@
+"""A width for Eq. 5 that arms and held objects do not widen, from the box and the shoulders.
+
+    state = PoseWidthState()
+    width_px = pose_width_px(box_tlwh, keypoints_or_None, state, image_width_px)
+
+Why not the shoulders alone: on real photos MediaPipe's shoulder landmarks measure a
+twisted, leaning or hunched torso narrower than it is (the footballer kicking, the
+coach leaning, the phone frames of the issue), and a narrow width reads too FAR, which
+drives the robot into the person. So the box stays the width unless the keypoints show
+what widens it, and even then the keypoints may narrow it only so far:
+
+  1. no keypoints, or shoulders not confident: the box width, as without keypoints;
+  2. a clean pose (no confident elbow or wrist outside the shoulders, hands not raised):
+     the box width; unless the box is cut by the image's side, box / shoulders and box /
+     torso length are learned (medians of the last ``window`` clean views: this person
+     in these clothes);
+  3. arms out, hands up or in front (not clean): the shoulders times their learned
+     ratio or, when the hips are confident, the torso length times its own, whichever
+     is wider (a turn narrows the shoulders, a bow shortens the torso; before
+     ``min_views`` clean views, high priors), plus ``near_margin``; never less than
+     ``min_keep`` x the box nor more than the box. Where the keypoints measure narrow,
+     the reading errs near, and it is at most 1 / min_keep farther than the box says.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections import deque
+from dataclasses import dataclass
+
+from .detection.keypoints import BodyKeypoints
+
+# The limbs whose position tells a clean pose from one that widens the box.
+ARMS = (
+    ("left_elbow", "left_wrist"),
+    ("right_elbow", "right_wrist"),
+)
+
+
+class PoseWidthError(ValueError):
+    """A bad PoseWidthConfig value; the message names it."""
+
+
+@dataclass(frozen=True)
+class PoseWidthConfig:
+    """min_score: shoulder score (BodyKeypoints.shoulder_score) needed to use keypoints.
+    limb_score: an elbow or wrist counts only at this score or more.
+    arm_out: a limb this far (x the shoulder width) outside the shoulders is "out".
+    prior_ratio, prior_torso_ratio: box / shoulders and box / torso length assumed before
+        clean views are learned; high on purpose (the close-range photos' people gave
+        1.6-2.0 and 1.0-1.4 in near-neutral poses): a high ratio reads nearer.
+    window, min_views: clean views kept (median; bounded) and needed before it is used.
+    near_margin: added to the shoulders' width in a non-clean pose (errs near).
+    min_keep: the keypoints never narrow the box below this fraction of it.
+    edge_margin_px: a box this near the image's left or right side is cut by it.
+    """
+
+    min_score: float = 0.7
+    limb_score: float = 0.5
+    arm_out: float = 0.25
+    prior_ratio: float = 2.0
+    prior_torso_ratio: float = 1.4
+    window: int = 30
+    min_views: int = 3
+    near_margin: float = 0.15
+    min_keep: float = 0.7
+    edge_margin_px: float = 4.0
+
+    def __post_init__(self) -> None:
+        for name in ("min_score", "limb_score", "min_keep"):
+            value = getattr(self, name)
+            if not 0.0 < value <= 1.0:
+                raise PoseWidthError(f"{name} must be in (0, 1], got {value!r}")
+        for name in ("arm_out", "near_margin", "edge_margin_px"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise PoseWidthError(f"{name} must be >= 0, got {value!r}")
+        for name in ("prior_ratio", "prior_torso_ratio"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise PoseWidthError(f"{name} must be > 0, got {value!r}")
+        if not 1 <= self.min_views <= self.window <= 1000:
+            raise PoseWidthError("need 1 <= min_views <= window <= 1000")
+
+
+class LearnedRatio:
+    """Box width / one body measure in clean views: the median of the last ``window``,
+    ``prior`` until ``min_views`` of them are seen."""
+
+    def __init__(self, prior: float, window: int, min_views: int) -> None:
+        self.prior = prior
+        self.min_views = min_views
+        self._views: deque[float] = deque(maxlen=window)
+
+    def clear(self) -> None:
+        self._views.clear()
+
+    @property
+    def learned(self) -> bool:
+        return len(self._views) >= self.min_views
+
+    @property
+    def value(self) -> float:
+        return statistics.median(self._views) if self.learned else self.prior
+
+    def learn(self, ratio: float) -> None:
+        self._views.append(ratio)
+
+
+class PoseWidthState:
+    """One target's learned ratios (box / shoulders, box / torso); reset() on a new target."""
+
+    def __init__(self, cfg: PoseWidthConfig | None = None) -> None:
+        self.cfg = cfg or PoseWidthConfig()
+        self.shoulders = LearnedRatio(self.cfg.prior_ratio, self.cfg.window, self.cfg.min_views)
+        self.torso = LearnedRatio(self.cfg.prior_torso_ratio, self.cfg.window, self.cfg.min_views)
+        self.last_reason = ""
+
+    def reset(self) -> None:
+        self.shoulders.clear()
+        self.torso.clear()
+        self.last_reason = ""
+
+
+def clean_pose(keypoints: BodyKeypoints, cfg: PoseWidthConfig) -> bool:
+    """True when no confident elbow or wrist is outside the shoulders or raised above its
+    elbow (arms hanging: the box is the body's width)."""
+    left, right = keypoints.points["left_shoulder"], keypoints.points["right_shoulder"]
+    lo, hi = sorted((left.x_px, right.x_px))
+    margin = cfg.arm_out * keypoints.shoulder_width_px
+    for elbow_name, wrist_name in ARMS:
+        elbow, wrist = keypoints.points[elbow_name], keypoints.points[wrist_name]
+        for joint in (elbow, wrist):
+            if joint.score >= cfg.limb_score and not lo - margin <= joint.x_px <= hi + margin:
+                return False
+        if min(elbow.score, wrist.score) >= cfg.limb_score and wrist.y_px < elbow.y_px:
+            return False  # forearm raised: a phone, a cup, a ball in front of the chest
+    return True
+
+
+def pose_width_px(
+    box_tlwh: tuple[float, float, float, float],
+    keypoints: BodyKeypoints | None,
+    state: PoseWidthState,
+    image_width_px: int,
+) -> float:
+    """The width (px) Eq. 5 should use for the target whose box is ``box_tlwh`` (x, y, w, h
+    px) in an image ``image_width_px`` wide, given its keypoints (None: not measured this
+    frame). Learns into ``state``; ``state.last_reason`` says which rule gave the width."""
+    cfg = state.cfg
+    x, _, box_w, _ = box_tlwh
+    box_w = float(box_w)
+    if keypoints is None or keypoints.shoulder_score < cfg.min_score:
+        state.last_reason = "box: no confident shoulders"
+        return box_w
+    shoulders_px = keypoints.shoulder_width_px
+    if not (math.isfinite(shoulders_px) and shoulders_px >= 1.0):
+        state.last_reason = "box: shoulders degenerate"
+        return box_w
+    torso_px = keypoints.torso_length_px
+    use_torso = keypoints.hip_score >= cfg.min_score and torso_px >= 1.0
+    cut = x <= cfg.edge_margin_px or x + box_w >= image_width_px - cfg.edge_margin_px
+    if clean_pose(keypoints, cfg):
+        if not cut:
+            state.shoulders.learn(box_w / shoulders_px)
+            if use_torso:
+                state.torso.learn(box_w / torso_px)
+        state.last_reason = "box: clean pose"
+        return box_w
+    # The wider of the two: a turn narrows the shoulders, a bow shortens the torso.
+    predicted = state.shoulders.value * shoulders_px
+    if use_torso:
+        predicted = max(predicted, state.torso.value * torso_px)
+    predicted *= 1.0 + cfg.near_margin
+    width = min(box_w, max(predicted, cfg.min_keep * box_w))
+    state.last_reason = (
+        "box: keypoints do not narrow it"
+        if width == box_w
+        else f"keypoints: arms widen the box ({'learned' if state.shoulders.learned else 'prior'})"
+    )
+    return width
