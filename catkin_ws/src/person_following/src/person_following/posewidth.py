@@ -18,8 +18,9 @@ what widens it, and even then the keypoints may narrow it only so far:
      ratio or, when the hips are confident, the torso length times its own, whichever
      is wider (a turn narrows the shoulders, a bow shortens the torso; before
      ``min_views`` clean views, high priors), plus ``near_margin``; never less than
-     ``min_keep`` x the box nor more than the box. Where the keypoints measure narrow,
-     the reading errs near, and it is at most 1 / min_keep farther than the box says.
+     ``min_keep`` x the box (``min_keep_learned`` once both ratios are learned) nor
+     more than the box. Where the keypoints measure narrow, the reading errs near, and
+     it is at most 1 / min_keep farther than the box says.
 """
 
 from __future__ import annotations
@@ -52,7 +53,9 @@ class PoseWidthConfig:
         1.6-2.0 and 1.0-1.4 in near-neutral poses): a high ratio reads nearer.
     window, min_views: clean views kept (median; bounded) and needed before it is used.
     near_margin: added to the shoulders' width in a non-clean pose (errs near).
-    min_keep: the keypoints never narrow the box below this fraction of it.
+    min_keep: the keypoints never narrow the box below this fraction of it...
+    min_keep_learned: ...or this one, when both ratios are learned and the hips are seen
+        (two measures of this person, each learned in clean views, agree).
     edge_margin_px: a box this near the image's left or right side is cut by it.
     """
 
@@ -65,10 +68,11 @@ class PoseWidthConfig:
     min_views: int = 3
     near_margin: float = 0.15
     min_keep: float = 0.7
+    min_keep_learned: float = 0.5
     edge_margin_px: float = 4.0
 
     def __post_init__(self) -> None:
-        for name in ("min_score", "limb_score", "min_keep"):
+        for name in ("min_score", "limb_score", "min_keep", "min_keep_learned"):
             value = getattr(self, name)
             if not 0.0 < value <= 1.0:
                 raise PoseWidthError(f"{name} must be in (0, 1], got {value!r}")
@@ -173,7 +177,10 @@ def pose_width_px(
     if use_torso:
         predicted = max(predicted, state.torso.value * torso_px)
     predicted *= 1.0 + cfg.near_margin
-    width = min(box_w, max(predicted, cfg.min_keep * box_w))
+    # Two measures of this person's own, learned clean, may narrow the box further.
+    both_learned = use_torso and state.shoulders.learned and state.torso.learned
+    keep = cfg.min_keep_learned if both_learned else cfg.min_keep
+    width = min(box_w, max(predicted, keep * box_w))
     state.last_reason = (
         "box: keypoints do not narrow it"
         if width == box_w

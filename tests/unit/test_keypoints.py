@@ -1,0 +1,92 @@
+"""MediaPipe's pose landmark network in our detector's box (detection.keypoints), on real
+photos, and its model file checked as every other model is."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from person_following.detection import DetectorError, prepare
+from person_following.detection.keypoints import PoseLandmarker, roi_square
+
+SET = Path(__file__).resolve().parents[1] / "data" / "closerange"
+PERSON_JPG = Path("/usr/share/darknet/data/person.jpg")
+WOMAN_TLWH = (183, 100, 92, 282)  # SSDLite's box of the woman in darknet's person.jpg
+BUS_TLWH = [(44, 411, 175, 506), (212, 397, 144, 465)]  # tests/data/closerange/set.yaml
+
+
+@pytest.fixture(scope="module")
+def landmarker():
+    return PoseLandmarker(threads=2)
+
+
+def test_the_woman_standing_has_her_shoulders_and_hips_in_place(landmarker):
+    kp = landmarker.keypoints(cv2.imread(str(PERSON_JPG)), WOMAN_TLWH)
+    x, y, w, h = WOMAN_TLWH
+    assert kp.pose_score > 0.9 and kp.shoulder_score > 0.9 and kp.hip_score > 0.9
+    p = kp.points
+    for name in ("left_shoulder", "right_shoulder", "left_hip", "right_hip"):
+        assert x <= p[name].x_px <= x + w, (name, p[name])
+    # Upright: shoulders in the top third of her box, above the hips, the head above both.
+    shoulder_y = (p["left_shoulder"].y_px + p["right_shoulder"].y_px) / 2
+    hip_y = (p["left_hip"].y_px + p["right_hip"].y_px) / 2
+    assert y < p["nose"].y_px < shoulder_y < y + h / 3 < hip_y < y + 2 * h / 3
+    # Shoulders about a quarter of a standing adult's height apart (here 47 px of 282).
+    assert 0.12 * h < kp.shoulder_width_px < 0.3 * h
+    assert 0.8 * w > kp.shoulder_width_px
+
+
+def test_people_facing_the_camera_have_their_left_on_the_image_right(landmarker):
+    frame = cv2.imread(str(SET / "bus.jpg"))
+    for box in BUS_TLWH:
+        kp = landmarker.keypoints(frame, box)
+        assert kp.points["left_shoulder"].x_px > kp.points["right_shoulder"].x_px, box
+        assert kp.shoulder_score > 0.9, box
+
+
+def test_an_upper_body_cut_by_the_frame_gets_a_crop_reaching_below_it(landmarker):
+    frame = cv2.imread(str(SET / "grace_hopper.jpg"))
+    box = (1, 12, 507, 587)  # head and shoulders, the box on the frame's bottom edge
+    cx, cy, side = roi_square(box, frame.shape[0])
+    assert cy > box[1] + box[3] / 2 and side > 2 * box[3]  # the body goes on below
+    kp = landmarker.keypoints(frame, box)
+    # Her shoulders span most of the frame's width (the crop around the box alone
+    # put them at her face, ~120 px apart).
+    assert kp.shoulder_score > 0.8 and kp.shoulder_width_px > 0.55 * box[2]
+    assert kp.points["left_shoulder"].y_px > 300  # below her chin, not at her face
+
+
+def test_bad_boxes_and_frames_are_refused(landmarker):
+    frame = cv2.imread(str(PERSON_JPG))
+    for box in [(0, 0, 0, 10), (1, 2, float("nan"), 4), (1, 2, 3)]:
+        with pytest.raises(DetectorError):
+            landmarker.keypoints(frame, box)
+    with pytest.raises(DetectorError):
+        landmarker.keypoints(np.zeros((480, 640), np.uint8), WOMAN_TLWH)
+    # A box far outside the frame is only zeros to the network: no confident shoulders.
+    kp = landmarker.keypoints(frame, (5000, 5000, 90, 280))
+    assert kp.shoulder_score < 0.5
+
+
+def test_the_model_file_is_checked_by_sha256(tmp_path):
+    good = prepare.pose_landmark_path()
+    assert prepare.sha256_file(good) == prepare.POSE_LANDMARK_SHA256
+    bad = tmp_path / "pose_landmark_full.tflite"
+    shutil.copyfile(good, bad)
+    with open(bad, "r+b") as f:
+        f.seek(1000)
+        f.write(b"\x00" * 16)
+    with pytest.raises(DetectorError, match="corrupt.*make setup"):
+        prepare.checked(bad, prepare.POSE_LANDMARK_SHA256)
+    with pytest.raises(DetectorError, match="missing.*make setup"):
+        PoseLandmarker(model_path=prepare.checked(tmp_path / "none.tflite", "0"))
+
+
+def test_a_file_that_is_no_tflite_model_is_one_clear_error(tmp_path):
+    junk = tmp_path / "junk.tflite"
+    junk.write_bytes(b"not a flatbuffer" * 100)
+    with pytest.raises(DetectorError, match="cannot load pose model"):
+        PoseLandmarker(model_path=junk)
