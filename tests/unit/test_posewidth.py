@@ -136,3 +136,17 @@ def test_the_state_is_bounded_and_resets():
 def test_bad_config_values_are_named(bad):
     with pytest.raises(PoseWidthError, match=next(iter(bad)) if len(bad) == 1 else "min_views"):
         PoseWidthConfig(**bad)
+
+
+def test_frames_without_keypoints_hold_the_last_correction_briefly():
+    state = PoseWidthState()  # hold_frames 2, hold_tolerance 0.1
+    narrowed = pose_width_px(box(240), body(60, "out", hips=False), state, IMAGE_W)
+    assert narrowed < 240
+    factor = narrowed / 240
+    # The network runs every third frame: the two between keep the correction...
+    assert pose_width_px(box(240), None, state, IMAGE_W) == pytest.approx(240 * factor)
+    assert pose_width_px(box(230), None, state, IMAGE_W) == pytest.approx(230 * factor)
+    # ...not a third, and never once the box has moved (arms back down: the box shrinks).
+    assert pose_width_px(box(240), None, state, IMAGE_W) == 240
+    pose_width_px(box(240), body(60, "out", hips=False), state, IMAGE_W)
+    assert pose_width_px(box(120), None, state, IMAGE_W) == 120

@@ -13,8 +13,10 @@ Per detector (each at the node's ~confidence and ~nms, 2 threads):
     IoU >= MATCH_IOU (one-to-one); a detection matching no person (at any visibility)
     is a false positive;
   * the real close-range set (tests/data/closerange, real photos): people found, and
-    how much one person's box width changes between two poses at one distance
-    (max/min - 1; lower is steadier);
+    how much one person's width changes between two poses at one distance
+    (max/min - 1; lower is steadier), and how much of the box the width keeps where
+    arms or a held object widen it (and for how many others it changes at all);
+    "+pose" rows take the width from posewidth (the box and MediaPipe's keypoints);
   * ms per frame: detect() on the sweep's frames, median and p95.
 
 Writes compare.md (a Markdown table) and compare.png into the output folder and,
@@ -39,7 +41,9 @@ from . import params
 from .bagio import read_frames
 from .boxes import iou_tlwh
 from .detection import Detection, Detector, DetectorConfig, DetectorError, make_detector
+from .detection.keypoints import PoseLandmarker
 from .distance import Calibration, CalibrationError, focal_length_px
+from .posewidth import PoseWidthState, pose_width_px
 
 ROOT = Path(__file__).resolve().parents[5]
 BAGS = ROOT / "bags"
@@ -56,7 +60,10 @@ VARIANTS: dict[str, dict] = {
     "ssdlite": {"detector": "ssdlite", "extra": {"grey_pass": False}},  # the colour pass alone
     "ssdlite+grey": {"detector": "ssdlite", "extra": {"grey_pass": True}},  # the default
     "hog": {"detector": "hog"},
+    # the default detector, and MediaPipe's keypoints in the target's box for the width
+    "ssdlite+grey+pose": {"detector": "ssdlite", "extra": {"grey_pass": True}},
 }
+KEYPOINT_VARIANTS = frozenset({"ssdlite+grey+pose"})
 
 
 class CompareError(RuntimeError):
@@ -80,6 +87,8 @@ class Row:
     frames: int = 0
     close_found: str = ""
     close_width_spread_pct: float = float("nan")
+    close_widened_kept_pct: float = float("nan")
+    close_others_changed: str = ""
     ms_p50: float = float("nan")
     ms_p95: float = float("nan")
     per_distance: list[dict] = field(default_factory=list)
@@ -94,6 +103,36 @@ def detector_config(name: str, p: dict) -> DetectorConfig:
 
 def widest(dets: list[Detection]) -> Detection | None:
     return max(dets, key=lambda d: d.box_tlwh[2], default=None)
+
+
+class KeypointsOnTarget:
+    """A detector that also runs the pose landmarks in the widest (the target's) box of
+    every frame, as the node would for its width: its detect() is timed with both."""
+
+    def __init__(self, det: Detector, landmarker: PoseLandmarker) -> None:
+        self.det, self.landmarker = det, landmarker
+
+    @property
+    def backend(self) -> str:
+        return f"{self.det.backend} + {self.landmarker.backend} in the target's box"
+
+    def detect(self, frame_bgr: np.ndarray) -> list[Detection]:
+        found = self.det.detect(frame_bgr)
+        target = widest(found)
+        if target is not None:
+            self.landmarker.keypoints(frame_bgr, target.box_tlwh)
+        return found
+
+
+def width_used_px(
+    det: Detector, frame_bgr: np.ndarray, box_tlwh: tuple[int, int, int, int]
+) -> float:
+    """The width Eq. 5 gets for one found person: the box's, or with keypoints posewidth's
+    on this one view (a fresh state: the priors, not a learned ratio, decide)."""
+    if not isinstance(det, KeypointsOnTarget):
+        return float(box_tlwh[2])
+    kp = det.landmarker.keypoints(frame_bgr, box_tlwh)
+    return pose_width_px(box_tlwh, kp, PoseWidthState(), frame_bgr.shape[1])
 
 
 def calibrate(det: Detector, width_m: float) -> Calibration:
@@ -194,8 +233,9 @@ def close_range(det: Detector, row: Row) -> None:
         row.close_found = "n/a"
         return
     spec = yaml.safe_load(index.read_text())
-    persons = hits = 0
-    series: dict[str, list[int]] = {}
+    persons = hits = changed = others = 0
+    series: dict[str, list[float]] = {}
+    kept: list[float] = []
     for item in spec["images"]:
         img = cv2.imread(str(CLOSE_RANGE / item["file"]))
         if img is None:
@@ -205,19 +245,47 @@ def close_range(det: Detector, row: Row) -> None:
         found, _ = match_people(dets, people)
         persons += len(people)
         hits += len(found)
-        for j, name in enumerate(item.get("series", [])):
-            box = people[j]["box_tlwh"]
+        names = item.get("series", [])
+        for j, person in enumerate(people):
+            box = person["box_tlwh"]
             best = max(dets, key=lambda d: iou_tlwh(d.box_tlwh, box), default=None)
-            if j in found and best is not None:
-                series.setdefault(name, []).append(best.box_tlwh[2])
+            if j not in found or best is None:
+                continue
+            width = width_used_px(det, img, best.box_tlwh)
+            if j < len(names):
+                series.setdefault(names[j], []).append(width)
+            if item.get("widened", [False] * len(people))[j]:
+                kept.append(width / best.box_tlwh[2])
+            else:
+                others += 1
+                changed += width != best.box_tlwh[2]
     row.close_found = f"{hits}/{persons}"
+    row.close_widened_kept_pct = 100.0 * statistics.fmean(kept) if kept else float("nan")
+    row.close_others_changed = f"{changed}/{others}"
     # A person missed in one pose has no ratio: that counts as the worst.
     ratios = [max(w) / min(w) - 1.0 if len(w) >= 2 else float("inf") for w in series.values()]
     row.close_width_spread_pct = 100.0 * max(ratios) if ratios else float("nan")
 
 
+def keypoint_ms(threads: int, rounds: int = 5) -> tuple[float, float]:
+    """(p50, p95) ms of one PoseLandmarker.keypoints call on the close-range set's boxes."""
+    spec = yaml.safe_load((CLOSE_RANGE / "set.yaml").read_text())
+    landmarker = PoseLandmarker(threads=threads)
+    times = []
+    for _ in range(rounds):
+        for item in spec["images"]:
+            frame = cv2.imread(str(CLOSE_RANGE / item["file"]))
+            for box in item["people"]:
+                t0 = time.perf_counter()
+                landmarker.keypoints(frame, tuple(box))
+                times.append((time.perf_counter() - t0) * 1e3)
+    return float(np.percentile(times[3:], 50)), float(np.percentile(times[3:], 95))
+
+
 def measure(name: str, p: dict, width_m: float, bags: list[Path]) -> Row:
     det = make_detector(detector_config(name, p))
+    if name in KEYPOINT_VARIANTS:
+        det = KeypointsOnTarget(det, PoseLandmarker(threads=THREADS))
     row = Row(name, det.backend)
     try:
         cal = calibrate(det, width_m)
@@ -246,6 +314,8 @@ COLUMNS = (
     ("FP / 100 frames", "fp_per_100_frames", "{:.2f}"),
     ("close-range found", "close_found", "{}"),
     ("pose width change %", "close_width_spread_pct", "{:.1f}"),
+    ("widened boxes: width kept %", "close_widened_kept_pct", "{:.0f}"),
+    ("other boxes changed", "close_others_changed", "{}"),
     ("ms p50", "ms_p50", "{:.1f}"),
     ("ms p95", "ms_p95", "{:.1f}"),
 )
@@ -261,9 +331,15 @@ def markdown(rows: list[Row]) -> str:
         f"Recall over {persons} people at least {MIN_VISIBLE:.0%} visible in {frames} bag "
         f"frames (IoU >= {MATCH_IOU}); FP = detections matching nobody. Sweep: Eq. 5 on the "
         "widest box, each detector calibrated on its own box in bags/calibration/. "
-        "Pose width change: the largest max/min - 1 of one person's box width between "
-        "two poses at one distance in the close-range set. "
-        f"ms: detect() alone, {THREADS} threads, 640x480.",
+        "Pose width change: the largest max/min - 1 of one person's width between "
+        "two poses at one distance in the close-range set (the box's; with +pose, "
+        "posewidth's from the box and the keypoints). Widened boxes: people whose arms or "
+        "held object widen the box (set.yaml, by eye): the width used as % of the box "
+        "(lower = more of the arms taken out); other boxes changed: how many of the rest "
+        "the width used differs from the box for. "
+        f"ms: detect() alone, {THREADS} threads, 640x480 (+pose: with the keypoints in "
+        "the widest box). The sweep's Eq. 5 takes every row's widest box width: +pose "
+        "ranges the sweep as its detector does until posewidth is wired into the node.",
         "",
         "Backends: " + "; ".join(f"{r.name} = `{r.backend}`" for r in rows) + ".",
     ]
@@ -305,7 +381,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--detectors", default=",".join(VARIANTS), help="comma-separated")
     ap.add_argument("-o", "--output", type=Path, default=ROOT / "results" / "compare")
     ap.add_argument("--docs", type=Path, help="also write the plot here (docs/)")
+    ap.add_argument(
+        "--keypoints-ms", action="store_true", help="only time the pose keypoints (1, 2 threads)"
+    )
     args = ap.parse_args(argv)
+    if args.keypoints_ms:
+        for threads in (1, 2):
+            p50, p95 = keypoint_ms(threads)
+            print(f"keypoints in one box, {threads} thread(s): {p50:.1f} ms p50, {p95:.1f} ms p95")
+        return 0
     try:
         p = params.resolve({})
         params.validate(p)

@@ -9,7 +9,8 @@ coach leaning, the phone frames of the issue), and a narrow width reads too FAR,
 drives the robot into the person. So the box stays the width unless the keypoints show
 what widens it, and even then the keypoints may narrow it only so far:
 
-  1. no keypoints, or shoulders not confident: the box width, as without keypoints;
+  1. no keypoints, or shoulders not confident: the box width, as without keypoints
+     (or, for a few frames without keypoints, the last keypoint frame's correction);
   2. a clean pose (no confident elbow or wrist outside the shoulders, hands not raised):
      the box width; unless the box is cut by the image's side, box / shoulders and box /
      torso length are learned (medians of the last ``window`` clean views: this person
@@ -57,6 +58,9 @@ class PoseWidthConfig:
     min_keep_learned: ...or this one, when both ratios are learned and the hips are seen
         (two measures of this person, each learned in clean views, agree).
     edge_margin_px: a box this near the image's left or right side is cut by it.
+    hold_frames: frames without keypoints (None: the node runs the network only every
+        few frames, for its cost) that reuse the last keypoint correction...
+    hold_tolerance: ...while the box width stays within this fraction of that frame's.
     """
 
     min_score: float = 0.7
@@ -70,13 +74,15 @@ class PoseWidthConfig:
     min_keep: float = 0.7
     min_keep_learned: float = 0.5
     edge_margin_px: float = 4.0
+    hold_frames: int = 2
+    hold_tolerance: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("min_score", "limb_score", "min_keep", "min_keep_learned"):
             value = getattr(self, name)
             if not 0.0 < value <= 1.0:
                 raise PoseWidthError(f"{name} must be in (0, 1], got {value!r}")
-        for name in ("arm_out", "near_margin", "edge_margin_px"):
+        for name in ("arm_out", "near_margin", "edge_margin_px", "hold_tolerance"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise PoseWidthError(f"{name} must be >= 0, got {value!r}")
@@ -86,6 +92,10 @@ class PoseWidthConfig:
                 raise PoseWidthError(f"{name} must be > 0, got {value!r}")
         if not 1 <= self.min_views <= self.window <= 1000:
             raise PoseWidthError("need 1 <= min_views <= window <= 1000")
+        if not (isinstance(self.hold_frames, int) and 0 <= self.hold_frames <= 100):
+            raise PoseWidthError(
+                f"hold_frames must be an int in [0, 100], got {self.hold_frames!r}"
+            )
 
 
 class LearnedRatio:
@@ -119,12 +129,29 @@ class PoseWidthState:
         self.cfg = cfg or PoseWidthConfig()
         self.shoulders = LearnedRatio(self.cfg.prior_ratio, self.cfg.window, self.cfg.min_views)
         self.torso = LearnedRatio(self.cfg.prior_torso_ratio, self.cfg.window, self.cfg.min_views)
-        self.last_reason = ""
+        self.reset()
 
     def reset(self) -> None:
         self.shoulders.clear()
         self.torso.clear()
         self.last_reason = ""
+        # The last keypoint frame's (box width px, width / box), and frames held since.
+        self._held: tuple[float, float] | None = None
+        self._held_frames = 0
+
+    def hold(self, box_w: float, width: float) -> None:
+        self._held = (box_w, width / box_w)
+        self._held_frames = 0
+
+    def held_factor(self, box_w: float) -> float | None:
+        """width / box of the last keypoint frame, if it still applies to this box."""
+        if self._held is None or self._held_frames >= self.cfg.hold_frames:
+            return None
+        held_w, factor = self._held
+        if abs(box_w - held_w) > self.cfg.hold_tolerance * held_w:
+            return None  # the box moved: a new pose or a new range, not the held one
+        self._held_frames += 1
+        return factor
 
 
 def clean_pose(keypoints: BodyKeypoints, cfg: PoseWidthConfig) -> bool:
@@ -151,11 +178,25 @@ def pose_width_px(
 ) -> float:
     """The width (px) Eq. 5 should use for the target whose box is ``box_tlwh`` (x, y, w, h
     px) in an image ``image_width_px`` wide, given its keypoints (None: not measured this
-    frame). Learns into ``state``; ``state.last_reason`` says which rule gave the width."""
-    cfg = state.cfg
+    frame: the last keypoint frame's correction for up to ``hold_frames`` while the box
+    keeps its width, else the box). Learns into ``state``; ``state.last_reason`` says
+    which rule gave the width."""
     x, _, box_w, _ = box_tlwh
-    box_w = float(box_w)
-    if keypoints is None or keypoints.shoulder_score < cfg.min_score:
+    box_w = max(float(box_w), 1.0)  # as Eq. 5 takes it: a box under 1 px is 1 px wide
+    if keypoints is None:
+        factor = state.held_factor(box_w)
+        state.last_reason = "box: no keypoints" if factor is None else "held keypoint width"
+        return box_w if factor is None else box_w * factor
+    width = _width_px(x, box_w, keypoints, state, image_width_px)
+    state.hold(box_w, width)
+    return width
+
+
+def _width_px(
+    x: float, box_w: float, keypoints: BodyKeypoints, state: PoseWidthState, image_width_px: int
+) -> float:
+    cfg = state.cfg
+    if keypoints.shoulder_score < cfg.min_score:
         state.last_reason = "box: no confident shoulders"
         return box_w
     shoulders_px = keypoints.shoulder_width_px
