@@ -267,6 +267,58 @@ def close_range(det: Detector, row: Row) -> None:
     row.close_width_spread_pct = 100.0 * max(ratios) if ratios else float("nan")
 
 
+def pose_figure(out: Path, tile_h_px: int = 170, columns: int = 6) -> None:
+    """Every close-range person: the default detector's box (green), the keypoints the
+    width uses (dots) and the width posewidth gives (red bar at the shoulders)."""
+    det = make_detector(detector_config("ssdlite+grey", params.resolve({})))
+    landmarker = PoseLandmarker(threads=THREADS)
+    spec = yaml.safe_load((CLOSE_RANGE / "set.yaml").read_text())
+    tiles = []
+    for item in spec["images"]:
+        frame = cv2.imread(str(CLOSE_RANGE / item["file"]))
+        dets = det.detect(frame)
+        for box in item["people"]:
+            best = max(dets, key=lambda d: iou_tlwh(d.box_tlwh, box), default=None)
+            if best is None:
+                continue
+            x, y, w, h = best.box_tlwh
+            kp = landmarker.keypoints(frame, best.box_tlwh)
+            width = pose_width_px(best.box_tlwh, kp, PoseWidthState(), frame.shape[1])
+            img = frame.copy()
+            line_px = max(2, int(0.012 * max(w, h)))  # the same thickness in every tile
+            cv2.rectangle(img, (x, y), (x + w, y + h), (0, 220, 0), line_px)
+            for name, point in kp.points.items():
+                if name.endswith(("shoulder", "hip", "elbow", "wrist")):
+                    centre = (int(point.x_px), int(point.y_px))
+                    cv2.circle(img, centre, 2 * line_px, (255, 160, 0), -1)
+            sy = int((kp.points["left_shoulder"].y_px + kp.points["right_shoulder"].y_px) / 2)
+            cx = x + w / 2
+            cv2.line(
+                img, (int(cx - width / 2), sy), (int(cx + width / 2), sy), (0, 0, 255), line_px
+            )
+            pad = int(0.1 * max(w, h))
+            y0, x0 = max(0, y - pad), max(0, x - pad)
+            crop = img[y0 : y + h + pad, x0 : x + w + pad]
+            tile = cv2.resize(crop, (int(crop.shape[1] * tile_h_px / crop.shape[0]), tile_h_px))
+            tile = cv2.copyMakeBorder(tile, 0, 22, 2, 2, cv2.BORDER_CONSTANT, value=(255,) * 3)
+            label = f"{w}->{width:.0f}"  # px
+            cv2.putText(tile, label, (3, tile_h_px + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0,) * 3)
+            tiles.append(tile)
+    rows = [tiles[i : i + columns] for i in range(0, len(tiles), columns)]
+    width_px = max(sum(t.shape[1] for t in r) for r in rows)
+    strips = []
+    for r in rows:
+        strip = np.hstack(r)
+        fill = width_px - strip.shape[1]
+        strips.append(
+            cv2.copyMakeBorder(strip, 0, 0, 0, fill, cv2.BORDER_CONSTANT, value=(255,) * 3)
+        )
+    from PIL import Image  # matplotlib's dependency; a palette keeps the PNG small
+
+    rgb = cv2.cvtColor(np.vstack(strips), cv2.COLOR_BGR2RGB)
+    Image.fromarray(rgb).quantize(colors=96).save(out, optimize=True)
+
+
 def keypoint_ms(threads: int, rounds: int = 5) -> tuple[float, float]:
     """(p50, p95) ms of one PoseLandmarker.keypoints call on the close-range set's boxes."""
     spec = yaml.safe_load((CLOSE_RANGE / "set.yaml").read_text())
@@ -384,7 +436,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--keypoints-ms", action="store_true", help="only time the pose keypoints (1, 2 threads)"
     )
+    ap.add_argument(
+        "--pose-figure", type=Path, help="only draw the close-range set's pose widths (a PNG)"
+    )
     args = ap.parse_args(argv)
+    if args.pose_figure:
+        pose_figure(args.pose_figure)
+        print(f"wrote {args.pose_figure}")
+        return 0
     if args.keypoints_ms:
         for threads in (1, 2):
             p50, p95 = keypoint_ms(threads)
