@@ -82,20 +82,39 @@ def test_shoulders_measured_narrow_never_read_farther_than_min_keep_allows():
     state = PoseWidthState()
     for _ in range(3):
         pose_width_px(box(108), body(60, "down"), state, IMAGE_W)
-    # Phone before the chest, the box unchanged, the shoulders and hips measured 40 %
-    # narrow and short: the keypoints may narrow the box by at most min_keep_learned...
-    narrow = body(36, "front", torso_px=72)
-    width = pose_width_px(box(108), narrow, state, IMAGE_W)
-    assert width == pytest.approx(max(1.8 * 36, 108 / 120 * 72) * 1.15)
-    assert width >= state.cfg.min_keep_learned * 108
+    # Arms out, the box doubled, the shoulders and hips measured 40 % narrow and short:
+    # the keypoints may narrow the box by at most min_keep_learned...
+    width = pose_width_px(box(216), body(36, "out", torso_px=72), state, IMAGE_W)
+    assert width == pytest.approx(state.cfg.min_keep_learned * 216)
     # ...and by at most min_keep while only the shoulders are learned (hips not seen).
     state1 = PoseWidthState()
     for _ in range(3):
         pose_width_px(box(108), body(60, "down", hips=False), state1, IMAGE_W)
-    width = pose_width_px(box(108), body(36, "front", hips=False), state1, IMAGE_W)
-    assert width == pytest.approx(state1.cfg.min_keep * 108)
-    # Only the shoulders narrow (the torso right): the wider torso estimate keeps the box.
-    assert pose_width_px(box(108), body(36, "front"), state, IMAGE_W) == 108
+    width = pose_width_px(box(216), body(36, "out", hips=False), state1, IMAGE_W)
+    assert width == pytest.approx(state1.cfg.min_keep * 216)
+    # Only the shoulders narrow (the torso right): the wider torso estimate holds.
+    width = pose_width_px(box(216), body(36, "out"), state, IMAGE_W)
+    assert width == pytest.approx(108 / 120 * 120 * 1.15)
+
+
+def test_hands_before_the_chest_keep_the_box_the_arms_do_not_span():
+    # A phone or a cup: the forearms raised inside the shoulders. Whatever widened the box
+    # is not where the arms are, and the shoulders measured narrow in such frames:
+    # the box stays (too near, never too far), learned ratio or not.
+    state = PoseWidthState()
+    for _ in range(3):
+        pose_width_px(box(108), body(60, "down"), state, IMAGE_W)
+    assert pose_width_px(box(160), body(42, "front", torso_px=84), state, IMAGE_W) == 160
+    assert "do not explain" in state.last_reason
+
+
+def test_the_network_failing_at_close_range_is_not_learned_nor_believed():
+    # distance_sweep at 0.9 m: both shoulders within 20 px in a 265 px box, score 0.9+.
+    state = PoseWidthState()
+    for _ in range(5):
+        assert pose_width_px(box(265), body(16, "down"), state, IMAGE_W) == 265
+    assert not state.shoulders.learned
+    assert pose_width_px(box(265), body(16, "front"), state, IMAGE_W) == 265
 
 
 def test_before_any_clean_view_the_high_priors_leave_a_neutral_box_alone():
@@ -131,6 +150,8 @@ def test_the_state_is_bounded_and_resets():
         {"near_margin": -0.1},
         {"prior_ratio": float("nan")},
         {"window": 2, "min_views": 3},
+        {"min_arm_span": 0.0},
+        {"learn_ratio_range": (3.0, 1.2)},
     ],
 )
 def test_bad_config_values_are_named(bad):

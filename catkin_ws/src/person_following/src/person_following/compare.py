@@ -89,6 +89,7 @@ class Row:
     close_width_spread_pct: float = float("nan")
     close_widened_kept_pct: float = float("nan")
     close_others_changed: str = ""
+    sweep_pose_changed: str = ""
     ms_p50: float = float("nan")
     ms_p95: float = float("nan")
     per_distance: list[dict] = field(default_factory=list)
@@ -111,6 +112,13 @@ class KeypointsOnTarget:
 
     def __init__(self, det: Detector, landmarker: PoseLandmarker) -> None:
         self.det, self.landmarker = det, landmarker
+        self.restart()
+
+    def restart(self) -> None:
+        """A new target: what posewidth learned is forgotten, the counts start over."""
+        self.state = PoseWidthState()
+        self.frames = self.changed = 0
+        self.worst_change = 0.0  # the largest |width / box - 1| seen
 
     @property
     def backend(self) -> str:
@@ -120,7 +128,12 @@ class KeypointsOnTarget:
         found = self.det.detect(frame_bgr)
         target = widest(found)
         if target is not None:
-            self.landmarker.keypoints(frame_bgr, target.box_tlwh)
+            kp = self.landmarker.keypoints(frame_bgr, target.box_tlwh)
+            box_w = target.box_tlwh[2]
+            width = pose_width_px(target.box_tlwh, kp, self.state, frame_bgr.shape[1])
+            self.frames += 1
+            self.changed += width != box_w
+            self.worst_change = max(self.worst_change, abs(width / box_w - 1.0))
         return found
 
 
@@ -348,7 +361,13 @@ def measure(name: str, p: dict, width_m: float, bags: list[Path]) -> Row:
     times: list[float] = []
     if cal is not None:
         row.focal_length_px = cal.focal_length_px
+    if isinstance(det, KeypointsOnTarget):
+        det.restart()  # count the sweep's frames alone
     sweep(det, cal, row, times)
+    if isinstance(det, KeypointsOnTarget):
+        # The sweep's target stands neutral: the keypoints should leave her width alone.
+        row.sweep_pose_changed = f"{det.changed}/{det.frames} (<= {100 * det.worst_change:.0f} %)"
+        det.restart()
     row.ms_p50 = float(np.percentile(times[3:], 50))  # the first frames warm the caches
     row.ms_p95 = float(np.percentile(times[3:], 95))
     recall(det, row, bags)
@@ -368,6 +387,7 @@ COLUMNS = (
     ("pose width change %", "close_width_spread_pct", "{:.1f}"),
     ("widened boxes: width kept %", "close_widened_kept_pct", "{:.0f}"),
     ("other boxes changed", "close_others_changed", "{}"),
+    ("sweep widths changed by keypoints", "sweep_pose_changed", "{}"),
     ("ms p50", "ms_p50", "{:.1f}"),
     ("ms p95", "ms_p95", "{:.1f}"),
 )
@@ -388,7 +408,9 @@ def markdown(rows: list[Row]) -> str:
         "posewidth's from the box and the keypoints). Widened boxes: people whose arms or "
         "held object widen the box (set.yaml, by eye): the width used as % of the box "
         "(lower = more of the arms taken out); other boxes changed: how many of the rest "
-        "the width used differs from the box for. "
+        "the width used differs from the box for; sweep widths changed: of the sweep's "
+        "frames (one target standing neutral, posewidth learning as the node would), "
+        "how many the keypoints change, and by how much at most. "
         f"ms: detect() alone, {THREADS} threads, 640x480 (+pose: with the keypoints in "
         "the widest box). The sweep's Eq. 5 takes every row's widest box width: +pose "
         "ranges the sweep as its detector does until posewidth is wired into the node.",

@@ -12,10 +12,12 @@ what widens it, and even then the keypoints may narrow it only so far:
   1. no keypoints, or shoulders not confident: the box width, as without keypoints
      (or, for a few frames without keypoints, the last keypoint frame's correction);
   2. a clean pose (no confident elbow or wrist outside the shoulders, hands not raised):
-     the box width; unless the box is cut by the image's side, box / shoulders and box /
-     torso length are learned (medians of the last ``window`` clean views: this person
-     in these clothes);
-  3. arms out, hands up or in front (not clean): the shoulders times their learned
+     the box width; unless the box is cut by the image's side or box / shoulders is
+     outside ``learn_ratio_range``, box / shoulders and box / torso length are learned
+     (medians of the last ``window`` clean views: this person in these clothes);
+  3. arms out, hands up or in front (not clean), and the confident arm keypoints
+     spanning at least ``min_arm_span`` of the box (else the box: the network failed,
+     at 0.9 m it put both shoulders within 20 px): the shoulders times their learned
      ratio or, when the hips are confident, the torso length times its own, whichever
      is wider (a turn narrows the shoulders, a bow shortens the torso; before
      ``min_views`` clean views, high priors), plus ``near_margin``; never less than
@@ -61,6 +63,10 @@ class PoseWidthConfig:
     hold_frames: frames without keypoints (None: the node runs the network only every
         few frames, for its cost) that reuse the last keypoint correction...
     hold_tolerance: ...while the box width stays within this fraction of that frame's.
+    learn_ratio_range: box / shoulders of a clean view outside this is not learned (the
+        network failing; neutral people here gave 1.4-2.5).
+    min_arm_span: the keypoints narrow the box only when the confident shoulders, elbows
+        and wrists span at least this fraction of it (the arms explain the width).
     """
 
     min_score: float = 0.7
@@ -76,9 +82,11 @@ class PoseWidthConfig:
     edge_margin_px: float = 4.0
     hold_frames: int = 2
     hold_tolerance: float = 0.1
+    learn_ratio_range: tuple[float, float] = (1.2, 3.0)
+    min_arm_span: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("min_score", "limb_score", "min_keep", "min_keep_learned"):
+        for name in ("min_score", "limb_score", "min_keep", "min_keep_learned", "min_arm_span"):
             value = getattr(self, name)
             if not 0.0 < value <= 1.0:
                 raise PoseWidthError(f"{name} must be in (0, 1], got {value!r}")
@@ -90,6 +98,9 @@ class PoseWidthConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise PoseWidthError(f"{name} must be > 0, got {value!r}")
+        lo, hi = self.learn_ratio_range
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
+            raise PoseWidthError(f"learn_ratio_range must be 0 < lo < hi, got {(lo, hi)!r}")
         if not 1 <= self.min_views <= self.window <= 1000:
             raise PoseWidthError("need 1 <= min_views <= window <= 1000")
         if not (isinstance(self.hold_frames, int) and 0 <= self.hold_frames <= 100):
@@ -170,6 +181,13 @@ def clean_pose(keypoints: BodyKeypoints, cfg: PoseWidthConfig) -> bool:
     return True
 
 
+def limb_span_px(keypoints: BodyKeypoints, cfg: PoseWidthConfig) -> float:
+    """Horizontal extent (px) of the confident shoulders, elbows and wrists."""
+    names = ("left_shoulder", "right_shoulder", *(n for arm in ARMS for n in arm))
+    xs = [keypoints.points[n].x_px for n in names if keypoints.points[n].score >= cfg.limb_score]
+    return max(xs) - min(xs) if len(xs) >= 2 else 0.0
+
+
 def pose_width_px(
     box_tlwh: tuple[float, float, float, float],
     keypoints: BodyKeypoints | None,
@@ -206,12 +224,20 @@ def _width_px(
     torso_px = keypoints.torso_length_px
     use_torso = keypoints.hip_score >= cfg.min_score and torso_px >= 1.0
     cut = x <= cfg.edge_margin_px or x + box_w >= image_width_px - cfg.edge_margin_px
+    ratio_now = box_w / shoulders_px
     if clean_pose(keypoints, cfg):
-        if not cut:
+        # A ratio far from any neutral person's is the network failing (at 0.9 m it put
+        # both shoulders 12-20 px apart in a 265 px box, each at score 0.9+), not a build.
+        if not cut and cfg.learn_ratio_range[0] <= ratio_now <= cfg.learn_ratio_range[1]:
             state.shoulders.learn(box_w / shoulders_px)
             if use_torso:
                 state.torso.learn(box_w / torso_px)
         state.last_reason = "box: clean pose"
+        return box_w
+    if limb_span_px(keypoints, cfg) < cfg.min_arm_span * box_w:
+        # The arms do not reach across the box: what the keypoints miss is not arms but
+        # their own failure (or a held object far from the hands): keep the box.
+        state.last_reason = "box: the keypoints do not explain its width"
         return box_w
     # The wider of the two: a turn narrows the shoulders, a bow shortens the torso.
     predicted = state.shoulders.value * shoulders_px
