@@ -1,17 +1,29 @@
 """posewidth's rules on keypoints laid out by hand: when the box stays the width, what is
-learned, and the bounds that keep a wrong keypoint from reading a person too far."""
+learned, and the bounds that keep a wrong keypoint from reading a person too far; and
+TargetWidth, the node's cadence, on a real photo."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import cv2
 import pytest
-from person_following.detection.keypoints import LANDMARKS, BodyKeypoints, Keypoint
+from person_following.detection.keypoints import (
+    LANDMARKS,
+    BodyKeypoints,
+    Keypoint,
+    PoseLandmarker,
+)
 from person_following.posewidth import (
     PoseWidthConfig,
     PoseWidthError,
     PoseWidthState,
+    TargetWidth,
     clean_pose,
     pose_width_px,
 )
+
+CLOSE_RANGE = Path(__file__).resolve().parents[1] / "data" / "closerange"
 
 IMAGE_W = 640
 
@@ -171,3 +183,29 @@ def test_frames_without_keypoints_hold_the_last_correction_briefly():
     assert pose_width_px(box(240), None, state, IMAGE_W) == 240
     pose_width_px(box(240), body(60, "out", hips=False), state, IMAGE_W)
     assert pose_width_px(box(120), None, state, IMAGE_W) == 120
+
+
+class CountingLandmarker(PoseLandmarker):
+    """The real network, counting its calls."""
+
+    calls = 0
+
+    def keypoints(self, frame_bgr, box_tlwh):
+        self.calls += 1
+        return super().keypoints(frame_bgr, box_tlwh)
+
+
+def test_the_node_runs_the_network_every_third_frame_on_real_photos():
+    frame = cv2.imread(str(CLOSE_RANGE / "messi5.jpg"))
+    kicking = (82, 65, 364, 262)  # arms out: the keypoints narrow this box
+    landmarker = CountingLandmarker(threads=2)
+    target = TargetWidth(landmarker, every_n_frames=3)
+    widths = [target.width_px(frame, kicking) for _ in range(6)]
+    assert landmarker.calls == 2
+    assert all(w == pytest.approx(widths[0]) for w in widths) and widths[0] < 0.9 * 364
+    # A box the network cannot take is a frame without keypoints, not an error.
+    target.reset()
+    assert target.width_px(frame, (10, 10, 1, 50)) == 1.0
+    assert "keypoints failed" in target.state.last_reason
+    with pytest.raises(PoseWidthError, match="every_n_frames"):
+        TargetWidth(landmarker, every_n_frames=0)

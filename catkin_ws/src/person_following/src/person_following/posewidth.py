@@ -2,6 +2,9 @@
 
     state = PoseWidthState()
     width_px = pose_width_px(box_tlwh, keypoints_or_None, state, image_width_px)
+    # or, running the network itself every third frame (the node's cost):
+    target = TargetWidth(PoseLandmarker(threads=1), every_n_frames=3)
+    width_px = target.width_px(frame_bgr, box_tlwh)
 
 Why not the shoulders alone: on real photos MediaPipe's shoulder landmarks measure a
 twisted, leaning or hunched torso narrower than it is (the footballer kicking, the
@@ -33,7 +36,10 @@ import statistics
 from collections import deque
 from dataclasses import dataclass
 
-from .detection.keypoints import BodyKeypoints
+import numpy as np
+
+from .detection.base import DetectorError
+from .detection.keypoints import BodyKeypoints, PoseLandmarker
 
 # The limbs whose position tells a clean pose from one that widens the box.
 ARMS = (
@@ -254,3 +260,44 @@ def _width_px(
         else f"keypoints: arms widen the box ({'learned' if state.shoulders.learned else 'prior'})"
     )
     return width
+
+
+class TargetWidth:
+    """posewidth for the node: the keypoints of the target's box every ``every_n_frames``
+    frames (their cost), ``pose_width_px`` on each frame; reset() on a new target.
+
+    A keypoint failure (DetectorError: an unusable box or frame) is not a ranging
+    failure: that frame is one without keypoints, and ``state.last_reason`` says why.
+    """
+
+    def __init__(
+        self,
+        landmarker: PoseLandmarker,
+        every_n_frames: int = 3,
+        cfg: PoseWidthConfig | None = None,
+    ) -> None:
+        if not (isinstance(every_n_frames, int) and 1 <= every_n_frames <= 100):
+            raise PoseWidthError(
+                f"every_n_frames must be an int in [1, 100], got {every_n_frames!r}"
+            )
+        self.landmarker = landmarker
+        self.every_n_frames = every_n_frames
+        self.state = PoseWidthState(cfg)
+        self._frame = 0
+
+    def reset(self) -> None:
+        self.state.reset()
+        self._frame = 0
+
+    def width_px(self, frame_bgr: np.ndarray, box_tlwh: tuple[float, float, float, float]) -> float:
+        """The width (px) Eq. 5 should use for the target's box in this frame."""
+        keypoints, failure = None, ""
+        if self._frame % self.every_n_frames == 0:
+            try:
+                keypoints = self.landmarker.keypoints(frame_bgr, box_tlwh)
+            except DetectorError as exc:
+                failure = f" (keypoints failed: {exc})"
+        self._frame += 1
+        width = pose_width_px(box_tlwh, keypoints, self.state, frame_bgr.shape[1])
+        self.state.last_reason += failure
+        return width
