@@ -58,8 +58,9 @@ class PoseWidthConfig:
     limb_score: an elbow or wrist counts only at this score or more.
     arm_out: a limb this far (x the shoulder width) outside the shoulders is "out".
     prior_ratio, prior_torso_ratio: box / shoulders and box / torso length assumed before
-        clean views are learned; high on purpose (the close-range photos' people gave
-        1.6-2.0 and 1.0-1.4 in near-neutral poses): a high ratio reads nearer.
+        clean views are learned; on the high side on purpose (near-neutral people on the
+        close-range photos and distance_sweep gave box / shoulders 1.4-2.5, most
+        1.6-2.2, and box / torso 1.0-1.4): a high ratio reads nearer.
     window, min_views: clean views kept (median; bounded) and needed before it is used.
     near_margin: added to the shoulders' width in a non-clean pose (errs near).
     min_keep: the keypoints never narrow the box below this fraction of it...
@@ -70,7 +71,7 @@ class PoseWidthConfig:
         few frames, for its cost) that reuse the last keypoint correction...
     hold_tolerance: ...while the box width stays within this fraction of that frame's.
     learn_ratio_range: box / shoulders of a clean view outside this is not learned (the
-        network failing; neutral people here gave 1.4-2.5).
+        network failing, as at 0.9 m on distance_sweep: 13-22).
     min_arm_span: the keypoints narrow the box only when the confident shoulders, elbows
         and wrists span at least this fraction of it (the arms explain the width).
     """
