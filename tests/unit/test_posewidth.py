@@ -53,7 +53,7 @@ def body(
             elbow, wrist = (cx + sign * half, 220.0), (cx + sign * 8, 190.0)
         pts[f"{side}_elbow"] = Keypoint(*elbow, score)
         pts[f"{side}_wrist"] = Keypoint(*wrist, score)
-    return BodyKeypoints(pts, 1.0, (cx, 270.0, 400.0))
+    return BodyKeypoints(pts, 1.0)
 
 
 def box(width_px: float, cx: float = 320.0) -> tuple[float, float, float, float]:

@@ -74,7 +74,6 @@ class BodyKeypoints:
 
     points: dict[str, Keypoint]
     pose_score: float
-    roi: tuple[float, float, float]  # the crop the landmarks came from: centre x, y, side (px)
 
     def _pair_width_px(self, left: str, right: str) -> float:
         a, b = self.points[left], self.points[right]
@@ -214,4 +213,4 @@ class PoseLandmarker:
             name: Keypoint(float(xy[i, 0]), float(xy[i, 1]), float(score[i]))
             for name, i in LANDMARKS.items()
         }
-        return BodyKeypoints(points, flag, roi)
+        return BodyKeypoints(points, flag)
