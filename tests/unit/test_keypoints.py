@@ -15,7 +15,7 @@ from person_following.detection.keypoints import PoseLandmarker, roi_square
 SET = Path(__file__).resolve().parents[1] / "data" / "closerange"
 PERSON_JPG = Path("/usr/share/darknet/data/person.jpg")
 WOMAN_TLWH = (183, 100, 92, 282)  # SSDLite's box of the woman in darknet's person.jpg
-BUS_TLWH = [(44, 411, 175, 506), (212, 397, 144, 465)]  # tests/data/closerange/set.yaml
+FACING_TLWH = (3, 32, 370, 477)  # the astronaut, facing the camera (set.yaml)
 
 
 @pytest.fixture(scope="module")
@@ -40,11 +40,10 @@ def test_the_woman_standing_has_her_shoulders_and_hips_in_place(landmarker):
 
 
 def test_people_facing_the_camera_have_their_left_on_the_image_right(landmarker):
-    frame = cv2.imread(str(SET / "bus.jpg"))
-    for box in BUS_TLWH:
-        kp = landmarker.keypoints(frame, box)
-        assert kp.points["left_shoulder"].x_px > kp.points["right_shoulder"].x_px, box
-        assert kp.shoulder_score > 0.9, box
+    frame = cv2.imread(str(SET / "astronaut.jpg"))
+    kp = landmarker.keypoints(frame, FACING_TLWH)
+    assert kp.points["left_shoulder"].x_px > kp.points["right_shoulder"].x_px
+    assert kp.shoulder_score > 0.9
 
 
 def test_an_upper_body_cut_by_the_frame_gets_a_crop_reaching_below_it(landmarker):

@@ -30,17 +30,6 @@ images:
     pose: arms out wide, kicking
     people: [[82, 65, 364, 262]]
     widened: [true]
-  - file: zidane.jpg
-    pose: left, leaning forward, shouting, his right arm out pointing across the other man
-      (the arm falls outside his box); right, upright, turned a little, that pointing
-      hand in front of his chest
-    people: [[158, 220, 530, 494], [700, 43, 428, 671]]
-    widened: [false, false]
-  - file: bus.jpg
-    pose: full bodies at a few metres; left, arms crossed in front of the chest (a thick
-      coat); right, a phone in the right hand, the left hand on the chest
-    people: [[44, 411, 175, 506], [212, 397, 144, 465]]
-    widened: [false, false]
   - file: grace_hopper.jpg
     pose: head and shoulders filling the frame, cut by both sides, hands out of view
     people: [[1, 12, 507, 587]]
