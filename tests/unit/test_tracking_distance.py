@@ -247,3 +247,16 @@ def test_robot_travel_is_bounded():
     assert len(travel._samples) == 8
     assert travel.mean_speed_mps(0.0, 1.0) is None  # forgotten
     assert travel.mean_speed_mps(4.7, 4.95) == pytest.approx(0.3)
+
+
+def test_a_keypoint_width_replaces_the_box_width_for_eq5_only():
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    x, y, w, h = near_box_at(1.5)
+    arms_out = (x - 40, y, w + 80, h)  # her arms widen the box by 80 px
+    assert f.update(arms_out, H, 0.0, image_width_px=640) == pytest.approx(CAL.distance_m(w + 80))
+    assert f.update(arms_out, H, 0.1, image_width_px=640, pose_width_px=w) == pytest.approx(1.5)
+    # An unusable keypoint width is no width: the box's.
+    for bad in (None, 0.0, math.nan):
+        assert f.update(arms_out, H, 0.2, image_width_px=640, pose_width_px=bad) == pytest.approx(
+            CAL.distance_m(w + 80)
+        )

@@ -233,3 +233,31 @@ def test_the_target_half_out_of_view_is_not_read_farther_in_a_real_bag():
     # ... and the node errs near (the low-pass alone, without the head-row bound, read
     # 2.57 and 2.53 m here for 2.5 m).
     assert all(node <= true for true, _, node in rows)
+
+
+def test_with_pose_width_the_node_takes_the_arms_out_of_a_real_persons_width():
+    """The cameraman's hands on his camera widen his box (tests/data/closerange): with
+    ~pose_width the selected target's width comes from his keypoints, so Eq. 5 reads him
+    farther than the widened box says, and never nearer."""
+    from person_following import params
+    from person_following.detection import make_detector
+
+    photo = cv2.imread(str(Path(__file__).resolve().parents[1] / "data/closerange/cameraman.jpg"))
+    frame = cv2.resize(photo, (640, 480))
+    distances = {}
+    for pose in (False, True):
+        p = params.resolve({"pose_width": pose, "pose_every_n_frames": 1})
+        pipe = params.pipeline(p, make_detector(params.detector_config(p)), params.calibration(p))
+        assert (pipe.target_width is not None) == pose
+        for k in range(4):
+            result = pipe.process(frame, k / 15.0)
+        pipe.select(result.people[0].track_id)
+        for k in range(4, 12):
+            result = pipe.process(frame, k / 15.0)
+        assert result.target is not None
+        distances[pose] = result.target.distance_m
+    print(
+        "cameraman: box", round(distances[False], 2), "m, with keypoints", round(distances[True], 2)
+    )
+    assert distances[True] > 1.05 * distances[False]
+    assert distances[True] < 1.5 * distances[False]  # bounded: posewidth never below 0.7 x box

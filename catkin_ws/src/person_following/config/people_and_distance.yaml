@@ -41,6 +41,10 @@ calibration: ""             # calibration YAML written by `calibrate`; "" = the 
                             # config/calibration.yaml (yolo), config/calibration_<detector>.yaml
 focal_length_px: 0.0        # > 0 overrides the calibration file's value
 person_width_m: 0.0         # > 0 overrides the calibration file's person width
+pose_width: false           # true = the target's width from her keypoints (MediaPipe pose, in her box):
+                            # arms out or held objects do not widen it (posewidth.py); costs ~17-25 ms
+                            # per keypoint frame, so the node drops below 30 fps on 2 cores
+pose_every_n_frames: 3      # with pose_width: the keypoints run every this many frames (1..100)
 
 # --- controller ---
 controller: proportional    # proportional (smooth, keeps follow_distance_m) | region (the paper's Table 1)

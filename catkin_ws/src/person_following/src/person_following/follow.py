@@ -251,14 +251,20 @@ class DistanceFilter:
         stamp_s: float,
         robot_speed_mps: float = 0.0,
         image_width_px: int = 0,
+        pose_width_px: float | None = None,
     ) -> float:
         """Filtered distance (m) of the target whose box is ``box_tlwh`` (px) at ``stamp_s`` (s).
 
         robot_speed_mps: the robot's forward speed (m/s) since the previous frame, for the
         target's speed (``speed_mps``); 0 = standing, as without it.
         image_width_px: for telling a box cut at the left or right (0 = never cut).
+        pose_width_px: the width her keypoints give (posewidth.TargetWidth) in place of the
+            box's, for Eq. 5 only; the box's edges still tell whether it is cut.
         """
-        width = max(self.effective_width_px(box_tlwh, image_height_px), 1.0)
+        x, y, w, h = box_tlwh
+        if pose_width_px is not None and math.isfinite(pose_width_px) and pose_width_px > 0:
+            w = pose_width_px
+        width = max(self.effective_width_px((x, y, w, h), image_height_px), 1.0)
         self.width_used_px = width
         raw = self.side_cut_bound_m(
             box_tlwh, self.calibration.distance_m(width), (image_width_px, image_height_px)

@@ -22,9 +22,11 @@ from .control import (
 )
 from .detection import Detector, DetectorConfig, DetectorError
 from .detection import validate as validate_detector
+from .detection.keypoints import PoseLandmarker
 from .distance import Calibration, CalibrationError
 from .follow import DistanceFilterConfig
 from .pipeline import Pipeline, TrackingConfig
+from .posewidth import PoseWidthError, TargetWidth
 from .target import TargetConfig
 from .tracker import TrackerConfig, TrackingError
 
@@ -256,12 +258,33 @@ def pipeline(p: dict[str, Any], detector: Detector, calibration: Calibration) ->
     # "nearest" is the paper's policy: the widest box of each frame, no identity kept.
     tracking = tracking_config(p) if p["target_policy"] == "lock" else None
     return Pipeline(
-        detector, calibration, controller, tracking, regions=regions, safety=safety_config(p)
+        detector,
+        calibration,
+        controller,
+        tracking,
+        regions=regions,
+        safety=safety_config(p),
+        target_width=target_width(p) if tracking is not None else None,
     )
+
+
+def target_width(p: dict[str, Any]) -> TargetWidth | None:
+    """The target's keypoint width (~pose_width), or None; DetectorError if its model is
+    missing, ParamError for a bad ~pose_every_n_frames."""
+    if not p["pose_width"]:
+        return None
+    try:
+        return TargetWidth(PoseLandmarker(threads=p["threads"]), p["pose_every_n_frames"])
+    except PoseWidthError as exc:
+        raise ParamError(f"parameter ~pose_{exc}") from None
 
 
 def validate(p: dict[str, Any]) -> None:
     """Checks the constructors do not make, each naming its parameter."""
+    if not 1 <= p["pose_every_n_frames"] <= 100:
+        raise ParamError(
+            f"parameter ~pose_every_n_frames must be in [1, 100], got {p['pose_every_n_frames']}"
+        )
     if not 0 < p["stale_timeout_s"] <= MAX_STALE_TIMEOUT_S:
         raise ParamError(
             f"parameter ~stale_timeout_s must be in (0, {MAX_STALE_TIMEOUT_S:g}], "

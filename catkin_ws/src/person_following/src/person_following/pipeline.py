@@ -32,6 +32,7 @@ from .control import (
 from .detection import Detection, Detector
 from .distance import Calibration, lateral_offset_m
 from .follow import DistanceFilter, DistanceFilterConfig
+from .posewidth import TargetWidth
 from .target import IDLE, LOCKED, SEARCHING, TargetConfig, TargetSelector, TargetStatus
 from .tracker import Track, Tracker, TrackerConfig
 
@@ -104,8 +105,11 @@ class Pipeline:
         tracking: TrackingConfig | None = None,
         regions: RegionController | None = None,
         safety: SafetyConfig | None = None,
+        target_width: TargetWidth | None = None,
     ) -> None:
+        """target_width: the target's width from her keypoints (posewidth; None = the box's)."""
         self.detector = detector
+        self.target_width = target_width
         self.calibration = calibration
         self.controller = controller
         # The paper's regions decide "middle" for auto-lock and annotation, whatever drives.
@@ -191,7 +195,7 @@ class Pipeline:
         self._height_px = frame_bgr.shape[0]
         status = self._choose_target(tracks, frame_bgr.shape[1], stamp_s)
         t2 = time.perf_counter()
-        people, target = self._people(tracks, status, frame_bgr.shape, stamp_s, robot_speed_mps)
+        people, target = self._people(tracks, status, frame_bgr, stamp_s, robot_speed_mps)
         # Anyone detected is an obstacle, also a box no track took (a person too near to
         # be seen whole scores low, and a low score never starts a track).
         tracked = {p.detection.box_tlwh for p in people}
@@ -269,23 +273,29 @@ class Pipeline:
         self,
         tracks: list[Track],
         status: TargetStatus,
-        shape: tuple,
+        frame_bgr: np.ndarray,
         stamp_s: float,
         robot_speed_mps: float,
     ) -> tuple[list[Person], Person | None]:
-        height_px, width_px = shape[0], shape[1]
+        height_px, width_px = frame_bgr.shape[0], frame_bgr.shape[1]
         target = None
         people = []
         if status.target_id != self._filtered_id:
             self.distance.reset()  # another person: their distance history is not ours
+            if self.target_width is not None:
+                self.target_width.reset()
             self._filtered_id = status.target_id
         for t in tracks:
             if not t.visible:
                 continue
             if status.track is t:
-                d = self.distance.update(
-                    t.detection.box_tlwh, height_px, stamp_s, robot_speed_mps, width_px
+                box = t.detection.box_tlwh
+                pose_w = (
+                    self.target_width.width_px(frame_bgr, box)
+                    if self.target_width is not None
+                    else None
                 )
+                d = self.distance.update(box, height_px, stamp_s, robot_speed_mps, width_px, pose_w)
                 target = self._person(t.detection, d, width_px, t.track_id)
                 people.append(target)
             else:
