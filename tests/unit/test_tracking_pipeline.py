@@ -203,3 +203,61 @@ def test_someone_stepping_in_front_stops_either_controller_and_it_resumes(scene,
     assert all(r.command.linear_mps == 0.0 and r.command.safety == "stop" for r, _ in blocked)
     assert all(followed_gt_id(r, t) in (1, None) for r, t in blocked)  # never him
     assert after[-1][0].command.linear_mps > 0.2 and not after[-1][0].command.safety
+
+
+def test_the_target_half_out_of_view_is_not_read_farther_in_a_real_bag():
+    """reenter.bag: the node's own pipeline and detector; where her box touches the image's
+    side, Eq. 5 alone puts her far beyond her true distance, the node does not."""
+    from person_following import params
+    from person_following.bagio import read_frames
+    from person_following.boxes import iou_tlwh
+    from person_following.detection import make_detector
+
+    p = params.resolve({})
+    pipe = params.pipeline(p, make_detector(params.detector_config(p)), params.calibration(p))
+    rows = []  # (true, Eq. 5, node) distance of side-cut views of her
+    bag = Path(__file__).resolve().parents[2] / "bags" / "reenter.bag"
+    for frame in read_frames(bag):
+        result = pipe.process(frame.frame_bgr, frame.stamp_ns / 1e9)
+        her = [q for q in frame.truth["people"] if q["target"] and q.get("box_tlwh")]
+        if result.target is None or not her:
+            continue
+        x, _, w, _ = box = result.target.detection.box_tlwh
+        if iou_tlwh(box, her[0]["box_tlwh"]) >= 0.3 and (x <= 4 or x + w >= 636):
+            rows.append(
+                (her[0]["distance_m"], pipe.calibration.distance_m(w), result.target.distance_m)
+            )
+    print("side-cut views (true, Eq. 5, node) m:", [tuple(round(v, 2) for v in r) for r in rows])
+    assert rows
+    assert max(eq5 / true for true, eq5, _ in rows) > 1.3  # what the paper's Eq. 5 says
+    # ... and the node errs near (the low-pass alone, without the head-row bound, read
+    # 2.57 and 2.53 m here for 2.5 m).
+    assert all(node <= true for true, _, node in rows)
+
+
+def test_with_pose_width_the_node_takes_the_arms_out_of_a_real_persons_width():
+    """The cameraman's hands on his camera widen his box (tests/data/closerange): with
+    ~pose_width the selected target's width comes from his keypoints, so Eq. 5 reads him
+    farther than the widened box says, and never nearer."""
+    from person_following import params
+    from person_following.detection import make_detector
+
+    photo = cv2.imread(str(Path(__file__).resolve().parents[1] / "data/closerange/cameraman.jpg"))
+    frame = cv2.resize(photo, (640, 480))
+    distances = {}
+    for pose in (False, True):
+        p = params.resolve({"pose_width": pose, "pose_every_n_frames": 1})
+        pipe = params.pipeline(p, make_detector(params.detector_config(p)), params.calibration(p))
+        assert (pipe.target_width is not None) == pose
+        for k in range(4):
+            result = pipe.process(frame, k / 15.0)
+        pipe.select(result.people[0].track_id)
+        for k in range(4, 12):
+            result = pipe.process(frame, k / 15.0)
+        assert result.target is not None
+        distances[pose] = result.target.distance_m
+    print(
+        "cameraman: box", round(distances[False], 2), "m, with keypoints", round(distances[True], 2)
+    )
+    assert distances[True] > 1.05 * distances[False]
+    assert distances[True] < 1.5 * distances[False]  # bounded: posewidth never below 0.7 x box
