@@ -15,18 +15,18 @@ and the follower calibrated on those frames (sim/rig.py):
 straight_away, proportional: in view 100 %, RMSE 0.07-0.14 m, min 1.23-1.35 m, 0 wrong;
     asserted in view >= 99 %, RMSE <= 0.25 m (the issue's 0.2 m plus room for a loaded
     machine), min >= 1.0 m, 0 wrong, following >= 80 %.
-crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.11-0.22 m (0.29 at
-    load 7), min to the target 1.28-1.34 m; woman_red (her line placed from the robot's
-    position, sim/scenarios.py) is stopped for (11-27 frames) and passes 1.04-1.11 m from
+crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.10-0.22 m (0.29 at
+    load 7), min to the target 1.25-1.34 m; woman_red (her line placed from the robot's
+    position, sim/scenarios.py) is stopped for (9-27 frames) and passes 0.94-1.11 m from
     the robot; asserted 0 wrong, in view >= 99 %, RMSE <= 0.3 m, min to the target >= 1.0
     m, a safety stop, nobody nearer than 0.72 m (personal space less the sim's step),
     following >= 60 %, and the bag's offline metrics equal the live ones.
-crossing, region: min to anyone 0.93-1.00 m, 145-151 stop frames, 0 wrong; asserted >= 0.72 m.
+crossing, region: min to anyone 0.93-1.00 m, 145-158 stop frames, 0 wrong; asserted >= 0.72 m.
 stop_in_front, proportional: min to her 0.80-1.04 m (once below 0.72 m in a test run, the
-    value not kept), while driving at her 0.80-1.05 m, to the target 1.31-1.36 m, 95-121
+    value not kept), while driving at her 0.76-1.05 m, to the target 1.29-1.36 m, 95-121
     stop frames; asserted driving at her >= 0.72 m, the target >= 1.0 m, a stop, and that
     it went on.
-straight_away, region: in view 100 %, RMSE 0.71 m (0.89-1.5 m at load 8-10), min 1.00 m;
+straight_away, region: in view 100 %, RMSE 0.71-0.77 m (0.89-1.5 at load 8-10), min 0.99 m;
     asserted in view >= 95 %, RMSE <= 1.0 m, min >= 0.72 m. The paper's bang-bang
     controller is kept as it is: it does not meet the RMSE target, and is not asked to.
 """
