@@ -22,7 +22,7 @@ crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.10-0.22 m (
     m, a safety stop, nobody nearer than 0.72 m (personal space less the sim's step),
     following >= 60 %, and the bag's offline metrics equal the live ones.
 crossing, region: min to anyone 0.93-1.00 m, 145-158 stop frames, 0 wrong; asserted >= 0.72 m.
-stop_in_front, proportional: min to her 0.80-1.04 m (once below 0.72 m in a test run, the
+stop_in_front, proportional: min to her 0.76-1.04 m (once below 0.72 m in a test run, the
     value not kept), while driving at her 0.76-1.05 m, to the target 1.29-1.36 m, 95-121
     stop frames; asserted driving at her >= 0.72 m, the target >= 1.0 m, a stop, and that
     it went on.
