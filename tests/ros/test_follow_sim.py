@@ -138,7 +138,7 @@ def test_someone_stopping_in_front_stops_the_robot_at_personal_space(ros: RosEnv
     print("stop_in_front / proportional:", m)
     # Never drove at her nearer than personal space less the sim's step. How near she
     # ends up is not asserted: she walks in from outside the view and stops where the
-    # scenario puts her (3.2 m, 0.35 m left), 0.77-1.04 m from the robot as it happens to
+    # scenario puts her (3.2 m, 0.35 m left), 0.76-1.04 m from the robot as it happens to
     # be then, once nearer than 0.72 m. Nor nearer the target than the proportional
     # controller's 1 m floor when it catches up with her at the end.
     assert m["min_distance_driving_at_others_m"] >= PERSONAL_SPACE_M - SIM_STEP_M
