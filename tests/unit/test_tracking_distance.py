@@ -260,3 +260,14 @@ def test_a_keypoint_width_replaces_the_box_width_for_eq5_only():
         assert f.update(arms_out, H, 0.2, image_width_px=640, pose_width_px=bad) == pytest.approx(
             CAL.distance_m(w + 80)
         )
+
+
+def test_a_box_stopping_just_short_of_the_bottom_is_not_a_whole_body():
+    """YOLO's box of legs cut by the image's bottom can end a few rows above it; her
+    learned width/height ratio times that cut height would read her far too far."""
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    for k in range(10):
+        f.update(box_at(2.5), H, k * 0.1)  # whole body: the ratio is learned
+    w = 450.0 * 0.5 / 1.1
+    short = (320 - w / 2, 30.0, w, 445.0)  # ends at row 475 of 480, legs cut
+    assert f.update(short, H, 1.1) == pytest.approx(1.1)

@@ -10,6 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
+# A detector's box of someone whose legs the image's bottom cuts ends up to 8 px above it
+# (YOLO's: rows 472-475 of 480 for woman_blue at 1.0-1.2 m): a bottom edge this near the
+# image's counts as cut there.
+BOTTOM_CUT_PX = 12.0
+
 
 def tlwh_to_xyah(box_tlwh: np.ndarray) -> np.ndarray:
     """(4,) tlwh px -> (4,) xyah."""

@@ -31,6 +31,8 @@ from collections import deque
 from collections.abc import Collection
 from dataclasses import dataclass
 
+from .boxes import BOTTOM_CUT_PX
+
 LEFT, MIDDLE, RIGHT = "left", "middle", "right"
 
 
@@ -334,9 +336,6 @@ SAFETY_NONE, SAFETY_SLOW, SAFETY_STOP = "", "slow", "stop"
 SAFETY_STEPS = 20  # candidate speeds tried between 0 and the wanted one
 SAFETY_SAMPLES = 10  # points of the next lookahead_s checked on the arc
 NEAR_M = 1.2  # Eq. 5 nearer than this, on a box cut at the bottom: the top row is checked
-# YOLO's box of someone whose legs the image's bottom cuts ends up to 8 px above it (472-475
-# of 480 for woman_blue at 1.0-1.2 m): a bottom this near the image's counts as cut there.
-BOTTOM_CUT_PX = 12.0
 STANDING_MPS = 0.3  # slower than this, someone lost from view near the robot is standing
 
 

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .boxes import BOTTOM_CUT_PX
 from .distance import Calibration
 from .tracker import TrackingError
 
@@ -48,7 +49,8 @@ class DistanceFilterConfig:
     width_tolerance: relative width deviation from the height's prediction still believed.
     aspect_window: views of the width/height ratio kept (median; bounded).
     min_aspect_views: views needed before the height may overrule the width.
-    edge_margin_px: a box edge this near an edge of the image is cut.
+    edge_margin_px: a box edge this near an edge of the image is cut ...
+    bottom_margin_px: ... and, for the whole-body check, a bottom edge this near the bottom.
     min_head_rise_px: a head fewer rows than this above the horizon gives no head-row distance
         (the head row's lever is the person's height above the lens: small for a tall lens).
     speed_window_s: the target's speed is the slope over this much of the newest samples.
@@ -62,6 +64,7 @@ class DistanceFilterConfig:
     aspect_window: int = 30
     min_aspect_views: int = 3
     edge_margin_px: float = 4.0
+    bottom_margin_px: float = BOTTOM_CUT_PX
     min_head_rise_px: float = 12.0
     speed_window_s: float = 0.8
     min_speed_samples: int = 3
@@ -207,9 +210,10 @@ class DistanceFilter:
     ) -> float:
         """The width Eq. 5 should use for ``box_tlwh`` (px), learning the aspect as it goes."""
         _, y, w, h = box_tlwh
+        # A box of legs cut by the image's bottom may stop a few rows short of it.
         whole_body = (
             y >= self.cfg.edge_margin_px
-            and y + h <= image_height_px - self.cfg.edge_margin_px
+            and y + h <= image_height_px - self.cfg.bottom_margin_px
             and h > 0
         )
         if not whole_body:
