@@ -15,6 +15,8 @@ run by onnxruntime. What the graph did around the network is done here:
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
@@ -72,26 +74,38 @@ class SsdLite:
     def __init__(self, cfg: DetectorConfig | None = None) -> None:
         self.cfg = cfg or DetectorConfig(detector="ssdlite")
         self.model_path = prepare_ssdlite()
-        self._session = make_session(self.model_path, self.cfg.threads)
+        self.grey_pass = bool(self.cfg.extra.get("grey_pass", False))
+        threads = self.cfg.threads or os.cpu_count() or 1
+        self._pool: ThreadPoolExecutor | None = None
+        if self.grey_pass and threads >= 2:
+            # One frame's two passes in parallel, each session on half the threads: this
+            # network hardly speeds up from 1 to 2 threads (9.5 ms vs ~11 alone), so two
+            # sessions side by side cost ~1.5x one pass instead of 2x.
+            threads //= 2
+            self._grey_session = make_session(self.model_path, threads)
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="ssdlite_grey")
+        self._session = make_session(self.model_path, threads)
+        if self._pool is None:
+            self._grey_session = self._session  # one thread: the passes take turns
         self._outputs = [*BOX_OUTPUTS, *CLASS_OUTPUTS]
         self._anchors = anchors_cyxhw()
         # score = sigmoid(logit) > confidence  <=>  logit > logit(confidence)
         conf = min(max(self.cfg.confidence, 1e-6), 1 - 1e-6)
         self._logit_min = math.log(conf / (1.0 - conf))
-        self.grey_pass = bool(self.cfg.extra.get("grey_pass", False))
 
     @property
     def backend(self) -> str:
         grey = "+grey" if self.grey_pass else ""
         return f"onnxruntime:{self.model_path.name}@{INPUT_PX}{grey}"
 
-    def heads(self, frame_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def heads(self, frame_bgr: np.ndarray, session=None) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
         """(box codes n x 4, pedestrian logits n) of every anchor for one frame."""
+        session = session or self._session
         blob = cv2.dnn.blobFromImage(
             frame_bgr, 2.0 / 255.0, (INPUT_PX, INPUT_PX), (127.5, 127.5, 127.5), swapRB=True
         )
         try:
-            outs = self._session.run(self._outputs, {PLACEHOLDER: blob})
+            outs = session.run(self._outputs, {PLACEHOLDER: blob})
         except Exception as exc:  # noqa: BLE001 - onnxruntime's error types are not public API
             raise DetectorError(f"detection failed: {exc}") from None
         half = len(outs) // 2
@@ -106,19 +120,26 @@ class SsdLite:
     def detect(self, frame_bgr: np.ndarray) -> list[Detection]:
         """People in ``frame_bgr`` (HxWx3 uint8), highest score first."""
         check_frame(frame_bgr)
-        found = self._decode(*self.heads(frame_bgr), frame_bgr.shape)
-        if self.grey_pass:
-            # The colour pass scores a grey-looking person in a colour scene low (the bags'
-            # man_grey 0.1-0.3); the same frame in grey-scale finds him. The grey pass only
-            # adds people: its boxes of people the colour pass found range worse.
-            grey = cv2.cvtColor(cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2GRAY), cv2.COLOR_GRAY2BGR)
-            extra = self._decode(*self.heads(grey), frame_bgr.shape)
-            found += [
-                g
-                for g in extra
-                if all(iou_tlwh(g.box_tlwh, c.box_tlwh) < self.cfg.nms for c in found)
-            ]
+        if not self.grey_pass:
+            return sorted_by_score(self._decode(*self.heads(frame_bgr), frame_bgr.shape))
+        # The colour pass scores a grey-looking person in a colour scene low (the bags'
+        # man_grey 0.1-0.3); the same frame in grey-scale finds him. The grey pass only
+        # adds people: its boxes of people the colour pass found range worse.
+        if self._pool is not None:
+            grey_future = self._pool.submit(self._grey_detections, frame_bgr)
+            found = self._decode(*self.heads(frame_bgr), frame_bgr.shape)
+            extra = grey_future.result()  # its DetectorError is raised here
+        else:
+            found = self._decode(*self.heads(frame_bgr), frame_bgr.shape)
+            extra = self._grey_detections(frame_bgr)
+        found += [
+            g for g in extra if all(iou_tlwh(g.box_tlwh, c.box_tlwh) < self.cfg.nms for c in found)
+        ]
         return sorted_by_score(found)
+
+    def _grey_detections(self, frame_bgr: np.ndarray) -> list[Detection]:
+        grey = cv2.cvtColor(cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2GRAY), cv2.COLOR_GRAY2BGR)
+        return self._decode(*self.heads(grey, self._grey_session), frame_bgr.shape)
 
     def _decode(self, codes: np.ndarray, logits: np.ndarray, shape: tuple) -> list[Detection]:
         """The anchors' boxes above the threshold, after NMS, in a frame of ``shape``."""
