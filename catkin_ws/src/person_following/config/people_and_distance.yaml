@@ -34,7 +34,7 @@ letterbox: false            # onnxruntime only: true = keep the aspect (640x480 
                             # faster, boxes shift a few px); false = stretch to square as cv2.dnn does
 grey_pass: true             # ssdlite only: true = also run the model on the frame in grey-scale and
                             # merge the two (finds people the colour pass scores low, such as the
-                            # bags' grey-scale man_grey) at twice the detection cost
+                            # bags' grey-scale man_grey) at ~1.5x the detection cost (run side by side)
 
 # --- distance: d* = w*f/Bx (paper Eq. 5) ---
 calibration: ""             # calibration YAML written by `calibrate`; "" = the detector's own:
