@@ -162,8 +162,13 @@ async def _station_says(port: int, messages: list[dict]) -> dict:
     state = json.loads(await conn.read_message())  # sent on connect
     for msg in messages:
         conn.write_message(json.dumps(msg))
+        # The station also pushes its state at a rate: only the state after the request's
+        # "ok" (the station broadcasts it then) shows the request's effect.
+        while (reply := json.loads(await conn.read_message()))["type"] == "state":
+            pass
+        assert reply["type"] == "ok", reply
         while (reply := json.loads(await conn.read_message()))["type"] != "state":
-            assert reply["type"] == "ok", reply
+            pass
         state = reply
     conn.close()
     return state

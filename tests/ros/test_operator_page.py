@@ -23,6 +23,7 @@ from rostools import MegaSim, Recorder
 pytestmark = pytest.mark.ros
 
 BAG = ROOT / "bags" / "distractor_middle.bag"
+CLICK_ATTEMPTS = 3
 TOKEN = "test-token-0123456789abcdef"
 MOVING_MPS = 0.03  # a wheel faster than this turns; slower is stopped
 STOP_WITHIN_S = 0.5  # the bound for a page that goes away while driving
@@ -144,24 +145,36 @@ def test_clicking_a_person_makes_that_track_the_target(chain: Chain, page) -> No
     try:
         wait_for(lambda: states.since(0), 10)
         current = json.loads(states.since(0)[-1].data)["id"]
-        # The one not followed now, so the click has to change something.
-        person = _standing_person(current)
         img = page.find_element("id", "video")
         natural_w, shown_w = page.execute_script(
             "const i = arguments[0]; return [i.naturalWidth, i.clientWidth];", img
         )
         scale = shown_w / natural_w
-        left, top, width, height = person["box"]
-        cx, cy = (left + width / 2) * scale, (top + height / 2) * scale
-        rect = img.rect
-        ActionChains(page).move_to_element_with_offset(
-            img, int(cx - rect["width"] / 2), int(cy - rect["height"] / 2)
-        ).click().perform()
-        t0 = time.monotonic()
-        wait_for(
-            lambda: any(json.loads(m.data)["id"] == person["track_id"] for m in states.since(t0)),
-            10,
-        )
+        # The replayed people walk on between the frame the click aims at and the one the
+        # station looks it up in, so a click may find nobody (404). Up to three clicks, each
+        # on someone standing still now; one of them must make that track the target.
+        for _ in range(CLICK_ATTEMPTS):
+            # The one not followed now, so the click has to change something.
+            person = _standing_person(current)
+            left, top, width, height = person["box"]
+            cx, cy = (left + width / 2) * scale, (top + height / 2) * scale
+            rect = img.rect
+            ActionChains(page).move_to_element_with_offset(
+                img, int(cx - rect["width"] / 2), int(cy - rect["height"] / 2)
+            ).click().perform()
+            t0 = time.monotonic()
+            try:
+                wait_for(
+                    lambda tid=person["track_id"], t0=t0: any(
+                        json.loads(m.data)["id"] == tid for m in states.since(t0)
+                    ),
+                    5,
+                )
+                break
+            except AssertionError:
+                continue
+        else:
+            raise AssertionError(f"{CLICK_ATTEMPTS} clicks on a standing person selected nobody")
         wait_for(
             lambda: (
                 page.execute_script("return window.operator.state.target.id") == person["track_id"]
