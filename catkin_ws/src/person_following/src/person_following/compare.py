@@ -412,8 +412,8 @@ def markdown(rows: list[Row]) -> str:
         "frames (one target standing neutral, posewidth learning as the node would), "
         "how many the keypoints change, and by how much at most. "
         f"ms: detect() alone, {THREADS} threads, 640x480 (+pose: with the keypoints in "
-        "the widest box). The sweep's Eq. 5 takes every row's widest box width: +pose "
-        "ranges the sweep as its detector does until posewidth is wired into the node.",
+        "the widest box). The sweep's Eq. 5 takes every row's widest box width (+pose: "
+        "the node's _pose_width:=true would change the widths counted above).",
         "",
         "Backends: " + "; ".join(f"{r.name} = `{r.backend}`" for r in rows) + ".",
     ]
