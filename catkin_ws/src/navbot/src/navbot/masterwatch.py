@@ -144,17 +144,19 @@ def restart_process() -> NoReturn:
 
 def supervise(
     caller_id: str,
-    on_lost: Callable[[str], None],
-    on_back: Callable[[], None],
     before_restart: Callable[[], None],
     log: Callable[[str], object],
+    on_lost: Callable[[str], None] | None = None,
+    on_back: Callable[[], None] | None = None,
     master_uri: str | None = None,
     period_s: float = DEFAULT_PERIOD_S,
 ) -> MasterWatch:
     """Watch the master of this node (``caller_id``, e.g. rospy.get_name()) from now on.
 
-    ``log`` gets one line per event. On a new master ``before_restart()`` runs on the watch
-    thread, then the process re-executes itself. Returns the running watch.
+    ``log`` gets one line per event; ``on_lost``/``on_back`` (None = nothing but the log
+    line) are for nodes that drive the wheels and must hold them while the master is gone.
+    On a new master ``before_restart()`` runs on the watch thread, then the process
+    re-executes itself. Returns the running watch.
     """
     if master_uri is None:
         import rosgraph  # the same lookup as rospy's (ROS_MASTER_URI, __master:=)
@@ -165,10 +167,12 @@ def supervise(
     def on_event(event: str) -> None:
         if event == LOST:
             log(f"ROS master {uri} is gone; holding the robot stopped until it is back")
-            on_lost("ROS master gone")
+            if on_lost is not None:
+                on_lost("ROS master gone")
         elif event == BACK:
             log(f"ROS master {uri} answers again (the same one); resuming")
-            on_back()
+            if on_back is not None:
+                on_back()
         else:
             log(f"a new ROS master at {uri} (restarted); stopping and restarting this node")
             before_restart()

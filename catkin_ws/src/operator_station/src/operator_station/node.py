@@ -215,10 +215,9 @@ def main() -> int:
         station.page_left(time.monotonic())
 
     rospy.on_shutdown(stop)
+    # While the master is gone navbot and the follower hold the wheels: only the log here.
     masterwatch.supervise(
         rospy.get_name(),
-        on_lost=lambda _why: None,  # navbot and the follower hold the wheels stopped
-        on_back=lambda: None,
         before_restart=before_restart,
         log=lambda text: rospy.logwarn("operator_station: %s", text),
     )

@@ -95,8 +95,6 @@ def main() -> int:
     # node registers afresh (the follower holds the robot stopped meanwhile: no frames).
     masterwatch.supervise(
         rospy.get_name(),
-        on_lost=lambda _why: None,
-        on_back=lambda: None,
         before_restart=source.stop,
         log=lambda text: rospy.logwarn("camera: %s", text),
     )
