@@ -120,6 +120,10 @@ CARRY_PREFIX = "ROBOT_MASTERWATCH_CARRY_"
 re-executed process under this prefix: the process that replaces this one reads it once."""
 
 
+ESTOP_CARRY = "estop"
+"""The key under which every node carries an engaged e-stop ("1") across a restart."""
+
+
 def carry(key: str, value: str) -> None:
     """Hand ``value`` to the process that replaces this one at restart ("" = nothing)."""
     name = CARRY_PREFIX + key.upper()

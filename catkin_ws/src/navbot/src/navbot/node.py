@@ -541,7 +541,7 @@ def main() -> int:
         return 1
     rospy.loginfo("navbot: parameters %s", config)
     bridge = NavbotBridge(config)
-    if masterwatch.carried("estop"):
+    if masterwatch.carried(masterwatch.ESTOP_CARRY):
         # Engaged when roscore restarted: the new master has not heard of it (the station's
         # latched /estop was the old master's), so it holds until /estop false comes again.
         bridge.hold(ESTOP_HOLD)
@@ -558,7 +558,7 @@ def main() -> int:
         # A new master: stop the board and leave the port as at shutdown, so that the
         # process that replaces this one opens it afresh.
         bridge.hold(MASTER_HOLD)
-        masterwatch.carry("estop", "1" if bridge.held(ESTOP_HOLD) else "")
+        masterwatch.carry(masterwatch.ESTOP_CARRY, "1" if bridge.held(ESTOP_HOLD) else "")
         on_shutdown()
 
     # The serial loop runs on its own thread so that the SIGINT handler (rospy's shutdown,

@@ -23,6 +23,7 @@ from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
 from navbot import masterwatch
 from navbot.node import ESTOP_TOPIC
 from navbot.ratelog import RateLimitedLog
+from navbot.rosparams import private_params
 from person_following.arbitration import OPERATOR_CMD_TOPIC, OPERATOR_MODE_TOPIC
 from person_following.frames import FrameError, decode_raw
 from sensor_msgs.msg import Image
@@ -115,13 +116,8 @@ class VideoFeed:
 
 
 def read_config() -> OperatorConfig:
-    prefix = rospy.get_name() + "/"
-    given = {
-        n[len(prefix) :]: rospy.get_param(n)
-        for n in rospy.get_param_names()
-        if n.startswith(prefix) and "/" not in n[len(prefix) :]
-    }
-    return validate(given)
+    """Private parameters over the config defaults, checked (ConfigError names a bad one)."""
+    return validate(private_params())
 
 
 def _subscribe_telemetry(cfg: OperatorConfig, tel: Telemetry) -> None:
@@ -175,7 +171,7 @@ def main() -> int:
     tel = Telemetry(cfg.link_timeout_s)
     teleop = Teleop(cfg.manual_max_linear_mps, cfg.manual_max_angular_rps, cfg.manual_timeout_s)
     station = Station(RosOutputs(cfg.follower), teleop, tel)
-    if masterwatch.carried("estop"):
+    if masterwatch.carried(masterwatch.ESTOP_CARRY):
         # Engaged before roscore restarted: latch it again on the new master.
         station.apply(Request("estop"), time.monotonic())
     video = LatestJpeg(cfg.jpeg_quality, cfg.max_fps)
@@ -210,7 +206,7 @@ def main() -> int:
     def before_restart() -> None:
         # The new master knows none of our topics: re-executed, we register afresh, with
         # the same e-stop and token.
-        masterwatch.carry("estop", "1" if station.estop else "")
+        masterwatch.carry(masterwatch.ESTOP_CARRY, "1" if station.estop else "")
         masterwatch.carry("token", "" if cfg.token else token)
         station.page_left(time.monotonic())
 

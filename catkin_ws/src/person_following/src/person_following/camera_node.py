@@ -16,6 +16,7 @@ import numpy as np
 import rospy
 from navbot import masterwatch
 from navbot.ratelog import RateLimitedLog
+from navbot.rosparams import private_params
 from sensor_msgs.msg import CompressedImage
 
 from .frames import FrameError, encode_jpeg
@@ -55,14 +56,7 @@ class JpegPublisher:
 
 def read_config():  # noqa: ANN201 - source.CameraConfig
     """Private parameters over config/camera.yaml, checked (SourceError names a bad one)."""
-    prefix = rospy.get_name() + "/"
-    names = set(camera_defaults())
-    given = {
-        n[len(prefix) :]: rospy.get_param(n)
-        for n in rospy.get_param_names()
-        if n.startswith(prefix) and ("/" not in n[len(prefix) :] or n[len(prefix) :] in names)
-    }
-    return camera_config(given)
+    return camera_config(private_params(nested=camera_defaults()))
 
 
 def main() -> int:

@@ -39,6 +39,7 @@ from navbot.node import ESTOP_TOPIC
 from navbot.node import load_defaults as navbot_defaults
 from navbot.odometry import plausible_speed, speed_bound_mps
 from navbot.ratelog import RateLimitedLog, reason_of
+from navbot.rosparams import private_params
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Bool, Empty, Int32, String
 
@@ -383,14 +384,7 @@ class PeopleAndDistance:
 
 def read_params() -> dict:
     """Private parameters over the config/ defaults, checked; ParamError names a bad one."""
-    names = params.defaults()
-    prefix = rospy.get_name() + "/"
-    given = {
-        n[len(prefix) :]: rospy.get_param(n)
-        for n in rospy.get_param_names()
-        if n.startswith(prefix)
-    }
-    p = params.resolve({k: v for k, v in given.items() if k in names or "/" not in k})
+    p = params.resolve(private_params(nested=params.defaults()))
     params.validate(p)
     return p
 
@@ -409,13 +403,13 @@ def main() -> int:
     rospy.loginfo(
         "people_and_distance: parameters %s", ", ".join(f"{k}={v!r}" for k, v in sorted(p.items()))
     )
-    if masterwatch.carried("estop"):
+    if masterwatch.carried(masterwatch.ESTOP_CARRY):
         # Engaged when roscore restarted; the new master never heard the station's latch.
         node.arbiter.set_estop(True)
         rospy.logwarn("people_and_distance: emergency stop ON (engaged before the master restart)")
 
     def before_restart() -> None:
-        masterwatch.carry("estop", "1" if node.arbiter.estop else "")
+        masterwatch.carry(masterwatch.ESTOP_CARRY, "1" if node.arbiter.estop else "")
         node.shutdown()
 
     rospy.on_shutdown(node.shutdown)

@@ -31,6 +31,7 @@ import cv2
 import rospy
 import yaml
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, Vector3Stamped
+from navbot.rosparams import private_params
 from sensor_msgs.msg import CompressedImage
 from std_msgs.msg import String
 
@@ -335,13 +336,8 @@ class FollowSim:
 
 
 def read_config() -> sim_config.SimConfig:
-    prefix = rospy.get_name() + "/"
-    given = {
-        n[len(prefix) :]: rospy.get_param(n)
-        for n in rospy.get_param_names()
-        if n.startswith(prefix) and "/" not in n[len(prefix) :]
-    }
-    return sim_config.resolve(given)
+    """Private parameters over the sim's defaults, checked (ConfigError names a bad one)."""
+    return sim_config.resolve(private_params())
 
 
 def main() -> int:
