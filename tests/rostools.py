@@ -117,7 +117,18 @@ class Recorder:
 
         self.lock = threading.Lock()
         self.msgs: deque[tuple[float, object]] = deque(maxlen=maxlen)
+        self.topic, self.cls = topic, cls
         self.sub = rospy.Subscriber(topic, cls, self._cb, queue_size=100)
+
+    def resubscribe(self) -> None:
+        """Subscribe afresh (the messages kept stay). Once in a CI run, a subscription made
+        right after this process had unregistered one of the same topic heard nothing for
+        20 s while navbot was publishing (its log had the handshake done); rospy connects
+        a subscriber to publishers in a thread of its own, which a fresh one restarts."""
+        import rospy
+
+        self.sub.unregister()
+        self.sub = rospy.Subscriber(self.topic, self.cls, self._cb, queue_size=100)
 
     def _cb(self, msg: object) -> None:
         with self.lock:

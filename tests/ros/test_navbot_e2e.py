@@ -122,7 +122,13 @@ def rig(ros: RosEnv):
     speed = Recorder("/speed", Vector3Stamped)
     odom = Recorder("/odom", Odometry)
     try:
-        wait_for(lambda: speed.msgs, 20.0)  # handshake and time sync done, speed flowing
+        # Handshake and time sync done, speed flowing. navbot handshakes in ~60 ms; once in
+        # a CI run this process's /speed subscription then heard nothing for 20 s.
+        try:
+            wait_for(lambda: speed.msgs, 10.0)
+        except AssertionError:
+            speed.resubscribe()
+            wait_for(lambda: speed.msgs, 10.0)
         yield ros, sim, navbot, cmd, speed, odom
         # Clean shutdown is part of the contract: SIGINT -> zero Twist, tx-stop, exit 0.
         if navbot.poll() is None:
