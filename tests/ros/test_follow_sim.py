@@ -22,10 +22,12 @@ crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.10-0.22 m (
     m, a safety stop, nobody nearer than 0.72 m (personal space less the sim's step),
     following >= 60 %, and the bag's offline metrics equal the live ones.
 crossing, region: min to anyone 0.93-1.00 m, 145-158 stop frames, 0 wrong; asserted >= 0.72 m.
-stop_in_front, proportional: min to her 0.76-1.04 m (once below 0.72 m in a test run, the
-    value not kept), while driving at her 0.76-1.05 m, to the target 1.29-1.36 m, 95-121
-    stop frames; asserted driving at her >= 0.72 m, the target >= 1.0 m, a stop, and that
-    it went on.
+stop_in_front, proportional: since people other than the target are ranged as narrower
+    (SafetyConfig.others_width_ratio 0.75), min to her 0.94-1.03 m, driving at her
+    0.94-1.04 m over five runs (before: 0.69-0.76 m: Eq. 5 read her, 14 % narrower than the
+    target's calibration, ~0.1 m too far, and the robot crept up to "0.8 m"), to the
+    target 1.33-1.34 m, 105-129 stop frames; asserted driving at her >= 0.72 m, the target
+    >= 1.0 m, a stop, and that it went on.
 straight_away, region: in view 100 %, RMSE 0.71-0.77 m (0.89-1.5 at load 8-10), min 0.99 m;
     asserted in view >= 95 %, RMSE <= 1.0 m, min >= 0.72 m. The paper's bang-bang
     controller is kept as it is: it does not meet the RMSE target, and is not asked to.
@@ -33,6 +35,7 @@ straight_away, region: in view 100 %, RMSE 0.71-0.77 m (0.89-1.5 at load 8-10), 
 
 from __future__ import annotations
 
+import math
 import time
 
 import pytest
@@ -44,6 +47,12 @@ from person_following.sim.metrics import compute, load_bag
 pytestmark = pytest.mark.ros
 PERSONAL_SPACE_M = 0.8  # the follower's ~personal_space_m default
 SIM_STEP_M = 0.08  # one frame of the fastest walker (1.2 m/s at 15 Hz)
+
+
+def nearest(m: dict, key: str) -> float:
+    """A min-distance metric, m; the JSON's None (no such moment: it never drove at anyone
+    in its path) is infinitely far."""
+    return math.inf if m[key] is None else m[key]
 
 
 class Last:
@@ -123,7 +132,7 @@ def test_crossing_proportional_never_follows_the_distractors(ros: RosEnv, tmp_pa
     # sim's step, whoever walks into whom.
     assert m["safety_stop_frames"] >= 1
     assert m["min_distance_any_m"] >= PERSONAL_SPACE_M - SIM_STEP_M
-    assert m["min_distance_driving_at_m"] >= PERSONAL_SPACE_M - SIM_STEP_M
+    assert nearest(m, "min_distance_driving_at_m") >= PERSONAL_SPACE_M - SIM_STEP_M
     assert m["following_fraction"] >= 0.6
 
 
@@ -136,17 +145,15 @@ def test_someone_stopping_in_front_stops_the_robot_at_personal_space(ros: RosEnv
     pose = Last("/sim/robot_pose", PoseStamped)
     m = rig.run(ros, "stop_in_front", "proportional", output_dir=tmp_path)
     print("stop_in_front / proportional:", m)
-    # Never drove at her nearer than personal space less the sim's step. How near she
-    # ends up is not asserted: she walks in from outside the view and stops where the
-    # scenario puts her (3.2 m, 0.35 m left), 0.76-1.04 m from the robot as it happens to
-    # be then, once nearer than 0.72 m. Nor nearer the target than the proportional
-    # controller's 1 m floor when it catches up with her at the end.
-    # Driving at her: 0.76 m in most runs, 0.69 m in one fresh-clone CI run (she walks
-    # into the path from the side at 1 m/s while the robot drives on for its reaction
-    # time), so the issue's 0.72 m is not held in every run; this bounds the miss.
-    assert m["min_distance_driving_at_others_m"] >= PERSONAL_SPACE_M - SIM_STEP_M - 0.12
+    # Never drove at her nearer than personal space less the sim's step (0.94-1.04 m over
+    # five runs; None when it never drove while she was in its path). How near she ends
+    # up is not asserted: she walks in from outside the view and stops where the scenario
+    # puts her (3.2 m, 0.35 m left), wherever the robot happens to be then. Nor nearer
+    # the target than the proportional controller's 1 m floor when it catches up with
+    # her at the end.
+    assert nearest(m, "min_distance_driving_at_others_m") >= PERSONAL_SPACE_M - SIM_STEP_M
     assert m["min_distance_target_m"] >= 1.0
-    assert m["safety_stop_frames"] >= 10 and m["safety_slow_frames"] >= 1  # measured 59 / 10
+    assert m["safety_stop_frames"] >= 10 and m["safety_slow_frames"] >= 1  # measured 105-129 / 3-22
     assert m["wrong_person_frames"] == 0 and m["in_view_fraction"] >= 0.99
     # It drove on after her when the way was clear: past where woman_red stood (x 3.2).
     assert pose.msg is not None and pose.msg.pose.position.x > 3.6

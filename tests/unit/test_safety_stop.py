@@ -93,7 +93,8 @@ def test_bad_safety_values_are_refused(field):
 
 
 @pytest.mark.parametrize(
-    ("name", "value"), [("personal_space_m", -0.5), ("safety_lookahead_s", 0.0)]
+    ("name", "value"),
+    [("personal_space_m", -0.5), ("safety_lookahead_s", 0.0), ("safety_others_width_ratio", 1.5)],
 )
 def test_bad_safety_parameters_are_named(name, value):
     p = params.resolve({name: value})

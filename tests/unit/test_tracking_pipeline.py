@@ -6,7 +6,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from person_following.control import ProportionalConfig, ProportionalController, RegionController
+from person_following.control import (
+    ProportionalConfig,
+    ProportionalController,
+    RegionController,
+    SafetyConfig,
+)
 from person_following.detection import Detection
 from person_following.distance import Calibration
 from person_following.pipeline import Pipeline, TrackingConfig
@@ -45,7 +50,7 @@ def scene():
     return SceneRenderer(bg, CAMERA, seed=1), cast
 
 
-def run(scene, people_per_frame, controller=None, tracking=None, select_at=None):
+def run(scene, people_per_frame, controller=None, tracking=None, select_at=None, safety=None):
     renderer, cast = scene
     det = TruthDetector()
     pipe = Pipeline(
@@ -54,6 +59,7 @@ def run(scene, people_per_frame, controller=None, tracking=None, select_at=None)
         controller or ProportionalController(),
         tracking or TrackingConfig(),
         regions=RegionController(),
+        safety=safety,
     )
     results = []
     for k, people in enumerate(people_per_frame):
@@ -203,6 +209,21 @@ def test_someone_stepping_in_front_stops_either_controller_and_it_resumes(scene,
     assert all(r.command.linear_mps == 0.0 and r.command.safety == "stop" for r, _ in blocked)
     assert all(followed_gt_id(r, t) in (1, None) for r, t in blocked)  # never him
     assert after[-1][0].command.linear_mps > 0.2 and not after[-1][0].command.safety
+
+
+@pytest.mark.parametrize(("ratio", "stops"), [(0.75, True), (1.0, False)])
+def test_someone_else_is_ranged_as_a_narrower_person_the_safe_side(scene, ratio, stops):
+    """Eq. 5 has the target's calibrated width; anyone else may be narrower (a child) and
+    would read farther than they are. man_grey, as wide as the calibration, stands 1.25 m
+    ahead in the path: read as he is, the robot drives on at him, slowed to 0.3 m/s; read
+    as a person 0.75 times as wide (the default), 0.94 m: it stops."""
+    target = ("woman_blue", -0.3, 3.0, 1)
+    frames = [[target]] * 30 + [[target, ("man_grey", 0.1, 1.25, 3)]] * 15
+    _, results = run(scene, frames, safety=SafetyConfig(others_width_ratio=ratio))
+    blocked = [r.command for r, _ in results[35:]]
+    assert all(c.safety == "stop" and c.linear_mps == 0.0 for c in blocked) == stops
+    assert all(c.safety == "slow" and c.linear_mps > 0.2 for c in blocked) == (not stops)
+    assert results[-1][0].target is not None and results[-1][0].target.distance_m > 2.5
 
 
 def test_the_target_half_out_of_view_is_not_read_farther_in_a_real_bag():

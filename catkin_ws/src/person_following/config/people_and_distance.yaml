@@ -90,6 +90,9 @@ safety_person_height_m: 1.55  # side (Eq. 5 reads it too far) also gets a distan
                             # nearer one counts (a taller person reads nearer: the safe side)
 safety_reaction_s: 0.5      # frame to wheels (detector, serial, motor PID): the robot drives on this long
                             # at its measured speed before a cut acts, so the check starts from there
+safety_others_width_ratio: 0.75  # everyone but the target is ranged as if this much narrower than the
+                            # calibrated width: Eq. 5 reads a narrower person farther than they are
+                            # (a 0.3 m child 35 % too far against 0.406 m); nearer is the safe side
 
 # --- tracking and the target ---
 target_policy: lock         # lock = follow one chosen person (auto-lock below, or ~select); nearest = the

@@ -359,6 +359,9 @@ class SafetyConfig:
         side), and the nearer of the two is used. edge_margin_px: what counts as cut.
     reaction_s: frame to wheels: before a cut takes effect the robot drives on this long at
         its measured speed (camera, detector, serial line, motor PID), so the path starts there.
+    others_width_ratio: Eq. 5 has one calibrated width, the target's; someone narrower reads
+        farther than they are (woman_red 15 % against woman_blue, a 0.3 m child 35 % against
+        0.406 m). Everyone but the target is ranged as if this fraction of that width: nearer.
     """
 
     personal_space_m: float = 0.8
@@ -377,6 +380,7 @@ class SafetyConfig:
     person_height_m: float = 1.55
     reaction_s: float = 0.5
     edge_margin_px: float = 4.0
+    others_width_ratio: float = 0.75
 
     def __post_init__(self) -> None:
         _check("personal_space_m", self.personal_space_m, 0.0, 10.0)
@@ -395,6 +399,7 @@ class SafetyConfig:
         _check("person_height_m", self.person_height_m, 0.0, 3.0)
         _check("edge_margin_px", self.edge_margin_px, 0.0, 100.0)
         _check("reaction_s", self.reaction_s, 0.0, 2.0)
+        _check("others_width_ratio", self.others_width_ratio, 0.1, 1.0)
 
     @property
     def half_width_m(self) -> float:

@@ -42,6 +42,7 @@ _PARAM_OF_FIELD = {
     "lookahead_s": "safety_lookahead_s",
     "person_height_m": "safety_person_height_m",
     "reaction_s": "safety_reaction_s",
+    "others_width_ratio": "safety_others_width_ratio",
     # The tracker's thresholds are the detector's: name what the user typed.
     "high_score": "confidence",
     "low_score": "track_low_confidence",
@@ -243,6 +244,7 @@ def safety_config(p: dict[str, Any]) -> SafetyConfig:
             camera_height_m=p["camera_height_m"],
             person_height_m=p["safety_person_height_m"],
             reaction_s=p["safety_reaction_s"],
+            others_width_ratio=p["safety_others_width_ratio"],
         )
     except ControlError as exc:
         raise _named(exc) from None

@@ -208,6 +208,7 @@ class Pipeline:
         command = self._safe(
             self._command(target, status, stamp_s),
             people + untracked,
+            target,
             stamp_s,
             robot_speed_mps,
             frame_bgr.shape,
@@ -245,7 +246,7 @@ class Pipeline:
         else:
             command = self.controller.command(target.detection.center_x, target.distance_m)
             state = "following"
-        command = self._safe(command, people, stamp_s, robot_speed_mps, frame_bgr_shape)
+        command = self._safe(command, people, target, stamp_s, robot_speed_mps, frame_bgr_shape)
         t2 = time.perf_counter()
         # The followed person first, as `estimate` prints them.
         people.sort(key=lambda p: p is not target)
@@ -310,17 +311,20 @@ class Pipeline:
         self,
         command: Command,
         people: list[Person],
+        target: Person | None,
         stamp_s: float,
         robot_speed_mps: float,
         shape: tuple,
     ) -> Command:
-        """``command`` cut so that it drives at nobody in view (control.safe_command)."""
+        """``command`` cut so that it drives at nobody in view (control.safe_command). The
+        target is ranged by her own filter; the others by Eq. 5 as narrower people."""
         size = (shape[1], shape[0])
         f = self.calibration.focal_length_px
         near = []
         at_side = set()
         for p in people:
-            d = obstacle_distance_m(p.detection.box_tlwh, p.distance_m, size, f, self.safety)
+            eq5_m = p.distance_m if p is target else p.distance_m * self.safety.others_width_ratio
+            d = obstacle_distance_m(p.detection.box_tlwh, eq5_m, size, f, self.safety)
             # The lateral offset scales with the distance (offset px x d / f).
             lateral = p.lateral_m * d / p.distance_m if p.distance_m > 0 else p.lateral_m
             near.append((p.track_id, d, lateral))

@@ -109,6 +109,7 @@ class Metrics:
     min_distance_any_m: float = math.inf
     min_distance_driving_at_m: float = math.inf
     min_distance_driving_at_others_m: float = math.inf  # the same, people other than her
+    driving_at_others_t_s: float | None = None  # when (s into the run) that was
     final_distance_m: float = math.nan
     occlusions: int = 0
     reacquire_s: list[float | None] = field(default_factory=list)
@@ -207,10 +208,9 @@ def compute(
             pr = relative(f.robot, p.x_m, p.y_m)
             if driving and pr.forward_m > 0 and abs(pr.lateral_m) <= PATH_HALF_WIDTH_M:
                 m.min_distance_driving_at_m = min(m.min_distance_driving_at_m, pr.range_m)
-                if not p.target:
-                    m.min_distance_driving_at_others_m = min(
-                        m.min_distance_driving_at_others_m, pr.range_m
-                    )
+                if not p.target and pr.range_m < m.min_distance_driving_at_others_m:
+                    m.min_distance_driving_at_others_m = pr.range_m
+                    m.driving_at_others_t_s = f.t_s - times[0]
         if k + 1 < len(truth):
             nxt = truth[k + 1].target
             dt = times[k + 1] - times[k]
