@@ -36,7 +36,7 @@ from nav_msgs.msg import Odometry as OdometryMsg
 from roslib.message import get_message_class
 from std_msgs.msg import Bool
 
-from navbot import masterwatch, odometry
+from navbot import checks, masterwatch, odometry
 from navbot.command import CommandGate, send_period_s
 from navbot.host import MAX_ENDPOINTS, Endpoint, RosserialHost
 from navbot.protocol import (
@@ -109,11 +109,7 @@ def load_defaults(path: Path = CONFIG_FILE) -> dict[str, Any]:
 
 
 def _positive_number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"~{name} must be a number, got {value!r}")
-    if not (math.isfinite(value) and value > 0):
-        raise ConfigError(f"~{name} must be a finite number > 0, got {value!r}")
-    return float(value)
+    return checks.number(f"~{name}", value, 0.0, math.inf, ConfigError, low_open=True)
 
 
 def _name(name: str, value: Any) -> str:

@@ -18,7 +18,6 @@ The analysis is :mod:`navbot.bringup` (pure functions, unit-tested); this module
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import sys
@@ -35,7 +34,7 @@ import yaml
 from geometry_msgs.msg import Twist
 from roslib.message import get_message_class
 
-from navbot import bringup
+from navbot import bringup, checks
 from navbot.bringup import BringupError, FirmwareConfig, Sample, Seen, Segment
 from navbot.host import Endpoint, RosserialHost
 from navbot.mega_sim import repo_root
@@ -119,11 +118,7 @@ def parse_private_args(argv: Sequence[str]) -> dict[str, Any]:
 
 
 def _number(name: str, value: Any, low: float, high: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise SelftestError(f"~{name} must be a number, got {value!r}")
-    if not low <= value <= high:
-        raise SelftestError(f"~{name} must be in {low:g}..{high:g}, got {value!r}")
-    return float(value)
+    return checks.number(f"~{name}", value, low, high, SelftestError)
 
 
 def _flag(name: str, value: Any) -> bool:

@@ -15,8 +15,9 @@ Anything else raises RequestError with an HTTP-like status and changes nothing.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
+
+from navbot import checks
 
 MAX_REQUEST_BYTES = 512
 MODES = ("follow", "manual")
@@ -42,12 +43,7 @@ class Request:
 
 
 def _number(obj: dict, key: str, low: float, high: float) -> float:
-    value = obj.get(key)
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise RequestError(f"{key!r} must be a number")
-    if not low <= value <= high:
-        raise RequestError(f"{key!r} must be in [{low:g}, {high:g}]")
-    return float(value)
+    return checks.number(repr(key), obj.get(key), low, high, RequestError)
 
 
 def parse(text: str | bytes) -> Request:

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from navbot import checks
 
 PACKAGE_DIR = Path(__file__).resolve().parents[2]
 DEFAULTS_FILE = PACKAGE_DIR / "config" / "operator_station.yaml"
@@ -48,17 +49,11 @@ def defaults() -> dict[str, Any]:
 
 
 def _number(name: str, value: Any, low: float, high: float = math.inf) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(f"~{name} must be a number, got {value!r}")
-    if not low < value <= high:
-        raise ConfigError(f"~{name} must be in ({low:g}, {high:g}], got {value!r}")
-    return float(value)
+    return checks.number(f"~{name}", value, low, high, ConfigError, low_open=True)
 
 
 def _integer(name: str, value: Any, low: int, high: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise ConfigError(f"~{name} must be an integer in [{low}, {high}], got {value!r}")
-    return value
+    return checks.integer(f"~{name}", value, low, high, ConfigError)
 
 
 def validate(given: dict[str, Any]) -> OperatorConfig:

@@ -31,6 +31,8 @@ from collections import deque
 from collections.abc import Collection
 from dataclasses import dataclass
 
+from navbot import checks
+
 from .boxes import BOTTOM_CUT_PX
 
 LEFT, MIDDLE, RIGHT = "left", "middle", "right"
@@ -58,9 +60,7 @@ STOP = Command(0.0, 0.0, "stop")
 
 
 def _check(name: str, value: float, low: float, high: float) -> float:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= high):
-        raise ControlError(f"{name} must be a number in [{low}, {high}], got {value!r}")
-    return float(value)
+    return checks.number(name, value, low, high, ControlError)
 
 
 @dataclass(frozen=True)

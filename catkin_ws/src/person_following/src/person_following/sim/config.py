@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import yaml
+from navbot import checks
 
 from . import scenarios
 
@@ -66,17 +66,11 @@ def defaults() -> dict[str, Any]:
 
 
 def _number(name: str, value: Any, low: float, high: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(f"~{name} must be a number, got {value!r}")
-    if not low <= value <= high:
-        raise ConfigError(f"~{name} must be in [{low:g}, {high:g}], got {value!r}")
-    return float(value)
+    return checks.number(f"~{name}", value, low, high, ConfigError)
 
 
 def _integer(name: str, value: Any, low: int, high: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise ConfigError(f"~{name} must be an integer in [{low}, {high}], got {value!r}")
-    return value
+    return checks.integer(f"~{name}", value, low, high, ConfigError)
 
 
 def _text(name: str, value: Any, empty_ok: bool = True) -> str:
