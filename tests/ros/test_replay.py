@@ -209,3 +209,27 @@ def test_walk_bag_turns_the_simulated_wheels_the_right_way_at_the_right_times(ro
         assert good >= 0.8 * len(window), f"{want}: wheels right in {good}/{len(window)}"
         checked.add(want)
     assert {"forward", "left", "right"} <= checked, phases and [p[0] for p in phases]
+
+
+def test_distance_sweep_by_her_silhouette_through_the_node(ros):
+    """_silhouette_width:=true: the node ranges the locked target by her pose network's
+    mask, every frame (the shipped SSDLite calibration carries its silhouette ratio).
+    With the low-pass off (the sweep jumps 0.2 m every five frames), every frame it
+    answers is within the perception issue's 0.10 m."""
+    truth = truth_by_stamp(BAGS / "distance_sweep.bag")
+    answers = replay(
+        ros,
+        "distance_sweep.bag",
+        "_silhouette_width:=true",
+        "_pose_every_n_frames:=1",
+        "_distance_time_constant_s:=0.0",
+    )
+    assert "silhouette_width=True" in ros.log("people_and_distance")
+    # The lock takes ~1 s of her standing in the middle (lock_time_s) first.
+    assert len(answers.targets) >= 0.6 * len(truth)
+    worst: dict[float, float] = {}  # true distance -> the worst frame's error there
+    for stamp, target in answers.targets.items():
+        actual = truth[stamp]["people"][0]["distance_m"]
+        worst[actual] = max(worst.get(actual, 0.0), abs(target.point.x - actual))
+    print({d: round(e, 3) for d, e in sorted(worst.items())})
+    assert max(worst) >= 3.3 and max(worst.values()) <= 0.10

@@ -10,7 +10,9 @@ from person_following.detection.keypoints import PoseLandmarker
 def _close_range(name: str) -> compare.Row:
     det = make_detector(compare.detector_config(name, params.resolve({})))
     if name in compare.KEYPOINT_VARIANTS:
-        det = compare.KeypointsOnTarget(det, PoseLandmarker(threads=2))
+        det = compare.KeypointsOnTarget(
+            det, PoseLandmarker(threads=2), compare.KEYPOINT_VARIANTS[name]
+        )
     row = compare.Row(name, det.backend)
     compare.close_range(det, row)
     return row

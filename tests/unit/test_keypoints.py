@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 from person_following.detection import DetectorError, prepare
-from person_following.detection.keypoints import PoseLandmarker, roi_square
+from person_following.detection.keypoints import PoseLandmarker, roi_square, silhouette_width_px
 
 SET = Path(__file__).resolve().parents[1] / "data" / "closerange"
 PERSON_JPG = Path("/usr/share/darknet/data/person.jpg")
@@ -89,3 +89,23 @@ def test_a_file_that_is_no_tflite_model_is_one_clear_error(tmp_path):
     junk.write_bytes(b"not a flatbuffer" * 100)
     with pytest.raises(DetectorError, match="cannot load pose model"):
         PoseLandmarker(model_path=junk)
+
+
+def test_the_silhouette_width_is_the_masks_in_frame_pixels():
+    """A mask of a 40-column-wide body (logits +8 inside, -8 outside) in a crop shown at
+    2 frame px per input px: 80 px wide; one stray 100-column row does not set it (the
+    90th percentile of the rows), and rows outside the box do not count."""
+    mask = np.full((256, 256), -8.0, np.float32)
+    mask[60:200, 100:140] = 8.0
+    mask[70, 60:160] = 8.0  # one outstretched arm's row
+    mask[230:250, 0:256] = 8.0  # below the box
+    to_frame = np.array([[2.0, 0.0, 10.0], [0.0, 2.0, 20.0]])  # frame = 2 * input + shift
+    box = (10 + 2 * 100, 20 + 2 * 60, 80, 2 * 140)  # the body's own box
+    assert silhouette_width_px(mask, to_frame, box) == pytest.approx(80.0, abs=2.0)
+    assert np.isnan(silhouette_width_px(np.full((256, 256), -8.0, np.float32), to_frame, box))
+
+
+def test_the_woman_standing_has_a_silhouette_inside_her_box(landmarker):
+    kp = landmarker.keypoints(cv2.imread(str(PERSON_JPG)), WOMAN_TLWH)
+    # Narrower than SSDLite's box (its padding), wider than her shoulders (her arms).
+    assert kp.shoulder_width_px < kp.silhouette_width_px < WOMAN_TLWH[2]

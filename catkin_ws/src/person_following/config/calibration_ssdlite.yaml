@@ -6,9 +6,16 @@ person_width_m: 0.5486
 reference_distance_m: 1.143
 image_width_px: 640
 image_height_px: 480
+silhouette_per_box: 0.8209
 reference_box_widths_px:
 - 195.0
 - 207.0
 - 197.0
 - 201.0
 - 205.0
+reference_silhouette_widths_px:
+- 166.0
+- 166.0
+- 165.0
+- 165.0
+- 165.0

@@ -44,7 +44,12 @@ person_width_m: 0.0         # > 0 overrides the calibration file's person width
 pose_width: false           # true = the target's width from her keypoints (MediaPipe pose, in her box):
                             # arms out or held objects do not widen it (posewidth.py); costs ~17-25 ms
                             # per keypoint frame, so the node drops below 30 fps on 2 cores
-pose_every_n_frames: 3      # with pose_width: the keypoints run every this many frames (1..100)
+silhouette_width: false     # true = the target's width from her silhouette (the same network's person
+                            # mask, in her box): ranges by the body, not the box's padding (distance_sweep
+                            # 0.04 m worst mean, the box 0.09 m); needs `calibrate --silhouette`
+                            # (the shipped SSDLite calibration has it); ~13 ms per keypoint frame
+pose_every_n_frames: 3      # with pose_width or silhouette_width: the network runs every this many
+                            # frames (1..100)
 
 # --- controller ---
 controller: proportional    # proportional (smooth, keeps follow_distance_m) | region (the paper's Table 1)

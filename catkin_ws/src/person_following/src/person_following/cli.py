@@ -6,6 +6,7 @@ import argparse
 import json
 import statistics
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -88,10 +89,21 @@ def calibrate(argv: list[str] | None = None) -> int:
         help="the person's real width, m (0.406)",
     )
     ap.add_argument("-o", "--output", help="write the calibration YAML the node reads")
+    ap.add_argument(
+        "--silhouette",
+        action="store_true",
+        help="also measure the person's silhouette width (pose network mask) against the "
+        "box, for people_and_distance _silhouette_width:=true",
+    )
     _add_model_args(ap)
     args = ap.parse_args(argv)
     detector = _detector(args)
-    widths, size = [], None
+    landmarker = None
+    if args.silhouette:
+        from .detection.keypoints import PoseLandmarker
+
+        landmarker = PoseLandmarker()
+    widths, silhouettes, size = [], [], None
     for path in args.images:
         frame = _read(path)
         found = detector.detect(frame)
@@ -100,15 +112,23 @@ def calibrate(argv: list[str] | None = None) -> int:
         best = max(found, key=lambda d: d.box_tlwh[2])
         widths.append(best.box_tlwh[2])
         size = frame.shape[1], frame.shape[0]
-        print(f"{path}: box width {best.box_tlwh[2]} px (score {best.score:.2f})")
+        line = f"{path}: box width {best.box_tlwh[2]} px (score {best.score:.2f})"
+        if landmarker is not None:
+            silhouette = landmarker.keypoints(frame, best.box_tlwh).silhouette_width_px
+            if not silhouette > 0:
+                raise CliError(f"{path}: the pose network finds no silhouette in the box")
+            silhouettes.append(silhouette)
+            line += f", silhouette {silhouette:.1f} px"
+        print(line)
     median_px = statistics.median(widths)
     f_px = focal_length_px(median_px, args.distance, args.width)
+    ratio = statistics.median(silhouettes) / median_px if silhouettes else 0.0
     if args.output:
-        Calibration(f_px, args.width, args.distance, size[0], size[1]).save(
-            Path(args.output), widths
+        Calibration(f_px, args.width, args.distance, size[0], size[1], ratio).save(
+            Path(args.output), widths, silhouettes
         )
         print(f"wrote {args.output}")
-    print(f"focal_length_px {f_px:.1f}")
+    print(f"focal_length_px {f_px:.1f}" + (f", silhouette_per_box {ratio:.4f}" if ratio else ""))
     return 0
 
 
@@ -133,13 +153,7 @@ def estimate(argv: list[str] | None = None) -> int:
     if args.calibration:
         cal = Calibration.load(Path(args.calibration))
         if args.width:
-            cal = Calibration(
-                cal.focal_length_px,
-                args.width,
-                cal.reference_distance_m,
-                cal.image_width_px,
-                cal.image_height_px,
-            )
+            cal = replace(cal, person_width_m=args.width)
     else:
         cal = Calibration(args.focal_length, args.width or PAPER_PERSON_WIDTH_M)
     detector = _detector(args)

@@ -16,7 +16,9 @@ Per detector (each at the node's ~confidence and ~nms, 2 threads):
     how much one person's width changes between two poses at one distance
     (max/min - 1; lower is steadier), and how much of the box the width keeps where
     arms or a held object widen it (and for how many others it changes at all);
-    "+pose" rows take the width from posewidth (the box and MediaPipe's keypoints);
+    "+pose" rows take the width from posewidth (the box and MediaPipe's keypoints),
+    "+silhouette" rows from the person mask of the same network's pass (the
+    keypoints module's silhouette_width_px), calibrated and swept on that width;
   * ms per frame: detect() on the sweep's frames, median and p95.
 
 Writes compare.md (a Markdown table) and compare.png into the output folder and,
@@ -27,6 +29,7 @@ detectors and the bags, never the other way round.
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import sys
 import time
@@ -62,8 +65,11 @@ VARIANTS: dict[str, dict] = {
     "hog": {"detector": "hog"},
     # the default detector, and MediaPipe's keypoints in the target's box for the width
     "ssdlite+grey+pose": {"detector": "ssdlite", "extra": {"grey_pass": True}},
+    # ... and the person mask of that same pass for the width
+    "ssdlite+grey+silhouette": {"detector": "ssdlite", "extra": {"grey_pass": True}},
 }
-KEYPOINT_VARIANTS = frozenset({"ssdlite+grey+pose"})
+# The variants that run the pose network in the target's box, and the width they range by.
+KEYPOINT_VARIANTS = {"ssdlite+grey+pose": "pose", "ssdlite+grey+silhouette": "silhouette"}
 
 
 class CompareError(RuntimeError):
@@ -110,8 +116,9 @@ class KeypointsOnTarget:
     """A detector that also runs the pose landmarks in the widest (the target's) box of
     every frame, as the node would for its width: its detect() is timed with both."""
 
-    def __init__(self, det: Detector, landmarker: PoseLandmarker) -> None:
-        self.det, self.landmarker = det, landmarker
+    def __init__(self, det: Detector, landmarker: PoseLandmarker, width: str = "pose") -> None:
+        """width: "pose" (posewidth) or "silhouette" (the mask's width)."""
+        self.det, self.landmarker, self.width = det, landmarker, width
         self.restart()
 
     def restart(self) -> None:
@@ -122,29 +129,33 @@ class KeypointsOnTarget:
 
     @property
     def backend(self) -> str:
-        return f"{self.det.backend} + {self.landmarker.backend} in the target's box"
+        return f"{self.det.backend} + {self.landmarker.backend} {self.width} in the target's box"
 
     def detect(self, frame_bgr: np.ndarray) -> list[Detection]:
         found = self.det.detect(frame_bgr)
         target = widest(found)
         if target is not None:
             kp = self.landmarker.keypoints(frame_bgr, target.box_tlwh)
-            box_w = target.box_tlwh[2]
-            width = pose_width_px(target.box_tlwh, kp, self.state, frame_bgr.shape[1])
-            self.frames += 1
-            self.changed += width != box_w
-            self.worst_change = max(self.worst_change, abs(width / box_w - 1.0))
+            if self.width == "pose":  # how often, and how far, it moves off the box
+                box_w = target.box_tlwh[2]
+                width = pose_width_px(target.box_tlwh, kp, self.state, frame_bgr.shape[1])
+                self.frames += 1
+                self.changed += width != box_w
+                self.worst_change = max(self.worst_change, abs(width / box_w - 1.0))
         return found
 
 
 def width_used_px(
     det: Detector, frame_bgr: np.ndarray, box_tlwh: tuple[int, int, int, int]
 ) -> float:
-    """The width Eq. 5 gets for one found person: the box's, or with keypoints posewidth's
-    on this one view (a fresh state: the priors, not a learned ratio, decide)."""
+    """The width Eq. 5 gets for one found person: the box's; with keypoints posewidth's on
+    this one view (a fresh state: the priors, not a learned ratio, decide); or the
+    silhouette's (the box's where the mask has no row)."""
     if not isinstance(det, KeypointsOnTarget):
         return float(box_tlwh[2])
     kp = det.landmarker.keypoints(frame_bgr, box_tlwh)
+    if det.width == "silhouette":
+        return kp.silhouette_width_px if math.isfinite(kp.silhouette_width_px) else box_tlwh[2]
     return pose_width_px(box_tlwh, kp, PoseWidthState(), frame_bgr.shape[1])
 
 
@@ -154,9 +165,10 @@ def calibrate(det: Detector, width_m: float) -> Calibration:
     if not paths:
         raise CompareError(f"no calibration frames in {BAGS / 'calibration'}")
     for path in paths:
-        best = widest(det.detect(cv2.imread(str(path))))
+        frame = cv2.imread(str(path))
+        best = widest(det.detect(frame))
         if best is not None:
-            widths.append(best.box_tlwh[2])
+            widths.append(width_used_px(det, frame, best.box_tlwh))
     if not widths:
         raise CompareError(f"{det.backend} finds nobody in the calibration frames")
     try:
@@ -167,7 +179,8 @@ def calibrate(det: Detector, width_m: float) -> Calibration:
 
 
 def sweep(det: Detector, cal: Calibration | None, row: Row, times_ms: list[float]) -> None:
-    """Eq. 5 on each sweep frame's widest box (``cal`` None: only found and timed)."""
+    """Eq. 5 on each sweep frame's widest box, by the width the detector's row uses
+    (``cal`` None: only found and timed)."""
     per: dict[float, list[float]] = {}
     frames = found = 0
     for frame in read_frames(BAGS / "distance_sweep.bag"):
@@ -180,7 +193,9 @@ def sweep(det: Detector, cal: Calibration | None, row: Row, times_ms: list[float
         if best is not None:
             found += 1
             if cal is not None:
-                per[actual].append(cal.distance_m(best.box_tlwh[2]))
+                per[actual].append(
+                    cal.distance_m(width_used_px(det, frame.frame_bgr, best.box_tlwh))
+                )
     if cal is None:
         row.sweep_detected = f"{found}/{frames}"
         return
@@ -274,7 +289,9 @@ def close_range(det: Detector, row: Row) -> None:
                 changed += width != best.box_tlwh[2]
     row.close_found = f"{hits}/{persons}"
     row.close_widened_kept_pct = 100.0 * statistics.fmean(kept) if kept else float("nan")
-    row.close_others_changed = f"{changed}/{others}"
+    # A silhouette is never the box's width: only posewidth's changes say something.
+    if not (isinstance(det, KeypointsOnTarget) and det.width == "silhouette"):
+        row.close_others_changed = f"{changed}/{others}"
     # A person missed in one pose has no ratio: that counts as the worst.
     ratios = [max(w) / min(w) - 1.0 if len(w) >= 2 else float("inf") for w in series.values()]
     row.close_width_spread_pct = 100.0 * max(ratios) if ratios else float("nan")
@@ -350,7 +367,7 @@ def keypoint_ms(threads: int, rounds: int = 5) -> tuple[float, float]:
 def measure(name: str, p: dict, width_m: float, bags: list[Path]) -> Row:
     det = make_detector(detector_config(name, p))
     if name in KEYPOINT_VARIANTS:
-        det = KeypointsOnTarget(det, PoseLandmarker(threads=THREADS))
+        det = KeypointsOnTarget(det, PoseLandmarker(threads=THREADS), KEYPOINT_VARIANTS[name])
     row = Row(name, det.backend)
     try:
         cal = calibrate(det, width_m)
@@ -364,7 +381,7 @@ def measure(name: str, p: dict, width_m: float, bags: list[Path]) -> Row:
     if isinstance(det, KeypointsOnTarget):
         det.restart()  # count the sweep's frames alone
     sweep(det, cal, row, times)
-    if isinstance(det, KeypointsOnTarget):
+    if isinstance(det, KeypointsOnTarget) and det.width == "pose":
         # The sweep's target stands neutral: the keypoints should leave her width alone.
         row.sweep_pose_changed = f"{det.changed}/{det.frames} (<= {100 * det.worst_change:.0f} %)"
         det.restart()
@@ -402,18 +419,20 @@ def markdown(rows: list[Row]) -> str:
         "",
         f"Recall over {persons} people at least {MIN_VISIBLE:.0%} visible in {frames} bag "
         f"frames (IoU >= {MATCH_IOU}); FP = detections matching nobody. Sweep: Eq. 5 on the "
-        "widest box, each detector calibrated on its own box in bags/calibration/. "
+        "widest box's width, each detector calibrated on its own box in bags/calibration/ "
+        "(+silhouette: on the silhouette's width in that box, calibrated on it too). "
         "Pose width change: the largest max/min - 1 of one person's width between "
         "two poses at one distance in the close-range set (the box's; with +pose, "
-        "posewidth's from the box and the keypoints). Widened boxes: people whose arms or "
+        "posewidth's from the box and the keypoints; +silhouette, the silhouette's). "
+        "Widened boxes: people whose arms or "
         "held object widen the box (set.yaml, by eye): the width used as % of the box "
         "(lower = more of the arms taken out); other boxes changed: how many of the rest "
         "the width used differs from the box for; sweep widths changed: of the sweep's "
         "frames (one target standing neutral, posewidth learning as the node would), "
         "how many the keypoints change, and by how much at most. "
-        f"ms: detect() alone, {THREADS} threads, 640x480 (+pose: with the keypoints in "
-        "the widest box). The sweep's Eq. 5 takes every row's widest box width (+pose: "
-        "the node's _pose_width:=true would change the widths counted above).",
+        f"ms: detect() alone, {THREADS} threads, 640x480 (+pose, +silhouette: with the "
+        "pose network in the widest box). The +pose sweep takes the widest box's width "
+        "(the node's _pose_width:=true would change the widths counted above).",
         "",
         "Backends: " + "; ".join(f"{r.name} = `{r.backend}`" for r in rows) + ".",
     ]

@@ -59,23 +59,37 @@ def lateral_offset_m(
 
 @dataclass(frozen=True)
 class Calibration:
-    """What the node needs to turn box widths into metres."""
+    """What the node needs to turn box widths into metres.
+
+    silhouette_per_box: the reference person's silhouette width (her pose network mask,
+    keypoints.silhouette_width_px) over her box width, in the same reference images
+    (``calibrate --silhouette``); a silhouette width divided by it is the box width Eq. 5
+    was calibrated on. 0 = not measured.
+    """
 
     focal_length_px: float
     person_width_m: float = PAPER_PERSON_WIDTH_M
     reference_distance_m: float = PAPER_REFERENCE_DISTANCE_M
     image_width_px: int = 640
     image_height_px: int = 480
+    silhouette_per_box: float = 0.0
 
     def __post_init__(self) -> None:
         _positive("focal_length_px", self.focal_length_px)
         _positive("person_width_m", self.person_width_m)
         _positive("reference_distance_m", self.reference_distance_m)
+        if self.silhouette_per_box != 0.0:
+            _positive("silhouette_per_box", self.silhouette_per_box)
 
     def distance_m(self, box_width_px: float) -> float:
         return distance_m(box_width_px, self.focal_length_px, self.person_width_m)
 
-    def save(self, path: Path, box_widths_px: Sequence[float] = ()) -> None:
+    def save(
+        self,
+        path: Path,
+        box_widths_px: Sequence[float] = (),
+        silhouette_widths_px: Sequence[float] = (),
+    ) -> None:
         data = {
             "focal_length_px": round(self.focal_length_px, 3),
             "person_width_m": self.person_width_m,
@@ -83,8 +97,14 @@ class Calibration:
             "image_width_px": self.image_width_px,
             "image_height_px": self.image_height_px,
         }
+        if self.silhouette_per_box:
+            data["silhouette_per_box"] = round(self.silhouette_per_box, 4)
         if box_widths_px:
             data["reference_box_widths_px"] = [round(float(w), 1) for w in box_widths_px]
+        if silhouette_widths_px:
+            data["reference_silhouette_widths_px"] = [
+                round(float(w), 1) for w in silhouette_widths_px
+            ]
         header = (
             "# Written by `rosrun person_following calibrate`: f = a*d/h (paper Eq. 4)\n"
             "# with a = median reference box width (px), d = reference distance,\n"
@@ -106,5 +126,9 @@ class Calibration:
             "reference_distance_m",
             "image_width_px",
             "image_height_px",
+            "silhouette_per_box",
         )
-        return cls(**{k: data[k] for k in keys if k in data})
+        try:
+            return cls(**{k: data[k] for k in keys if k in data})
+        except (CalibrationError, TypeError) as exc:
+            raise CalibrationError(f"calibration {path}: {exc}") from None

@@ -6,6 +6,7 @@ Kept apart from the node so the same checks run in tests without a master.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +27,7 @@ from .detection.keypoints import PoseLandmarker
 from .distance import Calibration, CalibrationError
 from .follow import DistanceFilterConfig
 from .pipeline import Pipeline, TrackingConfig
-from .posewidth import PoseWidthError, TargetWidth
+from .posewidth import PoseWidthError, SilhouetteWidth, TargetWidth
 from .target import TargetConfig
 from .tracker import TrackerConfig, TrackingError
 
@@ -144,12 +145,10 @@ def calibration(p: dict[str, Any]) -> Calibration:
     try:
         cal = Calibration.load(path)
         if p["focal_length_px"] or p["person_width_m"]:
-            cal = Calibration(
+            cal = replace(
+                cal,
                 focal_length_px=p["focal_length_px"] or cal.focal_length_px,
                 person_width_m=p["person_width_m"] or cal.person_width_m,
-                reference_distance_m=cal.reference_distance_m,
-                image_width_px=cal.image_width_px,
-                image_height_px=cal.image_height_px,
             )
     except CalibrationError as exc:
         raise ParamError(f"~calibration: {exc}") from None
@@ -266,23 +265,38 @@ def pipeline(p: dict[str, Any], detector: Detector, calibration: Calibration) ->
         tracking,
         regions=regions,
         safety=safety_config(p),
-        target_width=target_width(p) if tracking is not None else None,
+        target_width=target_width(p, calibration) if tracking is not None else None,
     )
 
 
-def target_width(p: dict[str, Any]) -> TargetWidth | None:
-    """The target's keypoint width (~pose_width), or None; DetectorError if its model is
-    missing, ParamError for a bad ~pose_every_n_frames."""
-    if not p["pose_width"]:
+def target_width(
+    p: dict[str, Any], calibration: Calibration
+) -> TargetWidth | SilhouetteWidth | None:
+    """The target's keypoint width (~pose_width) or silhouette width (~silhouette_width),
+    or None; DetectorError if the pose model is missing, ParamError for a bad
+    ~pose_every_n_frames or a calibration without silhouette_per_box."""
+    if not (p["pose_width"] or p["silhouette_width"]):
         return None
+    if p["silhouette_width"] and not calibration.silhouette_per_box:
+        raise ParamError(
+            "parameter ~silhouette_width needs a calibration with silhouette_per_box: "
+            "rosrun person_following calibrate --silhouette ... -o FILE, then _calibration:=FILE"
+        )
     try:
-        return TargetWidth(PoseLandmarker(threads=p["threads"]), p["pose_every_n_frames"])
+        landmarker = PoseLandmarker(threads=p["threads"])
+        if p["silhouette_width"]:
+            return SilhouetteWidth(
+                landmarker, calibration.silhouette_per_box, p["pose_every_n_frames"]
+            )
+        return TargetWidth(landmarker, p["pose_every_n_frames"])
     except PoseWidthError as exc:
         raise ParamError(f"parameter ~pose_{exc}") from None
 
 
 def validate(p: dict[str, Any]) -> None:
     """Checks the constructors do not make, each naming its parameter."""
+    if p["pose_width"] and p["silhouette_width"]:
+        raise ParamError("parameters ~pose_width and ~silhouette_width: choose one width")
     if not 1 <= p["pose_every_n_frames"] <= 100:
         raise ParamError(
             f"parameter ~pose_every_n_frames must be in [1, 100], got {p['pose_every_n_frames']}"

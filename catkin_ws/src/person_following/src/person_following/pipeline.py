@@ -33,7 +33,7 @@ from .control import (
 from .detection import Detection, Detector
 from .distance import Calibration, lateral_offset_m
 from .follow import DistanceFilter, DistanceFilterConfig
-from .posewidth import TargetWidth
+from .posewidth import SilhouetteWidth, TargetWidth
 from .target import IDLE, LOCKED, SEARCHING, TargetConfig, TargetSelector, TargetStatus
 from .tracker import Track, Tracker, TrackerConfig
 
@@ -106,9 +106,10 @@ class Pipeline:
         tracking: TrackingConfig | None = None,
         regions: RegionController | None = None,
         safety: SafetyConfig | None = None,
-        target_width: TargetWidth | None = None,
+        target_width: TargetWidth | SilhouetteWidth | None = None,
     ) -> None:
-        """target_width: the target's width from her keypoints (posewidth; None = the box's)."""
+        """target_width: the target's width from her keypoints or her silhouette (posewidth;
+        None = the box's)."""
         self.detector = detector
         self.target_width = target_width
         self.calibration = calibration

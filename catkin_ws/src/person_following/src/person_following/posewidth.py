@@ -5,6 +5,8 @@
     # or, running the network itself every third frame (the node's cost):
     target = TargetWidth(PoseLandmarker(threads=1), every_n_frames=3)
     width_px = target.width_px(frame_bgr, box_tlwh)
+    # or her silhouette's width from the same network's person mask (SilhouetteWidth):
+    target = SilhouetteWidth(PoseLandmarker(threads=1), calibration.silhouette_per_box)
 
 Why not the shoulders alone: on real photos MediaPipe's shoulder landmarks measure a
 twisted, leaning or hunched torso narrower than it is (the footballer kicking, the
@@ -302,3 +304,64 @@ class TargetWidth:
         width = pose_width_px(box_tlwh, keypoints, self.state, frame_bgr.shape[1])
         self.state.last_reason += failure
         return width
+
+
+class SilhouetteWidth:
+    """The target's silhouette width for Eq. 5: the pose network's person mask in her box
+    (keypoints.silhouette_width_px) every ``every_n_frames`` frames, divided by the
+    calibration's ``silhouette_per_box`` so that it is in the box widths Eq. 5 was
+    calibrated on. On the frames between, the last silhouette's width (the box's own
+    jitter, which the silhouette leaves out, would come back with a box-scaled one). It
+    ranges by the body, not by the box's padding: on distance_sweep, 0.04 m worst mean
+    error where the box gives 0.09 m (`make compare`, +silhouette).
+
+    It errs near where it can: never less than ``min_keep`` x the box (a turned or
+    hunched body's narrow silhouette reads at most 1 / min_keep farther than the box).
+    Where the network fails or finds no silhouette, the box width; ``last_reason`` says
+    why. reset() on a new target.
+    """
+
+    def __init__(
+        self,
+        landmarker: PoseLandmarker,
+        silhouette_per_box: float,
+        every_n_frames: int = 1,
+        min_keep: float = 0.7,
+    ) -> None:
+        if not (isinstance(every_n_frames, int) and 1 <= every_n_frames <= 100):
+            raise PoseWidthError(
+                f"every_n_frames must be an int in [1, 100], got {every_n_frames!r}"
+            )
+        if not (math.isfinite(silhouette_per_box) and silhouette_per_box > 0):
+            raise PoseWidthError(f"silhouette_per_box must be > 0, got {silhouette_per_box!r}")
+        if not 0.0 < min_keep <= 1.0:
+            raise PoseWidthError(f"min_keep must be in (0, 1], got {min_keep!r}")
+        self.landmarker = landmarker
+        self.silhouette_per_box = silhouette_per_box
+        self.every_n_frames = every_n_frames
+        self.min_keep = min_keep
+        self.reset()
+
+    def reset(self) -> None:
+        self._width_px = math.nan  # the last mask frame's silhouette, in box px
+        self._frame = 0
+        self.last_reason = ""
+
+    def width_px(self, frame_bgr: np.ndarray, box_tlwh: tuple[float, float, float, float]) -> float:
+        """The width (px) Eq. 5 should use for the target's box in this frame."""
+        box_w = float(box_tlwh[2])
+        if self._frame % self.every_n_frames == 0:
+            self._width_px = math.nan
+            try:
+                silhouette = self.landmarker.keypoints(frame_bgr, box_tlwh).silhouette_width_px
+                reason = "box: no silhouette in the box"
+            except DetectorError as exc:
+                silhouette, reason = math.nan, f"box: keypoints failed: {exc}"
+            if math.isfinite(silhouette) and silhouette > 0:
+                self._width_px = silhouette / self.silhouette_per_box
+                reason = "silhouette"
+            self.last_reason = reason
+        self._frame += 1
+        if not math.isfinite(self._width_px):
+            return box_w
+        return max(self._width_px, self.min_keep * box_w)

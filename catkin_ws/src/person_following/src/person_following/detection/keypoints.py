@@ -18,7 +18,9 @@ What MediaPipe's graph does around the network is done here:
   * input: that square resized to 256 x 256, RGB, float in [0, 1];
   * output: 39 landmarks x (x, y, z, visibility, presence), x and y in input pixels;
     visibility and presence are logits (a sigmoid here); the pose flag is a probability
-    already (it gave 0.03-1.0 on the photos; a logit would go below 0).
+    already (it gave 0.03-1.0 on the photos; a logit would go below 0);
+  * the same pass also gives a 256 x 256 person mask of the crop (logits), from which
+    silhouette_width_px measures the person's width row by row (BodyKeypoints).
 """
 
 from __future__ import annotations
@@ -41,6 +43,13 @@ VALUES_PER_LANDMARK = 5  # x, y, z, visibility, presence
 BODY_HEIGHT_PER_WIDTH = 3.3
 BODY_ROI_PER_HEIGHT = 1.45  # MediaPipe: 2 x 1.25 x (hips to above the head, ~0.58 x the height)
 CUT_MARGIN_PX = 4  # a box edge this near the frame's bottom is cut by it
+# The silhouette's width: of the mask's rows inside the box (columns up to this much of
+# the box's width beyond either side), the SILHOUETTE_PERCENTILE-th widest. Not the
+# widest: a stray blob or one outstretched arm's few rows do not set it; the shoulders,
+# or arms hanging beside the body, do. On distance_sweep it ranged to 0.04 m (worst
+# mean) where the box gave 0.09 m (`make compare`, the +silhouette row).
+SILHOUETTE_PERCENTILE = 90.0
+SILHOUETTE_SIDE_MARGIN = 0.3
 
 # MediaPipe's BlazePose topology: the landmarks the width needs, by index. "left" is
 # the person's left (the right of the image when they face the camera).
@@ -74,6 +83,7 @@ class BodyKeypoints:
 
     points: dict[str, Keypoint]
     pose_score: float
+    silhouette_width_px: float = math.nan  # see SILHOUETTE_PERCENTILE; nan: no mask rows
 
     def _pair_width_px(self, left: str, right: str) -> float:
         a, b = self.points[left], self.points[right]
@@ -125,6 +135,34 @@ def roi_square(
     return x + w / 2.0, y + body_h / 2.0, BODY_ROI_PER_HEIGHT * max(body_h, w)
 
 
+def silhouette_width_px(
+    mask: np.ndarray, to_frame: np.ndarray, box_tlwh: tuple[float, float, float, float]
+) -> float:
+    """The person's width (frame px) from the crop's mask (logits, input px; ``to_frame``
+    maps input px to frame px): the mask warped (bilinear: an edge falls between mask
+    pixels) onto the frame's pixels of the box, widened by SILHOUETTE_SIDE_MARGIN either
+    side; per row, first to last person pixel; the SILHOUETTE_PERCENTILE-th of those
+    widths. nan if no row has any."""
+    x, y, w, h = box_tlwh
+    side = SILHOUETTE_SIDE_MARGIN * w
+    left, top = int(x - side), int(y)
+    size = (max(1, int(math.ceil(w + 2 * side))), max(1, int(math.ceil(h))))
+    to_region = to_frame - np.array([[0.0, 0.0, left], [0.0, 0.0, top]])
+    prob = _sigmoid(mask).astype(np.float32)
+    region = cv2.warpAffine(
+        prob, to_region, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0.0,
+    )  # fmt: skip
+    inside = region > 0.5
+    hit = inside.any(axis=1)
+    if not hit.any():
+        return math.nan
+    inside = inside[hit]
+    first = inside.argmax(axis=1)
+    last = inside.shape[1] - 1 - inside[:, ::-1].argmax(axis=1)
+    return float(np.percentile(last - first + 1, SILHOUETTE_PERCENTILE))
+
+
 def _sigmoid(v: np.ndarray) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-np.clip(v, -60.0, 60.0)))
 
@@ -155,6 +193,7 @@ class PoseLandmarker:
         try:
             self._landmarks = by_size[NUM_LANDMARKS * VALUES_PER_LANDMARK]
             self._flag = by_size[1]
+            self._mask = by_size[INPUT_PX * INPUT_PX]
         except KeyError:
             raise DetectorError(f"pose model {self.model_path.name}: unexpected outputs") from None
 
@@ -181,20 +220,23 @@ class PoseLandmarker:
 
     def _run(
         self, frame_bgr: np.ndarray, roi: tuple[float, float, float]
-    ) -> tuple[np.ndarray, np.ndarray, float]:
-        """(39 x 2 landmarks in frame px, 39 scores, pose score) for one square crop."""
+    ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
+        """(39 x 2 landmarks in frame px, 39 scores, pose score, 256 x 256 person mask
+        logits, 2x3 affine input px -> frame px) for one square crop."""
         rgb, to_frame = self.crop(frame_bgr, roi)
         try:
             self._interp.set_tensor(self._input, rgb[None])
             self._interp.invoke()
             raw = self._interp.get_tensor(self._landmarks).reshape(NUM_LANDMARKS, -1)
             flag = float(self._interp.get_tensor(self._flag).ravel()[0])
+            mask = self._interp.get_tensor(self._mask).reshape(INPUT_PX, INPUT_PX).copy()
         except (ValueError, RuntimeError) as exc:
             raise DetectorError(f"pose model failed: {exc}") from None
         if not math.isfinite(flag):
             raise DetectorError("pose model gave a non-finite pose score")
         xy = raw[:, :2] @ to_frame[:, :2].T + to_frame[:, 2]
-        return xy, _sigmoid(raw[:, 3]) * _sigmoid(raw[:, 4]), min(max(flag, 0.0), 1.0)
+        scores = _sigmoid(raw[:, 3]) * _sigmoid(raw[:, 4])
+        return xy, scores, min(max(flag, 0.0), 1.0), mask, to_frame
 
     def keypoints(
         self,
@@ -208,9 +250,9 @@ class PoseLandmarker:
         if box_tlwh[2] < 2 or box_tlwh[3] < 2:
             raise DetectorError(f"box too small for keypoints: {box_tlwh!r}")
         roi = roi_square(box_tlwh, frame_bgr.shape[0])
-        xy, score, flag = self._run(frame_bgr, roi)
+        xy, score, flag, mask, to_frame = self._run(frame_bgr, roi)
         points = {
             name: Keypoint(float(xy[i, 0]), float(xy[i, 1]), float(score[i]))
             for name, i in LANDMARKS.items()
         }
-        return BodyKeypoints(points, flag)
+        return BodyKeypoints(points, flag, silhouette_width_px(mask, to_frame, box_tlwh))

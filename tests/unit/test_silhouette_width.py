@@ -1,0 +1,89 @@
+"""The target's silhouette width (posewidth.SilhouetteWidth, ~silhouette_width): the pose
+network's person mask in her box ranges her on the real distance_sweep frames within the
+perception issue's bounds, its calibration round-trips, and bad set-ups are named."""
+
+from __future__ import annotations
+
+import math
+import statistics
+from pathlib import Path
+
+import pytest
+from person_following import params
+from person_following.bagio import read_frames
+from person_following.detection import make_detector
+from person_following.detection.keypoints import PoseLandmarker
+from person_following.distance import Calibration, CalibrationError
+from person_following.posewidth import PoseWidthError, SilhouetteWidth
+
+BAGS = Path(__file__).resolve().parents[2] / "bags"
+
+
+@pytest.fixture(scope="module")
+def landmarker():
+    return PoseLandmarker(threads=2)
+
+
+def test_the_sweep_is_ranged_within_5_cm_a_distance_and_10_cm_a_frame(landmarker):
+    """distance_sweep.bag, 0.9-3.3 m: Eq. 5 on the shipped SSDLite calibration, by her
+    silhouette. By the box the worst mean is 0.09 m and the worst frame 0.15 m."""
+    p = params.resolve({})
+    det = make_detector(params.detector_config(p))
+    cal = params.calibration(p)
+    assert cal.silhouette_per_box == pytest.approx(0.82, abs=0.02)
+    width = SilhouetteWidth(landmarker, cal.silhouette_per_box)
+    per: dict[float, list[float]] = {}
+    for frame in read_frames(BAGS / "distance_sweep.bag"):
+        truth = round(frame.truth["people"][0]["distance_m"], 2)
+        best = max(det.detect(frame.frame_bgr), key=lambda d: d.box_tlwh[2])
+        width.reset()  # each frame on its own, as the report counts them
+        w = width.width_px(frame.frame_bgr, best.box_tlwh)
+        assert width.last_reason == "silhouette"
+        per.setdefault(truth, []).append(cal.distance_m(w))
+    assert len(per) == 13 and all(len(v) == 5 for v in per.values())
+    worst_mean = max(abs(statistics.fmean(v) - d) for d, v in per.items())
+    worst_frame = max(abs(e - d) for d, v in per.items() for e in v)
+    relative = statistics.fmean(abs(e - d) / d for d, v in per.items() for e in v)
+    print(f"worst mean {worst_mean:.3f} m, worst frame {worst_frame:.3f} m, {100 * relative:.2f} %")
+    assert worst_mean <= 0.05 and worst_frame <= 0.10 and relative <= 0.015
+
+
+def test_between_network_frames_the_silhouette_holds_and_it_never_drops_below_min_keep():
+    class Fixed:
+        """A landmarker whose silhouette is always 60 px (or none)."""
+
+        def __init__(self, silhouette: float) -> None:
+            self.silhouette = silhouette
+
+        def keypoints(self, frame, box):  # noqa: ANN001, ANN201
+            return type("K", (), {"silhouette_width_px": self.silhouette})()
+
+    width = SilhouetteWidth(Fixed(60.0), 0.8, every_n_frames=2)
+    assert width.width_px(None, (0, 0, 100, 200)) == pytest.approx(75.0)  # 60 / 0.8
+    assert width.width_px(None, (0, 0, 104, 200)) == pytest.approx(75.0)  # held, not the box
+    narrow = SilhouetteWidth(Fixed(20.0), 0.8)
+    assert narrow.width_px(None, (0, 0, 100, 200)) == pytest.approx(70.0)  # min_keep 0.7
+    none = SilhouetteWidth(Fixed(math.nan), 0.8)
+    assert none.width_px(None, (0, 0, 100, 200)) == 100.0
+    assert none.last_reason == "box: no silhouette in the box"
+    with pytest.raises(PoseWidthError, match="silhouette_per_box"):
+        SilhouetteWidth(Fixed(60.0), 0.0)
+
+
+def test_the_calibration_keeps_the_silhouette_ratio(tmp_path):
+    cal = Calibration(418.8, 0.5486, 1.143, silhouette_per_box=0.82)
+    cal.save(tmp_path / "c.yaml", [200.0], [164.0])
+    assert Calibration.load(tmp_path / "c.yaml") == cal
+    (tmp_path / "bad.yaml").write_text("focal_length_px: 400\nsilhouette_per_box: -1\n")
+    with pytest.raises(CalibrationError, match="silhouette_per_box"):
+        Calibration.load(tmp_path / "bad.yaml")
+
+
+def test_a_silhouette_width_without_its_calibration_or_with_pose_width_is_refused():
+    p = params.resolve({"silhouette_width": True, "pose_width": True})
+    with pytest.raises(params.ParamError, match="choose one"):
+        params.validate(p)
+    p = params.resolve({"silhouette_width": True, "detector": "yolo"})
+    params.validate(p)
+    with pytest.raises(params.ParamError, match="calibrate --silhouette"):
+        params.target_width(p, params.calibration(p))
