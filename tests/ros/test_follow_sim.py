@@ -10,7 +10,7 @@ controllers are `make follow-sim`. The bounds are measured values with margin, f
 on this 2-core machine while other suites ran (results/follow_sim/metrics.md), with the
 proportional controller's feed-forward of the target's speed (control.py, follow.py), the
 safety stop (control.safe_command), the panned background and people seen from behind,
-and the follower calibrated on those frames (sim/rig.py):
+and the follower on the shipped calibration, ranging her by her silhouette (sim/rig.py):
 
 straight_away, proportional: in view 100 %, RMSE 0.07-0.14 m, min 1.23-1.35 m, 0 wrong;
     asserted in view >= 99 %, RMSE <= 0.25 m (the issue's 0.2 m plus room for a loaded

@@ -224,7 +224,9 @@ def test_distance_sweep_by_her_silhouette_through_the_node(ros):
         "_pose_every_n_frames:=1",
         "_distance_time_constant_s:=0.0",
     )
-    assert "silhouette_width=True" in ros.log("people_and_distance")
+    assert "(width from her silhouette, silhouette_per_box 0.8209)" in ros.log(
+        "people_and_distance"
+    )
     # The lock takes ~1 s of her standing in the middle (lock_time_s) first.
     assert len(answers.targets) >= 0.6 * len(truth)
     worst: dict[float, float] = {}  # true distance -> the worst frame's error there

@@ -87,3 +87,25 @@ def test_a_silhouette_width_without_its_calibration_or_with_pose_width_is_refuse
     params.validate(p)
     with pytest.raises(params.ParamError, match="calibrate --silhouette"):
         params.target_width(p, params.calibration(p))
+
+
+def test_auto_ranges_by_the_silhouette_where_the_calibration_has_it_and_yolo_by_the_box():
+    """The default (auto): SSDLite's shipped calibration carries silhouette_per_box, so
+    the target is ranged by her silhouette; YOLO's does not (the paper's pipeline stays
+    the paper's), nor does the keypoint width give way to it."""
+    from person_following.posewidth import TargetWidth, width_source
+
+    p = params.resolve({})
+    assert p["silhouette_width"] == "auto"
+    params.validate(p)
+    assert isinstance(params.target_width(p, params.calibration(p)), SilhouetteWidth)
+    yolo = params.resolve({"detector": "yolo"})
+    assert params.target_width(yolo, params.calibration(yolo)) is None
+    assert width_source(None) == "the box"
+    pose = params.resolve({"pose_width": True})
+    params.validate(pose)
+    assert isinstance(params.target_width(pose, params.calibration(pose)), TargetWidth)
+    off = params.resolve({"silhouette_width": "false"})
+    assert params.target_width(off, params.calibration(off)) is None
+    with pytest.raises(params.ParamError, match="auto, true or false"):
+        params.validate(params.resolve({"silhouette_width": "sometimes"}))

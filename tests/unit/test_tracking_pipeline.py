@@ -267,7 +267,10 @@ def test_with_pose_width_the_node_takes_the_arms_out_of_a_real_persons_width():
     frame = cv2.resize(photo, (640, 480))
     distances = {}
     for pose in (False, True):
-        p = params.resolve({"pose_width": pose, "pose_every_n_frames": 1})
+        # The box against the keypoints (the silhouette, the default, is its own test).
+        p = params.resolve(
+            {"pose_width": pose, "pose_every_n_frames": 1, "silhouette_width": "false"}
+        )
         pipe = params.pipeline(p, make_detector(params.detector_config(p)), params.calibration(p))
         assert (pipe.target_width is not None) == pose
         for k in range(4):

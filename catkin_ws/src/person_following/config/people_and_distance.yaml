@@ -44,10 +44,12 @@ person_width_m: 0.0         # > 0 overrides the calibration file's person width
 pose_width: false           # true = the target's width from her keypoints (MediaPipe pose, in her box):
                             # arms out or held objects do not widen it (posewidth.py); costs ~17-25 ms
                             # per keypoint frame, so the node drops below 30 fps on 2 cores
-silhouette_width: false     # true = the target's width from her silhouette (the same network's person
-                            # mask, in her box): ranges by the body, not the box's padding (distance_sweep
-                            # 0.04 m worst mean, the box 0.09 m); needs `calibrate --silhouette`
-                            # (the shipped SSDLite calibration has it); ~13 ms per keypoint frame
+silhouette_width: auto      # the target's width from her silhouette (the same network's person mask, in
+                            # her box): ranges by the body, not the box's padding (distance_sweep 0.04 m
+                            # worst mean, the box 0.09 m). auto = when the calibration carries
+                            # silhouette_per_box (`calibrate --silhouette`; the shipped SSDLite one does,
+                            # YOLO's does not: the paper's pipeline) and pose_width is off; true = required;
+                            # false = the box. ~13 ms per network frame
 pose_every_n_frames: 3      # with pose_width or silhouette_width: the network runs every this many
                             # frames (1..100)
 

@@ -58,6 +58,7 @@ from .detection import DetectorError, make_detector
 from .follow import RobotTravel
 from .frames import FrameError, decode_compressed, decode_raw
 from .pipeline import FrameResult
+from .posewidth import width_source
 from .source import CameraSource, SourceError
 from .staleness import FrameDelay
 
@@ -162,13 +163,14 @@ class PeopleAndDistance:
             )
             source = f"topic {topic} ({'CompressedImage' if compressed else 'Image'})"
         rospy.loginfo(
-            "people_and_distance: %s, %s, %s controller, f=%.1f px, person width %.3f m, "
-            "regions %.0f/%.0f px",
+            "people_and_distance: %s, %s, %s controller, f=%.1f px, person width %.3f m "
+            "(width from %s), regions %.0f/%.0f px",
             source,
             self.detector.backend,
             p["controller"],
             self.calibration.focal_length_px,
             self.calibration.person_width_m,
+            width_source(self.pipeline.target_width),
             self.regions.left_bound_px,
             self.regions.right_bound_px,
         )

@@ -272,19 +272,24 @@ def pipeline(p: dict[str, Any], detector: Detector, calibration: Calibration) ->
 def target_width(
     p: dict[str, Any], calibration: Calibration
 ) -> TargetWidth | SilhouetteWidth | None:
-    """The target's keypoint width (~pose_width) or silhouette width (~silhouette_width),
-    or None; DetectorError if the pose model is missing, ParamError for a bad
-    ~pose_every_n_frames or a calibration without silhouette_per_box."""
-    if not (p["pose_width"] or p["silhouette_width"]):
-        return None
-    if p["silhouette_width"] and not calibration.silhouette_per_box:
+    """The target's keypoint width (~pose_width) or silhouette width (~silhouette_width:
+    true, or auto with a calibration that carries silhouette_per_box), or None (the box);
+    DetectorError if the pose model is missing, ParamError for a bad ~pose_every_n_frames
+    or ~silhouette_width:=true with a calibration without silhouette_per_box."""
+    mode = p["silhouette_width"].lower()
+    if mode == "true" and not calibration.silhouette_per_box:
         raise ParamError(
             "parameter ~silhouette_width needs a calibration with silhouette_per_box: "
             "rosrun person_following calibrate --silhouette ... -o FILE, then _calibration:=FILE"
         )
+    silhouette = mode == "true" or (
+        mode == "auto" and not p["pose_width"] and calibration.silhouette_per_box > 0
+    )
+    if not (p["pose_width"] or silhouette):
+        return None
     try:
         landmarker = PoseLandmarker(threads=p["threads"])
-        if p["silhouette_width"]:
+        if silhouette:
             return SilhouetteWidth(
                 landmarker, calibration.silhouette_per_box, p["pose_every_n_frames"]
             )
@@ -295,7 +300,12 @@ def target_width(
 
 def validate(p: dict[str, Any]) -> None:
     """Checks the constructors do not make, each naming its parameter."""
-    if p["pose_width"] and p["silhouette_width"]:
+    if p["silhouette_width"].lower() not in ("auto", "true", "false"):
+        raise ParamError(
+            "parameter ~silhouette_width must be auto, true or false, "
+            f"got {p['silhouette_width']!r}"
+        )
+    if p["pose_width"] and p["silhouette_width"].lower() == "true":
         raise ParamError("parameters ~pose_width and ~silhouette_width: choose one width")
     if not 1 <= p["pose_every_n_frames"] <= 100:
         raise ParamError(

@@ -365,3 +365,12 @@ class SilhouetteWidth:
         if not math.isfinite(self._width_px):
             return box_w
         return max(self._width_px, self.min_keep * box_w)
+
+
+def width_source(target_width: TargetWidth | SilhouetteWidth | None) -> str:
+    """What Eq. 5's width comes from, for the node's start-up line."""
+    if isinstance(target_width, SilhouetteWidth):
+        return f"her silhouette, silhouette_per_box {target_width.silhouette_per_box:.4f}"
+    if isinstance(target_width, TargetWidth):
+        return "her box and keypoints"
+    return "the box"

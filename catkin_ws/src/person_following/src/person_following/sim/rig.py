@@ -17,12 +17,11 @@ from pathlib import Path
 from ..rosproc import RosEnv, wait_for
 
 READY_TIMEOUT_S = 30.0
-# The follower's person width for the simulator's frames (paper Eq. 4, calibrated on what
-# the camera sees): YOLO's box of woman_blue from behind (the back view) over the panned
-# background, at 1.5-3 m, is 0.55-0.64 m wide (mean 0.60 m); the bags' front view over the
-# fixed photo gave 0.549 m (config/calibration.yaml). Without it the robot reads her ~9 %
-# too near and keeps ~0.2 m too far back.
-SIM_PERSON_WIDTH_M = 0.60
+# The follower runs on the shipped calibration (bags/calibration/, her front view over a
+# fixed photo), ranging her by her silhouette (~silhouette_width auto). By the box it
+# needed 0.60 m here, not 0.549 m: the detector's box of her back view over the panned
+# background is 0.55-0.64 m wide at 1.5-3 m (its padding depends on what is behind her);
+# her outline does not, so the calibration's own width holds (straight_away RMSE 0.06 m).
 STARTUP_MARGIN_S = 150.0  # model loading, handshake and the end-of-run plot, busy machine
 
 
@@ -75,7 +74,6 @@ def run(
         "person_following",
         "people_and_distance",
         f"_controller:={controller}",
-        f"_person_width_m:={SIM_PERSON_WIDTH_M}",
         *follower_args,
     )
     args = [f"_scenario:={scenario}", f"_duration_s:={duration_s}"]
