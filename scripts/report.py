@@ -30,6 +30,8 @@ import numpy as np  # noqa: E402
 from person_following import evaluate, params  # noqa: E402
 from person_following.bagio import read_frames  # noqa: E402
 from person_following.detection import Detector, make_detector  # noqa: E402
+from person_following.detection.keypoints import PoseLandmarker  # noqa: E402
+from person_following.posewidth import SilhouetteWidth  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"
@@ -62,10 +64,14 @@ def paper_pipeline(p: dict, detector: Detector):  # noqa: ANN201
     return params.pipeline(q, detector, params.calibration(q))
 
 
-def sweep(p: dict, detector: Detector) -> list[dict]:
+def sweep(p: dict, detector: Detector, silhouette: bool = False) -> list[dict]:
     """Per actual distance: detection rate, confidence and Eq. 5 estimates (``p``'s
-    calibration, the paper's choice of the widest box)."""
+    calibration, the paper's choice of the widest box); ``silhouette``: Eq. 5 on her
+    silhouette's width in that box (the node's default width for its target), each
+    frame on its own."""
     pipe = paper_pipeline(p, detector)
+    cal = params.calibration(p)
+    width = SilhouetteWidth(PoseLandmarker(), cal.silhouette_per_box) if silhouette else None
     rows: dict[float, dict] = defaultdict(lambda: {"frames": 0, "scores": [], "est": []})
     for frame in read_frames(BAGS / "distance_sweep.bag"):
         actual = round(frame.truth["people"][0]["distance_m"], 2)
@@ -74,7 +80,12 @@ def sweep(p: dict, detector: Detector) -> list[dict]:
         result = pipe.process(frame.frame_bgr, frame.stamp_ns / 1e9)
         if result.target is not None:
             row["scores"].append(result.target.detection.score)
-            row["est"].append(result.target.distance_m)
+            if width is None:
+                row["est"].append(result.target.distance_m)
+            else:
+                width.reset()
+                box = result.target.detection.box_tlwh
+                row["est"].append(cal.distance_m(width.width_px(frame.frame_bgr, box)))
     out = []
     for actual in sorted(rows):
         row = rows[actual]
@@ -123,11 +134,16 @@ def latency(p: dict, detector: Detector) -> dict[str, dict[str, float]]:
     }
 
 
-def plot_sweep(runs: dict[str, list[dict]], out: Path) -> list[Path]:
-    """Figures 7-9 with one series per detector (``runs``: label -> sweep rows)."""
+def plot_sweep(
+    runs: dict[str, list[dict]], out: Path, same_boxes: frozenset[str] = frozenset()
+) -> list[Path]:
+    """Figures 7-9 with one series per detector (``runs``: label -> sweep rows);
+    ``same_boxes``: labels whose detections (so confidences) another series already has."""
     paths = []
     fig, ax = plt.subplots(figsize=(6, 3.5))
     for name, rows in runs.items():
+        if name in same_boxes:
+            continue
         actual = [r["actual_m"] for r in rows]
         ax.plot(actual, [r["score"] for r in rows], "o-", label=f"{name} mean")
         ax.plot(actual, [r["score_min"] for r in rows], "v--", label=f"{name} lowest", alpha=0.6)
@@ -205,8 +221,10 @@ def main(argv: list[str] | None = None) -> int:
 
     print("[report] distance sweep (Table 2, Fig. 7-9) ...", file=sys.stderr, flush=True)
     rows = sweep(p, paper_detector)
+    sil_rows = sweep(p, paper_detector, silhouette=True)
     yolo_rows = sweep(paper_yolo_params(p), yolo_detector)
     name = p["detector"]
+    sil_name = f"{name}, by her silhouette"
     table2 = md_table(
         [
             "actual (m)",
@@ -216,6 +234,9 @@ def main(argv: list[str] | None = None) -> int:
             "error (m)",
             "worst frame (m)",
             "accuracy %",
+            "silhouette: estimated (m)",
+            "error (m)",
+            "worst frame (m)",
             "paper's YOLO: estimated (m)",
             "error (m)",
             "worst frame (m)",
@@ -229,25 +250,34 @@ def main(argv: list[str] | None = None) -> int:
                 r["error_m"],
                 r["worst_error_m"],
                 f"{r['accuracy_pct']:.1f}",
+                s["estimated_m"],
+                s["error_m"],
+                s["worst_error_m"],
                 y["estimated_m"],
                 y["error_m"],
                 y["worst_error_m"],
             ]
-            for r, y in zip(rows, yolo_rows, strict=True)
+            for r, s, y in zip(rows, sil_rows, yolo_rows, strict=True)
         ],
     )
     summary = " ".join(
         f"{label}: worst single-frame error {max(r['worst_error_m'] for r in rs):.2f} m, "
         f"worst error of a distance's mean {max(r['error_m'] for r in rs):.2f} m, "
         f"lowest accuracy {min(r['accuracy_pct'] for r in rs):.1f} %."
-        for label, rs in ((name, rows), ("The paper's YOLO", yolo_rows))
+        for label, rs in (
+            (f"{name} (box)", rows),
+            (sil_name, sil_rows),
+            ("The paper's YOLO", yolo_rows),
+        )
     )
     summary += (
         f" (The paper: worst error {PAPER_WORST_ERROR_M:.2f} m, every reading above "
         f"{PAPER_MIN_ACCURACY_PCT:.0f} %.)"
     )
     sections.append(f"## Table 2: estimated against actual distance\n\n{table2}\n\n{summary}")
-    figures = plot_sweep({name: rows, "paper's YOLO": yolo_rows}, out)
+    figures = plot_sweep(
+        {name: rows, sil_name: sil_rows, "paper's YOLO": yolo_rows}, out, frozenset({sil_name})
+    )
     if args.sweep_only:
         return finish(out, sections, figures)
 
