@@ -33,6 +33,7 @@ from .tracker import TrackerConfig, TrackingError
 
 CONTROLLERS = ("proportional", "region")
 TARGET_POLICIES = ("lock", "nearest")
+SILHOUETTE_MODES = ("auto", "true", "false")
 # Config fields whose parameter has another name, so an error names the parameter.
 _PARAM_OF_FIELD = {
     "time_constant_s": "distance_time_constant_s",
@@ -276,7 +277,7 @@ def target_width(
     true, or auto with a calibration that carries silhouette_per_box), or None (the box);
     DetectorError if the pose model is missing, ParamError for a bad ~pose_every_n_frames
     or ~silhouette_width:=true with a calibration without silhouette_per_box."""
-    mode = p["silhouette_width"].lower()
+    mode = silhouette_mode(p)
     if mode == "true" and not calibration.silhouette_per_box:
         raise ParamError(
             "parameter ~silhouette_width needs a calibration with silhouette_per_box: "
@@ -298,14 +299,20 @@ def target_width(
         raise ParamError(f"parameter ~pose_{exc}") from None
 
 
+def silhouette_mode(p: dict[str, Any]) -> str:
+    """~silhouette_width as one of SILHOUETTE_MODES (any case given), or as given if bad."""
+    return p["silhouette_width"].lower()
+
+
 def validate(p: dict[str, Any]) -> None:
     """Checks the constructors do not make, each naming its parameter."""
-    if p["silhouette_width"].lower() not in ("auto", "true", "false"):
+    mode = silhouette_mode(p)
+    if mode not in SILHOUETTE_MODES:
         raise ParamError(
             "parameter ~silhouette_width must be auto, true or false, "
             f"got {p['silhouette_width']!r}"
         )
-    if p["pose_width"] and p["silhouette_width"].lower() == "true":
+    if p["pose_width"] and mode == "true":
         raise ParamError("parameters ~pose_width and ~silhouette_width: choose one width")
     if not 1 <= p["pose_every_n_frames"] <= 100:
         raise ParamError(

@@ -39,6 +39,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from navbot import checks
 
 from .detection.base import DetectorError
 from .detection.keypoints import BodyKeypoints, PoseLandmarker
@@ -279,10 +280,7 @@ class TargetWidth:
         every_n_frames: int = 3,
         cfg: PoseWidthConfig | None = None,
     ) -> None:
-        if not (isinstance(every_n_frames, int) and 1 <= every_n_frames <= 100):
-            raise PoseWidthError(
-                f"every_n_frames must be an int in [1, 100], got {every_n_frames!r}"
-            )
+        checks.integer("every_n_frames", every_n_frames, 1, 100, PoseWidthError)
         self.landmarker = landmarker
         self.every_n_frames = every_n_frames
         self.state = PoseWidthState(cfg)
@@ -328,10 +326,7 @@ class SilhouetteWidth:
         every_n_frames: int = 1,
         min_keep: float = 0.7,
     ) -> None:
-        if not (isinstance(every_n_frames, int) and 1 <= every_n_frames <= 100):
-            raise PoseWidthError(
-                f"every_n_frames must be an int in [1, 100], got {every_n_frames!r}"
-            )
+        checks.integer("every_n_frames", every_n_frames, 1, 100, PoseWidthError)
         if not (math.isfinite(silhouette_per_box) and silhouette_per_box > 0):
             raise PoseWidthError(f"silhouette_per_box must be > 0, got {silhouette_per_box!r}")
         if not 0.0 < min_keep <= 1.0:

@@ -229,7 +229,7 @@ class PoseLandmarker:
             self._interp.invoke()
             raw = self._interp.get_tensor(self._landmarks).reshape(NUM_LANDMARKS, -1)
             flag = float(self._interp.get_tensor(self._flag).ravel()[0])
-            mask = self._interp.get_tensor(self._mask).reshape(INPUT_PX, INPUT_PX).copy()
+            mask = self._interp.get_tensor(self._mask).reshape(INPUT_PX, INPUT_PX)  # a copy
         except (ValueError, RuntimeError) as exc:
             raise DetectorError(f"pose model failed: {exc}") from None
         if not math.isfinite(flag):
