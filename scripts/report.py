@@ -64,15 +64,19 @@ def paper_pipeline(p: dict, detector: Detector):  # noqa: ANN201
     return params.pipeline(q, detector, params.calibration(q))
 
 
-def sweep(p: dict, detector: Detector, silhouette: bool = False) -> list[dict]:
+def sweep(p: dict, detector: Detector, silhouette: bool = False) -> dict[str, list[dict]]:
     """Per actual distance: detection rate, confidence and Eq. 5 estimates (``p``'s
-    calibration, the paper's choice of the widest box); ``silhouette``: Eq. 5 on her
-    silhouette's width in that box (the node's default width for its target), each
-    frame on its own."""
+    calibration, the paper's choice of the widest box), as rows under "box"; with
+    ``silhouette`` also, from the same detections, Eq. 5 on her silhouette's width in that
+    box (the node's default width for its target, each frame on its own) under
+    "silhouette"."""
     pipe = paper_pipeline(p, detector)
     cal = params.calibration(p)
     width = SilhouetteWidth(PoseLandmarker(), cal.silhouette_per_box) if silhouette else None
-    rows: dict[float, dict] = defaultdict(lambda: {"frames": 0, "scores": [], "est": []})
+    kinds = ("box", "silhouette") if silhouette else ("box",)
+    rows: dict[float, dict] = defaultdict(
+        lambda: {"frames": 0, "scores": [], **{kind: [] for kind in kinds}}
+    )
     for frame in read_frames(BAGS / "distance_sweep.bag"):
         actual = round(frame.truth["people"][0]["distance_m"], 2)
         row = rows[actual]
@@ -80,31 +84,27 @@ def sweep(p: dict, detector: Detector, silhouette: bool = False) -> list[dict]:
         result = pipe.process(frame.frame_bgr, frame.stamp_ns / 1e9)
         if result.target is not None:
             row["scores"].append(result.target.detection.score)
-            if width is None:
-                row["est"].append(result.target.distance_m)
-            else:
+            row["box"].append(result.target.distance_m)
+            if width is not None:
                 width.reset()
                 box = result.target.detection.box_tlwh
-                row["est"].append(cal.distance_m(width.width_px(frame.frame_bgr, box)))
-    out = []
-    for actual in sorted(rows):
-        row = rows[actual]
-        est = statistics.mean(row["est"]) if row["est"] else float("nan")
-        worst = max((abs(e - actual) for e in row["est"]), default=float("nan"))
-        out.append(
-            {
-                "actual_m": actual,
-                "frames": row["frames"],
-                "detected": len(row["est"]),
-                "score": statistics.mean(row["scores"]) if row["scores"] else float("nan"),
-                "score_min": min(row["scores"], default=float("nan")),
-                "estimated_m": est,
-                "error_m": abs(est - actual),
-                "worst_error_m": worst,
-                "accuracy_pct": 100.0 * (1 - abs(est - actual) / actual),
-            }
-        )
-    return out
+                row["silhouette"].append(cal.distance_m(width.width_px(frame.frame_bgr, box)))
+    return {kind: [_sweep_row(a, rows[a], rows[a][kind]) for a in sorted(rows)] for kind in kinds}
+
+
+def _sweep_row(actual: float, row: dict, estimates: list[float]) -> dict:
+    est = statistics.mean(estimates) if estimates else float("nan")
+    return {
+        "actual_m": actual,
+        "frames": row["frames"],
+        "detected": len(estimates),
+        "score": statistics.mean(row["scores"]) if row["scores"] else float("nan"),
+        "score_min": min(row["scores"], default=float("nan")),
+        "estimated_m": est,
+        "error_m": abs(est - actual),
+        "worst_error_m": max((abs(e - actual) for e in estimates), default=float("nan")),
+        "accuracy_pct": 100.0 * (1 - abs(est - actual) / actual),
+    }
 
 
 def regions(p: dict, detector: Detector) -> dict[str, dict[str, int]]:
@@ -220,9 +220,9 @@ def main(argv: list[str] | None = None) -> int:
     detector = make_detector(params.detector_config(p))
 
     print("[report] distance sweep (Table 2, Fig. 7-9) ...", file=sys.stderr, flush=True)
-    rows = sweep(p, paper_detector)
-    sil_rows = sweep(p, paper_detector, silhouette=True)
-    yolo_rows = sweep(paper_yolo_params(p), yolo_detector)
+    runs = sweep(p, paper_detector, silhouette=True)
+    rows, sil_rows = runs["box"], runs["silhouette"]
+    yolo_rows = sweep(paper_yolo_params(p), yolo_detector)["box"]
     name = p["detector"]
     sil_name = f"{name}, by her silhouette"
     table2 = md_table(
