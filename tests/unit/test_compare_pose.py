@@ -19,7 +19,7 @@ def _close_range(name: str) -> compare.Row:
 
 
 def test_the_box_alone_keeps_every_width_and_pose_takes_the_arms_out():
-    plain, pose = _close_range("ssdlite+grey"), _close_range("ssdlite+grey+pose")
+    plain, pose = _close_range("ssdlite+zoom"), _close_range("ssdlite+zoom+pose")
     assert plain.close_found == pose.close_found == "8/8"
     assert plain.close_widened_kept_pct == 100.0 and plain.close_others_changed == "0/6"
     # The footballer's and the cameraman's arms come out of the width, nobody else's.
@@ -28,4 +28,4 @@ def test_the_box_alone_keeps_every_width_and_pose_takes_the_arms_out():
     assert pose.close_width_spread_pct <= 15.0
     assert "litert:pose_landmark_full.tflite" in pose.backend
     md = compare.markdown([plain, pose])
-    assert "| ssdlite+grey+pose |" in md and "widened boxes: width kept %" in md
+    assert "| ssdlite+zoom+pose |" in md and "widened boxes: width kept %" in md

@@ -131,27 +131,134 @@ def test_a_yolo_file_given_to_another_family_is_refused():
     params.validate(params.resolve({"detector": "yolo", "model": str(weights)}))
 
 
-def test_ssdlite_grey_pass_finds_the_grey_man_the_colour_pass_misses():
-    """man_grey (a grey-scale photo composited into the colour street) standing alone,
-    wholly in view, in reenter.bag: the colour pass scores him below 0.4."""
+def _man_grey_alone(bag_name: str) -> list[tuple]:
+    """(frame, his box) where man_grey is the only person in view, wholly."""
     from person_following.bagio import read_frames
-    from person_following.boxes import iou_tlwh
 
-    bag = Path(__file__).resolve().parents[2] / "bags" / "reenter.bag"
+    bag = Path(__file__).resolve().parents[2] / "bags" / bag_name
     alone = []
     for frame in read_frames(bag):
         seen = [p for p in frame.truth["people"] if p.get("box_tlwh") and p["visible"] >= 0.99]
         if len(seen) == 1 and seen[0]["name"] == "man_grey":
             alone.append((frame.frame_bgr, seen[0]["box_tlwh"]))
+    return alone
+
+
+def _found(det, img, box) -> bool:  # noqa: ANN001
+    from person_following.boxes import iou_tlwh
+
+    return any(iou_tlwh(d.box_tlwh, box) >= 0.5 for d in det.detect(img))
+
+
+@pytest.mark.parametrize("second_pass", ["grey", "zoom", "tiles"])
+def test_ssdlite_second_pass_finds_the_grey_man_the_colour_pass_misses(second_pass):
+    """man_grey (a grey-scale photo composited into the colour street) standing alone,
+    wholly in view, 3 m away in reenter.bag: the colour pass scores him below 0.4."""
+    alone = _man_grey_alone("reenter.bag")
     assert len(alone) >= 5
     colour = make_detector(DetectorConfig(detector="ssdlite", threads=2))
-    both = make_detector(DetectorConfig(detector="ssdlite", threads=2, extra={"grey_pass": True}))
-    assert "+grey" in both.backend
-
-    def found(det, img, box):
-        return any(iou_tlwh(d.box_tlwh, box) >= 0.5 for d in det.detect(img))
+    both = make_detector(
+        DetectorConfig(detector="ssdlite", threads=2, extra={"second_pass": second_pass})
+    )
+    assert f"+{second_pass}" in both.backend
 
     frames = alone[:: max(1, len(alone) // 8)]
-    by_colour = sum(found(colour, img, box) for img, box in frames)
-    by_both = sum(found(both, img, box) for img, box in frames)
+    by_colour = sum(_found(colour, img, box) for img, box in frames)
+    by_both = sum(_found(both, img, box) for img, box in frames)
     assert by_both >= by_colour + len(frames) // 2, (by_colour, by_both, len(frames))
+
+
+def test_the_zoom_and_the_tiles_find_the_far_man_the_whole_frame_passes_miss():
+    """man_grey 4 m away crossing behind the target (crossing_behind.bag), 61 px wide: the
+    whole frame at 300x300 gives him 29 px, and neither its colour nor its grey pass
+    finds most of his views; the zoom and the tiles, twice the pixels, find most."""
+    from person_following.bagio import read_frames
+
+    bag = Path(__file__).resolve().parents[2] / "bags" / "crossing_behind.bag"
+    views = []
+    for frame in read_frames(bag):
+        for p in frame.truth["people"]:
+            if p["name"] == "man_grey" and p.get("box_tlwh") and p["visible"] >= 0.99:
+                views.append((frame.frame_bgr, p["box_tlwh"]))
+    views = views[::4]
+    assert len(views) >= 15
+
+    def share(second_pass: str) -> float:
+        det = make_detector(
+            DetectorConfig(detector="ssdlite", threads=2, extra={"second_pass": second_pass})
+        )
+        return sum(_found(det, img, box) for img, box in views) / len(views)
+
+    grey, zoom, tiles = share("grey"), share("zoom"), share("tiles")
+    assert grey <= 0.6 and zoom >= 0.75 and tiles >= 0.85, (grey, zoom, tiles)
+
+
+def test_the_zoom_square_is_around_the_candidate_and_inside_the_frame():
+    """The zoom's square: around the candidate, 1.5x its longer side, inside the frame."""
+    from person_following.detection.ssdlite import zoom_square
+
+    assert zoom_square((42, 198, 61, 200), 480, 640) == (0, 148, 300)  # kept inside
+    assert zoom_square((300, 300, 20, 40), 480, 640) == (235, 245, 150)  # at least 150
+    assert zoom_square((0, 0, 640, 480), 480, 640) == (80, 0, 480)  # at most the frame, centred
+
+
+def test_the_zoom_rescores_a_weak_box_and_adds_no_other():
+    """A frame where the whole frame's pass scores man_grey below the threshold: with the
+    zoom he is found, once, and everyone found without it is still found as before."""
+    from person_following.bagio import read_frames
+    from person_following.boxes import iou_tlwh
+
+    bag = Path(__file__).resolve().parents[2] / "bags" / "reenter.bag"
+    colour = make_detector(DetectorConfig(detector="ssdlite", threads=2))
+    zoom = make_detector(
+        DetectorConfig(detector="ssdlite", threads=2, extra={"second_pass": "zoom"})
+    )
+    checked = 0
+    for frame in read_frames(bag):
+        him = [p for p in frame.truth["people"] if p["name"] == "man_grey" and p.get("box_tlwh")]
+        if not him or him[0]["visible"] < 0.99:
+            continue
+        plain = colour.detect(frame.frame_bgr)
+        if any(iou_tlwh(d.box_tlwh, him[0]["box_tlwh"]) >= 0.3 for d in plain):
+            continue
+        got = zoom.detect(frame.frame_bgr)
+        on_him = [d for d in got if iou_tlwh(d.box_tlwh, him[0]["box_tlwh"]) >= 0.3]
+        assert len(on_him) == 1 and on_him[0].score >= 0.4
+        assert len(got) == len(plain) + 1
+        assert all(d in got for d in plain)
+        checked += 1
+        if checked == 5:
+            break
+    assert checked == 5
+
+
+@pytest.mark.parametrize("second_pass", ["zoom", "tiles"])
+def test_a_second_pass_adds_no_box_to_the_near_people(second_pass):
+    """Near people (the real close-range photos, wider than a tile): each tile sees a part
+    of them, cut by its inner edge or inside the whole frame's box, and the zoom finds
+    nobody new beside them: the boxes are the whole frame's, unchanged."""
+    import cv2
+    import yaml
+
+    root = Path(__file__).resolve().parents[1] / "data" / "closerange"
+    spec = yaml.safe_load((root / "set.yaml").read_text())
+    colour = make_detector(DetectorConfig(detector="ssdlite", threads=2))
+    second = make_detector(
+        DetectorConfig(detector="ssdlite", threads=2, extra={"second_pass": second_pass})
+    )
+    for item in spec["images"]:
+        frame = cv2.imread(str(root / item["file"]))
+        a = [d.box_tlwh for d in colour.detect(frame)]
+        b = [d.box_tlwh for d in second.detect(frame)]
+        assert b == a, (item["file"], a, b)
+
+
+def test_a_bad_second_pass_is_named():
+    from person_following import params
+
+    with pytest.raises(
+        params.ParamError, match=r"~second_pass must be one of zoom, tiles, grey, none"
+    ):
+        params.validate(params.resolve({"second_pass": "both"}))
+    with pytest.raises(params.ParamError, match=r"unknown parameter\(s\): ~grey_pass"):
+        params.resolve({"grey_pass": False})

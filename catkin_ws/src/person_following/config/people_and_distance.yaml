@@ -32,9 +32,13 @@ backend: onnxruntime        # opencv = cv2.dnn (the paper's, the reference); onn
                             # onnxruntime-int8 = that export int8-quantized (faster, boxes differ a little)
 letterbox: false            # onnxruntime only: true = keep the aspect (640x480 -> 416x320 at 416,
                             # faster, boxes shift a few px); false = stretch to square as cv2.dnn does
-grey_pass: true             # ssdlite only: true = also run the model on the frame in grey-scale and
-                            # merge the two (finds people the colour pass scores low, such as the
-                            # bags' grey-scale man_grey) at ~1.5x the detection cost (run side by side)
+second_pass: zoom           # ssdlite only: a second look that only adds (or rescores) people the whole-
+                            # frame colour pass misses. zoom = the best box too weak to start a track,
+                            # standing, looked at again in a square around it at twice the pixels or more
+                            # (far people: the bags' man_grey at 3-4 m; ~2x the colour pass alone);
+                            # tiles = the frame's two overlapping halves in grey-scale (finds a little
+                            # more, ~2.8x); grey = the whole frame in grey-scale (the earlier default,
+                            # ~1.8x); none = the colour pass alone (the choice for one core)
 
 # --- distance: d* = w*f/Bx (paper Eq. 5) ---
 calibration: ""             # calibration YAML written by `calibrate`; "" = the detector's own:

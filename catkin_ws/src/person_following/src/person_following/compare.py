@@ -60,16 +60,18 @@ THREADS = 2
 VARIANTS: dict[str, dict] = {
     "yolo": {"detector": "yolo", "backend": "opencv", "input_size_px": 416},
     "yolo-320": {"detector": "yolo", "backend": "opencv", "input_size_px": 320},
-    "ssdlite": {"detector": "ssdlite", "extra": {"grey_pass": False}},  # the colour pass alone
-    "ssdlite+grey": {"detector": "ssdlite", "extra": {"grey_pass": True}},  # the default
+    "ssdlite": {"detector": "ssdlite", "extra": {"second_pass": "none"}},  # colour pass alone
+    "ssdlite+grey": {"detector": "ssdlite", "extra": {"second_pass": "grey"}},  # the old default
+    "ssdlite+zoom": {"detector": "ssdlite", "extra": {"second_pass": "zoom"}},  # the default
+    "ssdlite+tiles": {"detector": "ssdlite", "extra": {"second_pass": "tiles"}},
     "hog": {"detector": "hog"},
     # the default detector, and MediaPipe's keypoints in the target's box for the width
-    "ssdlite+grey+pose": {"detector": "ssdlite", "extra": {"grey_pass": True}},
-    # ... and the person mask of that same pass for the width
-    "ssdlite+grey+silhouette": {"detector": "ssdlite", "extra": {"grey_pass": True}},
+    "ssdlite+zoom+pose": {"detector": "ssdlite", "extra": {"second_pass": "zoom"}},
+    # ... and the person mask of that same pass for the width (the node's default)
+    "ssdlite+zoom+silhouette": {"detector": "ssdlite", "extra": {"second_pass": "zoom"}},
 }
 # The variants that run the pose network in the target's box, and the width they range by.
-KEYPOINT_VARIANTS = {"ssdlite+grey+pose": "pose", "ssdlite+grey+silhouette": "silhouette"}
+KEYPOINT_VARIANTS = {"ssdlite+zoom+pose": "pose", "ssdlite+zoom+silhouette": "silhouette"}
 
 
 class CompareError(RuntimeError):
@@ -300,7 +302,7 @@ def close_range(det: Detector, row: Row) -> None:
 def pose_figure(out: Path, tile_h_px: int = 170, columns: int = 6) -> None:
     """Every close-range person: the default detector's box (green), the keypoints the
     width uses (dots) and the width posewidth gives (red bar at the shoulders)."""
-    det = make_detector(detector_config("ssdlite+grey", params.resolve({})))
+    det = make_detector(detector_config("ssdlite+zoom", params.resolve({})))
     landmarker = PoseLandmarker(threads=THREADS)
     spec = yaml.safe_load((CLOSE_RANGE / "set.yaml").read_text())
     tiles = []

@@ -129,7 +129,11 @@ def detector_config(p: dict[str, Any]) -> DetectorConfig:
         nms=p["nms"],
         threads=p["threads"],
         backend=p["backend"],
-        extra={"letterbox": p["letterbox"], "grey_pass": p["grey_pass"]},
+        extra={
+            "letterbox": p["letterbox"],
+            "second_pass": p["second_pass"],
+            "zoom_below": p["confidence"],
+        },
     )
 
 

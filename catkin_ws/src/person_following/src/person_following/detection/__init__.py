@@ -49,6 +49,10 @@ def validate(cfg: DetectorConfig) -> None:
         raise DetectorError(
             f"model (and model_config) are YOLO files: set detector to yolo, not {cfg.detector!r}"
         )
+    if cfg.detector == "ssdlite":
+        from .ssdlite import validate_ssdlite
+
+        validate_ssdlite(cfg)
     if cfg.detector == "yolo":
         from .yolo_opencv import validate_yolo
 

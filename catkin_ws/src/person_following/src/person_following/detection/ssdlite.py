@@ -10,13 +10,18 @@ run by onnxruntime. What the graph did around the network is done here:
     in the lowest layer), computed once; the predictor shapes are checked against it;
   * decode: the Faster R-CNN box coder (scales 10, 10, 5, 5), a sigmoid on the
     pedestrian logit, then OpenCV's NMS at ~nms.
+Beyond the graph, a second pass (~second_pass) that only adds, or rescores, people the
+whole-frame pass misses: "zoom" (the default), the best box too weak to start a track,
+standing and clear of the others, looked at again in a square around it at twice the
+pixels or more; "tiles", the frame's two overlapping halves in grey-scale, in the same
+batch; "grey", the whole frame in grey-scale, in the same batch; "none".
 """
 
 from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -62,10 +67,69 @@ def anchors_cyxhw() -> np.ndarray:
 
 
 def flatten_heads(outputs: list[np.ndarray], per_anchor: int) -> np.ndarray:
-    """NCHW predictor outputs (1 x A*k x H x W each) -> (sum H*W*A) x k, in anchor order."""
-    return np.concatenate(
-        [o[0].transpose(1, 2, 0).reshape(-1, per_anchor) for o in outputs], axis=0
-    )
+    """One image's predictor outputs (A*k x H x W each) -> (sum H*W*A) x k, in anchor order."""
+    return np.concatenate([o.transpose(1, 2, 0).reshape(-1, per_anchor) for o in outputs], axis=0)
+
+
+SECOND_PASSES = ("zoom", "tiles", "grey", "none")
+ZOOM_FLOOR = 0.03  # the whole frame's boxes down to this score are candidates for the zoom
+ZOOM_SIDE = 1.5  # the zoomed square's side, of the candidate's longer side
+ZOOM_MIN_PX = 150  # ... at least (a far person: twice the pixels of the whole frame's 300x300)
+ZOOM_FEET_BELOW = 0.5  # a candidate's bottom edge below this fraction of the frame's height: a
+# person standing on the floor, seen by a level camera, has the feet below the horizon
+ZOOM_MATCH_IOU = 0.3  # a zoomed box this much on the candidate is the candidate, rescored
+TILE_FRACTION = 0.55  # each tile's width, of the frame's: 352 of 640 px, 64 px shared mid-frame
+TILE_EDGE_PX = 3  # a tile's box this near its inner edge is a person the tile cuts
+CONTAINED = 0.6  # a second-pass box this much inside a found one is a part of that person
+
+
+@dataclass(frozen=True)
+class View:
+    """One image of the batch: columns [x0, x1) of the frame, in colour or grey-scale."""
+
+    x0: int
+    x1: int
+    grey: bool
+
+
+def views(frame_w: int, second_pass: str) -> list[View]:
+    """The batch for one frame: the whole frame in colour first, then ``second_pass``'s."""
+    whole = View(0, frame_w, False)
+    if second_pass == "grey":
+        return [whole, View(0, frame_w, True)]
+    if second_pass == "tiles":
+        w = round(TILE_FRACTION * frame_w)
+        return [whole, View(0, w, True), View(frame_w - w, frame_w, True)]
+    return [whole]
+
+
+def validate_ssdlite(cfg: DetectorConfig) -> None:
+    second = cfg.extra.get("second_pass", "none")
+    if second not in SECOND_PASSES:
+        raise DetectorError(
+            f"second_pass must be one of {', '.join(SECOND_PASSES)}, got {second!r}"
+        )
+
+
+def zoom_square(box: tuple, frame_h: int, frame_w: int) -> tuple[int, int, int]:
+    """(x0, y0, side) of the square around ``box`` that the zoom looks at, inside the frame."""
+    _, _, w, h = box
+    side = int(min(max(ZOOM_SIDE * max(w, h), ZOOM_MIN_PX), frame_h, frame_w))
+    x0 = round(min(max(box[0] + w / 2 - side / 2, 0), frame_w - side))
+    y0 = round(min(max(box[1] + h / 2 - side / 2, 0), frame_h - side))
+    return x0, y0, side
+
+
+def _overlap(a: tuple, b: tuple) -> float:
+    """Area of a's box inside b's, over a's area."""
+    w = min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0])
+    h = min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1])
+    return max(0, w) * max(0, h) / max(1, a[2] * a[3])
+
+
+def _logit(score: float) -> float:
+    score = min(max(score, 1e-6), 1 - 1e-6)
+    return math.log(score / (1.0 - score))
 
 
 class SsdLite:
@@ -73,77 +137,140 @@ class SsdLite:
 
     def __init__(self, cfg: DetectorConfig | None = None) -> None:
         self.cfg = cfg or DetectorConfig(detector="ssdlite")
+        validate_ssdlite(self.cfg)
         self.model_path = prepare_ssdlite()
-        self.grey_pass = bool(self.cfg.extra.get("grey_pass", False))
-        threads = self.cfg.threads or os.cpu_count() or 1
-        self._pool: ThreadPoolExecutor | None = None
-        if self.grey_pass and threads >= 2:
-            # One frame's two passes in parallel, each session on half the threads: this
-            # network hardly speeds up from 1 to 2 threads (9.5 ms vs ~11 alone), so two
-            # sessions side by side cost ~1.5x one pass instead of 2x.
-            threads //= 2
-            self._grey_session = make_session(self.model_path, threads)
-            self._pool = ThreadPoolExecutor(1, thread_name_prefix="ssdlite_grey")
-        self._session = make_session(self.model_path, threads)
-        if self._pool is None:
-            self._grey_session = self._session  # one thread: the passes take turns
+        self.second_pass = self.cfg.extra.get("second_pass", "none")
+        # The score a box needs to start a track (the node's ~confidence): below it, the
+        # zoom may rescore the best box; cfg.confidence may be lower (boxes that only
+        # continue a track).
+        self._strong = max(self.cfg.confidence, float(self.cfg.extra.get("zoom_below", 0.0)))
+        # One session, every view of a frame in one batch: onnxruntime spreads a batch
+        # over its threads as well as two sessions side by side would.
+        self._session = make_session(self.model_path, self.cfg.threads or os.cpu_count() or 1)
         self._outputs = [*BOX_OUTPUTS, *CLASS_OUTPUTS]
         self._anchors = anchors_cyxhw()
         # score = sigmoid(logit) > confidence  <=>  logit > logit(confidence)
-        conf = min(max(self.cfg.confidence, 1e-6), 1 - 1e-6)
-        self._logit_min = math.log(conf / (1.0 - conf))
+        self._logit_min = _logit(self.cfg.confidence)
+        self._zoom_logit_min = _logit(min(ZOOM_FLOOR, self.cfg.confidence))
 
     @property
     def backend(self) -> str:
-        grey = "+grey" if self.grey_pass else ""
-        return f"onnxruntime:{self.model_path.name}@{INPUT_PX}{grey}"
+        second = "" if self.second_pass == "none" else f"+{self.second_pass}"
+        return f"onnxruntime:{self.model_path.name}@{INPUT_PX}{second}"
 
-    def heads(self, frame_bgr: np.ndarray, session=None) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
-        """(box codes n x 4, pedestrian logits n) of every anchor for one frame."""
-        session = session or self._session
-        blob = cv2.dnn.blobFromImage(
-            frame_bgr, 2.0 / 255.0, (INPUT_PX, INPUT_PX), (127.5, 127.5, 127.5), swapRB=True
+    def heads(self, images: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(box codes n x 4, pedestrian logits n) of every anchor, per image, one batch."""
+        blob = cv2.dnn.blobFromImages(
+            images, 2.0 / 255.0, (INPUT_PX, INPUT_PX), (127.5, 127.5, 127.5), swapRB=True
         )
         try:
-            outs = session.run(self._outputs, {PLACEHOLDER: blob})
+            outs = self._session.run(self._outputs, {PLACEHOLDER: blob})
         except Exception as exc:  # noqa: BLE001 - onnxruntime's error types are not public API
             raise DetectorError(f"detection failed: {exc}") from None
         half = len(outs) // 2
-        codes = flatten_heads(outs[:half], 4)
-        logits = flatten_heads(outs[half:], 2)[:, 1]
-        if codes.shape[0] != self._anchors.shape[0]:
-            raise DetectorError(
-                f"SSDLite predictors give {codes.shape[0]} boxes, anchors {self._anchors.shape[0]}"
-            )
-        return codes, logits
+        per_image = []
+        for i in range(len(images)):
+            codes = flatten_heads([o[i] for o in outs[:half]], 4)
+            logits = flatten_heads([o[i] for o in outs[half:]], 2)[:, 1]
+            if codes.shape[0] != self._anchors.shape[0]:
+                raise DetectorError(
+                    f"SSDLite predictors give {codes.shape[0]} boxes, "
+                    f"anchors {self._anchors.shape[0]}"
+                )
+            per_image.append((codes, logits))
+        return per_image
 
     def detect(self, frame_bgr: np.ndarray) -> list[Detection]:
-        """People in ``frame_bgr`` (HxWx3 uint8), highest score first."""
+        """People in ``frame_bgr`` (HxWx3 uint8), highest score first.
+
+        The whole frame in colour finds and ranges the people; a second pass only adds
+        people it missed. At 300x300 the whole frame gives a person 4 m away about 29 px
+        of width and the bags' man_grey (a grey-scale photo composited into the colour
+        street) scores 0.1-0.3; the tiles give him twice the pixels, in grey-scale.
+        """
         check_frame(frame_bgr)
-        if not self.grey_pass:
-            return sorted_by_score(self._decode(*self.heads(frame_bgr), frame_bgr.shape))
-        # The colour pass scores a grey-looking person in a colour scene low (the bags'
-        # man_grey 0.1-0.3); the same frame in grey-scale finds him. The grey pass only
-        # adds people: its boxes of people the colour pass found range worse.
-        if self._pool is not None:
-            grey_future = self._pool.submit(self._grey_detections, frame_bgr)
-            found = self._decode(*self.heads(frame_bgr), frame_bgr.shape)
-            extra = grey_future.result()  # its DetectorError is raised here
-        else:
-            found = self._decode(*self.heads(frame_bgr), frame_bgr.shape)
-            extra = self._grey_detections(frame_bgr)
-        found += [
-            g for g in extra if all(iou_tlwh(g.box_tlwh, c.box_tlwh) < self.cfg.nms for c in found)
+        if self.second_pass == "zoom":
+            return sorted_by_score(self._zoomed(frame_bgr))
+        frame_h, frame_w = frame_bgr.shape[:2]
+        batch = views(frame_w, self.second_pass)
+        grey = None
+        if any(v.grey for v in batch):
+            grey = cv2.cvtColor(cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2GRAY), cv2.COLOR_GRAY2BGR)
+        images = [
+            np.ascontiguousarray((grey if v.grey else frame_bgr)[:, v.x0 : v.x1]) for v in batch
         ]
+        heads = self.heads(images)
+        found = self._decode(*heads[0], (frame_h, frame_w))
+        for view, (codes, logits) in zip(batch[1:], heads[1:], strict=True):
+            for d in self._decode(codes, logits, (frame_h, view.x1 - view.x0), (view.x0, 0)):
+                x0, _, w, _ = d.box_tlwh
+                if (view.x0 > 0 and x0 <= view.x0 + TILE_EDGE_PX) or (
+                    view.x1 < frame_w and x0 + w >= view.x1 - TILE_EDGE_PX
+                ):
+                    continue  # cut by the tile: the whole frame or the other tile sees it
+                if self._clear(d, found):
+                    found.append(d)
         return sorted_by_score(found)
 
-    def _grey_detections(self, frame_bgr: np.ndarray) -> list[Detection]:
-        grey = cv2.cvtColor(cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2GRAY), cv2.COLOR_GRAY2BGR)
-        return self._decode(*self.heads(grey, self._grey_session), frame_bgr.shape)
+    def _zoomed(self, frame_bgr: np.ndarray) -> list[Detection]:
+        """The whole frame's boxes; the best one too weak to start a track, standing (its
+        bottom in the frame's lower half) and clear of the strong ones, looked at again in
+        a square around it at twice the pixels or more, rescored by what the network
+        sees there."""
+        frame_h, frame_w = frame_bgr.shape[:2]
+        ((codes, logits),) = self.heads([frame_bgr])
+        boxes = self._decode(codes, logits, (frame_h, frame_w), logit_min=self._zoom_logit_min)
+        kept = [d for d in boxes if d.score >= self.cfg.confidence]
+        strong = [d for d in boxes if d.score >= self._strong]
+        candidate = max(
+            (
+                d
+                for d in boxes
+                if d.score < self._strong
+                and d.box_tlwh[1] + d.box_tlwh[3] >= ZOOM_FEET_BELOW * frame_h
+                and self._clear(d, strong)
+            ),
+            key=lambda d: d.score,
+            default=None,
+        )
+        if candidate is None:
+            return kept
+        x0, y0, side = zoom_square(candidate.box_tlwh, frame_h, frame_w)
+        crop = np.ascontiguousarray(frame_bgr[y0 : y0 + side, x0 : x0 + side])
+        ((codes, logits),) = self.heads([crop])
+        rescored = max(
+            (
+                d
+                for d in self._decode(codes, logits, (side, side), (x0, y0))
+                if iou_tlwh(d.box_tlwh, candidate.box_tlwh) >= ZOOM_MATCH_IOU
+            ),
+            key=lambda d: d.score,
+            default=None,
+        )
+        if rescored is None or rescored.score <= candidate.score:
+            return kept
+        return [d for d in kept if d is not candidate] + [rescored]
 
-    def _decode(self, codes: np.ndarray, logits: np.ndarray, shape: tuple) -> list[Detection]:
-        """The anchors' boxes above the threshold, after NMS, in a frame of ``shape``."""
-        idx = np.nonzero(logits > self._logit_min)[0]
+    def _clear(self, d: Detection, found: list[Detection]) -> bool:
+        """Whether ``d`` is nobody in ``found`` (nor a part of one of them)."""
+        return all(
+            iou_tlwh(d.box_tlwh, c.box_tlwh) < self.cfg.nms
+            and _overlap(d.box_tlwh, c.box_tlwh) < CONTAINED
+            for c in found
+        )
+
+    def _decode(
+        self,
+        codes: np.ndarray,
+        logits: np.ndarray,
+        shape: tuple,
+        offset: tuple[int, int] = (0, 0),
+        logit_min: float | None = None,
+    ) -> list[Detection]:
+        """The anchors' boxes above the threshold (default: cfg.confidence's), after NMS,
+        in an image of ``shape`` whose top-left corner is ``offset`` (x, y) in the frame."""
+        logit_min = self._logit_min if logit_min is None else logit_min
+        idx = np.nonzero(logits > logit_min)[0]
         if idx.size == 0:
             return []
         if idx.size > MAX_CANDIDATES:
@@ -154,13 +281,17 @@ class SsdLite:
         cx = t[:, 1] * a[:, 3] + a[:, 1]
         h = np.exp(t[:, 2]) * a[:, 2]
         w = np.exp(t[:, 3]) * a[:, 3]
-        frame_h, frame_w = shape[:2]
-        x0 = np.clip((cx - w / 2) * frame_w, 0, frame_w - 1)
-        y0 = np.clip((cy - h / 2) * frame_h, 0, frame_h - 1)
-        x1 = np.clip((cx + w / 2) * frame_w, 0, frame_w)
-        y1 = np.clip((cy + h / 2) * frame_h, 0, frame_h)
+        img_h, img_w = shape[:2]
+        x0 = np.clip((cx - w / 2) * img_w, 0, img_w - 1)
+        y0 = np.clip((cy - h / 2) * img_h, 0, img_h - 1)
+        x1 = np.clip((cx + w / 2) * img_w, 0, img_w)
+        y1 = np.clip((cy + h / 2) * img_h, 0, img_h)
         boxes = np.stack([x0, y0, np.maximum(1, x1 - x0), np.maximum(1, y1 - y0)], 1)
         boxes = np.round(boxes).astype(int).tolist()
         scores = (1.0 / (1.0 + np.exp(-logits[idx]))).tolist()
         kept = np.ravel(cv2.dnn.NMSBoxes(boxes, scores, 0.0, self.cfg.nms)).astype(int)
-        return [Detection(tuple(boxes[i]), float(scores[i])) for i in kept]
+        dx, dy = offset
+        return [
+            Detection((boxes[i][0] + dx, boxes[i][1] + dy, *boxes[i][2:]), float(scores[i]))
+            for i in kept
+        ]

@@ -31,9 +31,9 @@ import numpy as np
 from .files import write_atomic
 from .tf_graph import GraphError, Node, read_graph
 
-EXPORTER_VERSION = 1  # bump when the graph changes, so cached exports are rebuilt
+EXPORTER_VERSION = 2  # bump when the graph changes, so cached exports are rebuilt
 OPSET = 13
-INPUT_SHAPE = (1, 3, 300, 300)
+INPUT_SHAPE = ("N", 3, 300, 300)  # N: a batch of views of one frame
 INPUT_NODE = "FeatureExtractor/MobilenetV2/MobilenetV2/input"
 PLACEHOLDER = "image"
 PREDICTORS = 6
@@ -105,7 +105,7 @@ def export(pb: bytes) -> bytes:
             continue
         out_nodes += _convert(node, name, src, const_of, init, helper)
     outputs = [
-        helper.make_tensor_value_info(src(o), TensorProto.FLOAT, [1, "C", "H", "W"])
+        helper.make_tensor_value_info(src(o), TensorProto.FLOAT, ["N", "C", "H", "W"])
         for o in BOX_OUTPUTS + CLASS_OUTPUTS
     ]
     graph = helper.make_graph(
