@@ -184,9 +184,10 @@ class SsdLite:
         """People in ``frame_bgr`` (HxWx3 uint8), highest score first.
 
         The whole frame in colour finds and ranges the people; a second pass only adds
-        people it missed. At 300x300 the whole frame gives a person 4 m away about 29 px
-        of width and the bags' man_grey (a grey-scale photo composited into the colour
-        street) scores 0.1-0.3; the tiles give him twice the pixels, in grey-scale.
+        (or rescores) people it missed. At 300x300 the whole frame gives a person 4 m
+        away about 29 px of width, and the bags' man_grey (a grey-scale photo composited
+        into the colour street) scores 0.03-0.39 there; the zoom and the tiles give him
+        twice the pixels or more.
         """
         check_frame(frame_bgr)
         if self.second_pass == "zoom":
