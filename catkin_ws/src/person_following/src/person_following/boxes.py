@@ -36,14 +36,24 @@ def tlwh_to_tlbr(boxes_tlwh: np.ndarray) -> np.ndarray:
     return np.concatenate([b[:, :2], b[:, :2] + b[:, 2:]], axis=1)
 
 
-def iou_tlwh(a: tuple | list, b: tuple | list) -> float:
-    """Intersection over union of two tlwh boxes (px); 0 when they do not overlap."""
+def intersection_tlwh(a: tuple | list, b: tuple | list) -> float:
+    """Area (px^2) two tlwh boxes share; 0 when they do not overlap."""
     iw = min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0])
     ih = min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1])
-    if iw <= 0 or ih <= 0:
+    return iw * ih if iw > 0 and ih > 0 else 0.0
+
+
+def iou_tlwh(a: tuple | list, b: tuple | list) -> float:
+    """Intersection over union of two tlwh boxes (px); 0 when they do not overlap."""
+    inter = intersection_tlwh(a, b)
+    if inter == 0:
         return 0.0
-    inter = iw * ih
     return inter / (a[2] * a[3] + b[2] * b[3] - inter)
+
+
+def inside_fraction_tlwh(a: tuple | list, b: tuple | list) -> float:
+    """How much of box ``a``'s area lies inside box ``b`` (0..1)."""
+    return intersection_tlwh(a, b) / max(1, a[2] * a[3])
 
 
 def iou_matrix(boxes_a_tlwh: np.ndarray, boxes_b_tlwh: np.ndarray) -> np.ndarray:

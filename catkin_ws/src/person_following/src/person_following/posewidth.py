@@ -327,10 +327,10 @@ class SilhouetteWidth:
         min_keep: float = 0.7,
     ) -> None:
         checks.integer("every_n_frames", every_n_frames, 1, 100, PoseWidthError)
-        if not (math.isfinite(silhouette_per_box) and silhouette_per_box > 0):
-            raise PoseWidthError(f"silhouette_per_box must be > 0, got {silhouette_per_box!r}")
-        if not 0.0 < min_keep <= 1.0:
-            raise PoseWidthError(f"min_keep must be in (0, 1], got {min_keep!r}")
+        checks.number(
+            "silhouette_per_box", silhouette_per_box, 0.0, math.inf, PoseWidthError, low_open=True
+        )
+        checks.number("min_keep", min_keep, 0.0, 1.0, PoseWidthError, low_open=True)
         self.landmarker = landmarker
         self.silhouette_per_box = silhouette_per_box
         self.every_n_frames = every_n_frames

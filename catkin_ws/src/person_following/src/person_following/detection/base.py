@@ -7,6 +7,7 @@ Everything after the detector (tracker, distance, controllers, the node) sees on
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -93,6 +94,13 @@ def validate_common(cfg: DetectorConfig) -> None:
         )
     if not isinstance(cfg.threads, int) or cfg.threads < 0:
         raise DetectorError(f"threads must be an int >= 0, got {cfg.threads!r}")
+
+
+def score_logit(score: float) -> float:
+    """The logit whose sigmoid is ``score`` (clamped off 0 and 1): thresholding a raw
+    logit at it is thresholding the score, without a sigmoid per anchor."""
+    score = min(max(score, 1e-6), 1 - 1e-6)
+    return math.log(score / (1.0 - score))
 
 
 def sorted_by_score(found: list[Detection]) -> list[Detection]:

@@ -26,8 +26,15 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..boxes import iou_tlwh
-from .base import Detection, DetectorConfig, DetectorError, check_frame, sorted_by_score
+from ..boxes import inside_fraction_tlwh, iou_tlwh
+from .base import (
+    Detection,
+    DetectorConfig,
+    DetectorError,
+    check_frame,
+    score_logit,
+    sorted_by_score,
+)
 from .ort import make_session
 from .prepare import prepare_ssdlite
 from .ssdlite_export import BOX_OUTPUTS, CLASS_OUTPUTS, PLACEHOLDER
@@ -120,18 +127,6 @@ def zoom_square(box: tuple, frame_h: int, frame_w: int) -> tuple[int, int, int]:
     return x0, y0, side
 
 
-def _overlap(a: tuple, b: tuple) -> float:
-    """Area of a's box inside b's, over a's area."""
-    w = min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0])
-    h = min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1])
-    return max(0, w) * max(0, h) / max(1, a[2] * a[3])
-
-
-def _logit(score: float) -> float:
-    score = min(max(score, 1e-6), 1 - 1e-6)
-    return math.log(score / (1.0 - score))
-
-
 class SsdLite:
     """Pedestrian SSDLite on BGR uint8 frames of any size."""
 
@@ -150,8 +145,8 @@ class SsdLite:
         self._outputs = [*BOX_OUTPUTS, *CLASS_OUTPUTS]
         self._anchors = anchors_cyxhw()
         # score = sigmoid(logit) > confidence  <=>  logit > logit(confidence)
-        self._logit_min = _logit(self.cfg.confidence)
-        self._zoom_logit_min = _logit(min(ZOOM_FLOOR, self.cfg.confidence))
+        self._logit_min = score_logit(self.cfg.confidence)
+        self._zoom_logit_min = score_logit(min(ZOOM_FLOOR, self.cfg.confidence))
 
     @property
     def backend(self) -> str:
@@ -256,7 +251,7 @@ class SsdLite:
         """Whether ``d`` is nobody in ``found`` (nor a part of one of them)."""
         return all(
             iou_tlwh(d.box_tlwh, c.box_tlwh) < self.cfg.nms
-            and _overlap(d.box_tlwh, c.box_tlwh) < CONTAINED
+            and inside_fraction_tlwh(d.box_tlwh, c.box_tlwh) < CONTAINED
             for c in found
         )
 

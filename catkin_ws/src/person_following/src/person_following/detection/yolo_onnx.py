@@ -27,7 +27,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .base import Detection, DetectorConfig, DetectorError, check_frame
+from .base import Detection, DetectorConfig, DetectorError, check_frame, score_logit
 from .darknet_export import META_KEY
 from .ort import make_session
 from .prepare import PERSON_CLASS_ID, prepare_model, resolve_model
@@ -92,8 +92,7 @@ class OnnxYolo:
         self.letterbox = letterbox
         # Objectness >= conf is needed for score = obj * p(class) >= conf, so
         # anchors are pre-filtered on the raw logit without any sigmoid.
-        conf = min(max(confidence, 1e-6), 1 - 1e-6)
-        self._obj_logit_min = math.log(conf / (1.0 - conf))
+        self._obj_logit_min = score_logit(confidence)
         self._anchors = [np.asarray(h["anchors_px"], np.float32) for h in self.heads]
         self._geometries: dict[tuple[int, int], _Geometry] = {}
         self.precision = "fp32"
