@@ -193,6 +193,57 @@ def test_the_zoom_and_the_tiles_find_the_far_man_the_whole_frame_passes_miss():
     assert grey <= 0.6 and zoom >= 0.75 and tiles >= 0.85, (grey, zoom, tiles)
 
 
+def test_the_zoom_keeps_the_far_man_it_found_from_frame_to_frame():
+    """man_grey 4 m away, wholly in view, in every consecutive frame of crossing_behind.bag:
+    in some the whole frame scores him below the zoom's floor (0.03), or a background box
+    outranks him; the zoom looks again where it found him a frame before and misses him in
+    none. Looking at the best candidate alone, it missed 11 of these frames."""
+    from person_following.bagio import read_frames
+    from person_following.boxes import iou_tlwh
+
+    bag = Path(__file__).resolve().parents[2] / "bags" / "crossing_behind.bag"
+    zoom = make_detector(
+        DetectorConfig(detector="ssdlite", threads=2, extra={"second_pass": "zoom"})
+    )
+    views = found = 0
+    for frame in read_frames(bag):
+        got = zoom.detect(frame.frame_bgr)  # every frame, in order, as the node does
+        for p in frame.truth["people"]:
+            if p["name"] == "man_grey" and p.get("box_tlwh") and p["visible"] >= 0.99:
+                views += 1
+                found += any(iou_tlwh(d.box_tlwh, p["box_tlwh"]) >= 0.3 for d in got)
+    assert views >= 60
+    assert found == views, (found, views)
+
+
+def test_the_zoom_forgets_a_person_who_is_gone():
+    """After a frame where the zoom found man_grey, a frame of the empty street: the
+    square where he was is looked at again, holds nobody, and no box comes of it."""
+    from person_following.bagio import read_frames
+    from person_following.boxes import iou_tlwh
+
+    bags = Path(__file__).resolve().parents[2] / "bags"
+    street = cv2.resize(cv2.imread(str(bags / "backgrounds" / "street.jpg")), (640, 480))
+    colour = make_detector(DetectorConfig(detector="ssdlite", threads=2))
+    zoom = make_detector(
+        DetectorConfig(detector="ssdlite", threads=2, extra={"second_pass": "zoom"})
+    )
+    assert colour.detect(street) == [] and zoom.detect(street) == []
+    for frame in read_frames(bags / "crossing_behind.bag"):
+        him = [p for p in frame.truth["people"] if p["name"] == "man_grey" and p.get("box_tlwh")]
+        if not him or him[0]["visible"] < 0.99:
+            continue
+        box = him[0]["box_tlwh"]
+        if any(iou_tlwh(d.box_tlwh, box) >= 0.3 for d in colour.detect(frame.frame_bgr)):
+            continue
+        if any(iou_tlwh(d.box_tlwh, box) >= 0.3 for d in zoom.detect(frame.frame_bgr)):
+            break  # the zoom found him, and remembers where
+    else:
+        pytest.fail("the zoom found man_grey in no frame where the colour pass missed him")
+    assert zoom.detect(street) == []
+    assert zoom.detect(street) == []
+
+
 def test_the_zoom_square_is_around_the_candidate_and_inside_the_frame():
     """The zoom's square: around the candidate, 1.5x its longer side, inside the frame."""
     from person_following.detection.ssdlite import zoom_square

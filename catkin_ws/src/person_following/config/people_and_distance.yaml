@@ -34,10 +34,10 @@ letterbox: false            # onnxruntime only: true = keep the aspect (640x480 
                             # faster, boxes shift a few px); false = stretch to square as cv2.dnn does
 second_pass: zoom           # ssdlite only: a second look that only adds (or rescores) people the whole-
                             # frame colour pass misses. zoom = the best box too weak to start a track,
-                            # standing, looked at again in a square around it at twice the pixels or more
-                            # (far people: the bags' man_grey at 3-4 m; ~2x the colour pass alone);
-                            # tiles = the frame's two overlapping halves in grey-scale (finds a little
-                            # more, ~2.8x); grey = the whole frame in grey-scale (the earlier default,
+                            # standing, looked at again in a square around it at twice the pixels or more,
+                            # and in the next frame again where it found someone so (far people: the
+                            # bags' man_grey at 3-4 m; ~2x the colour pass alone); tiles = the frame's two
+                            # overlapping halves in grey-scale (finds a little less, ~2.8x); grey = the whole frame in grey-scale (the earlier default,
                             # ~1.8x); none = the colour pass alone (the choice for one core)
 
 # --- distance: d* = w*f/Bx (paper Eq. 5) ---

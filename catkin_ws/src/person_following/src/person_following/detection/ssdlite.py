@@ -13,8 +13,9 @@ run by onnxruntime. What the graph did around the network is done here:
 Beyond the graph, a second pass (~second_pass) that only adds, or rescores, people the
 whole-frame pass misses: "zoom" (the default), the best box too weak to start a track,
 standing and clear of the others, looked at again in a square around it at twice the
-pixels or more; "tiles", the frame's two overlapping halves in grey-scale, in the same
-batch; "grey", the whole frame in grey-scale, in the same batch; "none".
+pixels or more, and in the next frame again where it found someone so; "tiles", the
+frame's two overlapping halves in grey-scale, in the same batch; "grey", the whole frame
+in grey-scale, in the same batch; "none".
 """
 
 from __future__ import annotations
@@ -85,8 +86,11 @@ ZOOM_MIN_PX = 150  # ... at least (a far person: twice the pixels of the whole f
 ZOOM_FEET_BELOW = 0.5  # a candidate's bottom edge below this fraction of the frame's height: a
 # person standing on the floor, seen by a level camera, has the feet below the horizon
 ZOOM_MATCH_IOU = 0.3  # a zoomed box this much on the candidate is the candidate, rescored
+ZOOM_LOOKS = 2  # squares looked at again in a frame, at most (one batch)
+ZOOM_SECOND_MIN = 0.1  # a new candidate's score to take a square beside a remembered
+# person's: the bags' background boxes score 0.03-0.06, the far people they hide 0.1-0.4
 TILE_FRACTION = 0.55  # each tile's width, of the frame's: 352 of 640 px, 64 px shared mid-frame
-TILE_EDGE_PX = 3  # a tile's box this near its inner edge is a person the tile cuts
+EDGE_PX = 3  # a box this near an image's side is a person that side cuts
 CONTAINED = 0.6  # a second-pass box this much inside a found one is a part of that person
 
 
@@ -147,6 +151,7 @@ class SsdLite:
         # score = sigmoid(logit) > confidence  <=>  logit > logit(confidence)
         self._logit_min = score_logit(self.cfg.confidence)
         self._zoom_logit_min = score_logit(min(ZOOM_FLOOR, self.cfg.confidence))
+        self._zoom_found: list[tuple] = []  # the boxes the zoom found in the last frame
 
     @property
     def backend(self) -> str:
@@ -200,8 +205,8 @@ class SsdLite:
         for view, (codes, logits) in zip(batch[1:], heads[1:], strict=True):
             for d in self._decode(codes, logits, (frame_h, view.x1 - view.x0), (view.x0, 0)):
                 x0, _, w, _ = d.box_tlwh
-                if (view.x0 > 0 and x0 <= view.x0 + TILE_EDGE_PX) or (
-                    view.x1 < frame_w and x0 + w >= view.x1 - TILE_EDGE_PX
+                if (view.x0 > 0 and x0 <= view.x0 + EDGE_PX) or (
+                    view.x1 < frame_w and x0 + w >= view.x1 - EDGE_PX
                 ):
                     continue  # cut by the tile: the whole frame or the other tile sees it
                 if self._clear(d, found):
@@ -209,43 +214,75 @@ class SsdLite:
         return sorted_by_score(found)
 
     def _zoomed(self, frame_bgr: np.ndarray) -> list[Detection]:
-        """The whole frame's boxes; the best one too weak to start a track, standing (its
-        bottom in the frame's lower half) and clear of the strong ones, looked at again in
-        a square around it at twice the pixels or more, rescored by what the network
-        sees there."""
+        """The whole frame's boxes, and a second look, in a square at twice the pixels or
+        more, at (one batch of at most ZOOM_LOOKS):
+          * the people the zoom found in the last frame, where they were, unless the whole
+            frame now finds them: a far person scores 0.03 or less there in some frames,
+            too little to be a candidate again;
+          * the best box too weak to start a track, standing (its bottom in the frame's
+            lower half) and clear of the strong ones and of those; beside a remembered
+            person only if it scores ZOOM_SECOND_MIN or more.
+        A box is rescored by what the network sees in its square, and remembered."""
         frame_h, frame_w = frame_bgr.shape[:2]
         ((codes, logits),) = self.heads([frame_bgr])
         boxes = self._decode(codes, logits, (frame_h, frame_w), logit_min=self._zoom_logit_min)
         kept = [d for d in boxes if d.score >= self.cfg.confidence]
         strong = [d for d in boxes if d.score >= self._strong]
-        candidate = max(
+        weak = [d for d in boxes if d.score < self._strong]
+        looks: list[tuple[tuple, Detection | None]] = []  # (box, the whole frame's on it)
+        for box in self._zoom_found:
+            if all(iou_tlwh(box, d.box_tlwh) < self.cfg.nms for d in strong):
+                on_it = max(
+                    (d for d in weak if iou_tlwh(d.box_tlwh, box) >= ZOOM_MATCH_IOU),
+                    key=lambda d: d.score,
+                    default=None,
+                )
+                looks.append((box if on_it is None else on_it.box_tlwh, on_it))
+        candidates = sorted(
             (
                 d
-                for d in boxes
-                if d.score < self._strong
-                and d.box_tlwh[1] + d.box_tlwh[3] >= ZOOM_FEET_BELOW * frame_h
+                for d in weak
+                if d.box_tlwh[1] + d.box_tlwh[3] >= ZOOM_FEET_BELOW * frame_h
                 and self._clear(d, strong)
+                and all(iou_tlwh(d.box_tlwh, box) < ZOOM_MATCH_IOU for box, _ in looks)
             ),
-            key=lambda d: d.score,
-            default=None,
+            key=lambda d: -d.score,
         )
-        if candidate is None:
+        if candidates and (not looks or candidates[0].score >= ZOOM_SECOND_MIN):
+            looks.append((candidates[0].box_tlwh, candidates[0]))
+        looks = looks[:ZOOM_LOOKS]
+        self._zoom_found = []
+        if not looks:
             return kept
-        x0, y0, side = zoom_square(candidate.box_tlwh, frame_h, frame_w)
-        crop = np.ascontiguousarray(frame_bgr[y0 : y0 + side, x0 : x0 + side])
-        ((codes, logits),) = self.heads([crop])
-        rescored = max(
-            (
-                d
-                for d in self._decode(codes, logits, (side, side), (x0, y0))
-                if iou_tlwh(d.box_tlwh, candidate.box_tlwh) >= ZOOM_MATCH_IOU
-            ),
-            key=lambda d: d.score,
-            default=None,
-        )
-        if rescored is None or rescored.score <= candidate.score:
-            return kept
-        return [d for d in kept if d is not candidate] + [rescored]
+        squares = [zoom_square(box, frame_h, frame_w) for box, _ in looks]
+        crops = [np.ascontiguousarray(frame_bgr[y : y + s, x : x + s]) for x, y, s in squares]
+        found, added = list(kept), []
+        for (box, on_it), (x0, y0, side), (codes, logits) in zip(
+            looks, squares, self.heads(crops), strict=True
+        ):
+            rescored = max(
+                (
+                    d
+                    for d in self._decode(codes, logits, (side, side), (x0, y0))
+                    if iou_tlwh(d.box_tlwh, box) >= ZOOM_MATCH_IOU
+                ),
+                key=lambda d: d.score,
+                default=None,
+            )
+            if rescored is None or (on_it is not None and rescored.score <= on_it.score):
+                continue
+            if self._clear(rescored, added):  # two squares may see one person
+                found = [d for d in found if d is not on_it]
+                added.append(rescored)
+        # Not remembered: someone cut by the frame's side, stepping in or out of view (a
+        # square can't centre on them, and the safety check takes a cut box's person to
+        # step into the path: the follower stopped for a bystander 5 m off at the side).
+        self._zoom_found = [
+            d.box_tlwh
+            for d in added
+            if EDGE_PX < d.box_tlwh[0] and d.box_tlwh[0] + d.box_tlwh[2] < frame_w - EDGE_PX
+        ]
+        return found + added
 
     def _clear(self, d: Detection, found: list[Detection]) -> bool:
         """Whether ``d`` is nobody in ``found`` (nor a part of one of them)."""
