@@ -36,9 +36,10 @@ second_pass: zoom           # ssdlite only: a second look that only adds (or res
                             # frame colour pass misses. zoom = the best box too weak to start a track,
                             # standing, looked at again in a square around it at twice the pixels or more,
                             # and in the next frame again where it found someone so (far people: the
-                            # bags' man_grey at 3-4 m; ~2x the colour pass alone); tiles = the frame's two
-                            # overlapping halves in grey-scale (finds a little less, ~2.8x); grey = the whole frame in grey-scale (the earlier default,
-                            # ~1.8x); none = the colour pass alone (the choice for one core)
+                            # bags' man_grey at 3-4 m; ~2x the colour pass alone); tiles = the frame's
+                            # two overlapping halves in grey-scale (finds a little less, ~2.8x); grey =
+                            # the whole frame in grey-scale (the earlier default, ~1.8x); none = the
+                            # colour pass alone (the choice for one core)
 
 # --- distance: d* = w*f/Bx (paper Eq. 5) ---
 calibration: ""             # calibration YAML written by `calibrate`; "" = the detector's own:

@@ -56,6 +56,13 @@ def inside_fraction_tlwh(a: tuple | list, b: tuple | list) -> float:
     return intersection_tlwh(a, b) / max(1, a[2] * a[3])
 
 
+def cut_by_side(box_tlwh: tuple | list, image_width_px: float, margin_px: float) -> bool:
+    """Whether the box reaches within ``margin_px`` of the image's left or right side: the
+    person is partly out of view."""
+    x, _, w, _ = box_tlwh
+    return x <= margin_px or x + w >= image_width_px - margin_px
+
+
 def iou_matrix(boxes_a_tlwh: np.ndarray, boxes_b_tlwh: np.ndarray) -> np.ndarray:
     """(N, M) intersection over union of (N, 4) and (M, 4) tlwh boxes; (N, M) zeros if empty."""
     a = tlwh_to_tlbr(boxes_a_tlwh)

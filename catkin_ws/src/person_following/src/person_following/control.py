@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 from navbot import checks
 
-from .boxes import BOTTOM_CUT_PX
+from .boxes import BOTTOM_CUT_PX, cut_by_side
 
 LEFT, MIDDLE, RIGHT = "left", "middle", "right"
 
@@ -461,8 +461,7 @@ def box_at_side(
     """Whether the box is cut by the image's left or right side (within edge_margin_px):
     the person is partly out of view, so the box's width, centre and their changes say
     little about where they are or where they go."""
-    x, _, w, _ = box_tlwh
-    return x <= cfg.edge_margin_px or x + w >= image_width_px - cfg.edge_margin_px
+    return cut_by_side(box_tlwh, image_width_px, cfg.edge_margin_px)
 
 
 def _arc(linear_mps: float, angular_rps: float, t_s: float) -> tuple[float, float, float]:

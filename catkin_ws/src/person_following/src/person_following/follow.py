@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .boxes import BOTTOM_CUT_PX
+from .boxes import BOTTOM_CUT_PX, cut_by_side
 from .distance import Calibration
 from .tracker import TrackingError
 
@@ -234,13 +234,13 @@ class DistanceFilter:
         """``width_distance_m`` (Eq. 5 on the box), or nearer when the box is cut at the
         image's left or right side and her learned head row says so; learns the head row
         from boxes not cut at a side. image_size_px: (width, height); width 0 = never cut."""
-        x, y, w, _ = box_tlwh
+        y = box_tlwh[1]
         image_width_px, image_height_px = image_size_px
         margin = self.cfg.edge_margin_px
         rise_px = image_height_px / 2.0 - y
         if y <= margin or rise_px < self.cfg.min_head_rise_px:
             return width_distance_m  # head cut, or too near the horizon to range by
-        cut_side = image_width_px > 0 and (x <= margin or x + w >= image_width_px - margin)
+        cut_side = image_width_px > 0 and cut_by_side(box_tlwh, image_width_px, margin)
         if not cut_side:
             self._head_rows.append(width_distance_m * rise_px)
             return width_distance_m

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 from navbot import checks
 
+from .boxes import cut_by_side
 from .detection.base import DetectorError
 from .detection.keypoints import BodyKeypoints, PoseLandmarker
 
@@ -233,7 +234,7 @@ def _width_px(
         return box_w
     torso_px = keypoints.torso_length_px
     use_torso = keypoints.hip_score >= cfg.min_score and torso_px >= 1.0
-    cut = x <= cfg.edge_margin_px or x + box_w >= image_width_px - cfg.edge_margin_px
+    cut = cut_by_side((x, 0, box_w, 0), image_width_px, cfg.edge_margin_px)
     ratio_now = box_w / shoulders_px
     if clean_pose(keypoints, cfg):
         # A ratio far from any neutral person's is the network failing (at 0.9 m it put

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..boxes import inside_fraction_tlwh, iou_tlwh
+from ..boxes import cut_by_side, inside_fraction_tlwh, iou_tlwh
 from .base import (
     Detection,
     DetectorConfig,
@@ -238,7 +238,7 @@ class SsdLite:
                     default=None,
                 )
                 looks.append((box if on_it is None else on_it.box_tlwh, on_it))
-        candidates = sorted(
+        candidate = max(
             (
                 d
                 for d in weak
@@ -246,10 +246,11 @@ class SsdLite:
                 and self._clear(d, strong)
                 and all(iou_tlwh(d.box_tlwh, box) < ZOOM_MATCH_IOU for box, _ in looks)
             ),
-            key=lambda d: -d.score,
+            key=lambda d: d.score,
+            default=None,
         )
-        if candidates and (not looks or candidates[0].score >= ZOOM_SECOND_MIN):
-            looks.append((candidates[0].box_tlwh, candidates[0]))
+        if candidate is not None and (not looks or candidate.score >= ZOOM_SECOND_MIN):
+            looks.append((candidate.box_tlwh, candidate))
         looks = looks[:ZOOM_LOOKS]
         self._zoom_found = []
         if not looks:
@@ -278,9 +279,7 @@ class SsdLite:
         # square can't centre on them, and the safety check takes a cut box's person to
         # step into the path: the follower stopped for a bystander 5 m off at the side).
         self._zoom_found = [
-            d.box_tlwh
-            for d in added
-            if EDGE_PX < d.box_tlwh[0] and d.box_tlwh[0] + d.box_tlwh[2] < frame_w - EDGE_PX
+            d.box_tlwh for d in added if not cut_by_side(d.box_tlwh, frame_w, EDGE_PX)
         ]
         return found + added
 
