@@ -91,13 +91,17 @@ def quantize_model(fp32_path: Path, out_path: Path) -> Path:
             per_channel=True,
             activation_type=QuantType.QUInt8,
             weight_type=QuantType.QInt8,
+            # 7-bit weights: on x86 without AVX-512 VNNI, onnxruntime's u8 x s8 kernel
+            # (VPMADDUBSW) saturates its int16 sums with 8-bit ones; a person the fp32
+            # model scores 0.6+ went missing on such a machine (AMD EPYC, AVX2).
+            reduce_range=True,
             calibrate_method=CalibrationMethod.Percentile,
             nodes_to_exclude=exclude,
             extra_options={"CalibPercentile": CALIBRATION_PERCENTILE},
         )
     quant = onnx.load(str(tmp))
     meta["quantized"] = {
-        "format": "QDQ u8/s8 per-channel",
+        "format": "QDQ u8/s8 per-channel, 7-bit weights",
         "calibration": list(CALIBRATION_PHOTOS),
         "percentile": CALIBRATION_PERCENTILE,
     }
