@@ -152,6 +152,7 @@ ESTOP_HELD_S = 8.0
 async def _station_says(port: int, messages: list[dict]) -> dict:
     """Send ``messages`` to the operator station's control socket; its newest state."""
     from tornado.httpclient import HTTPRequest
+    from tornado.iostream import StreamClosedError
     from tornado.websocket import websocket_connect
 
     base = f"127.0.0.1:{port}"
@@ -159,15 +160,22 @@ async def _station_says(port: int, messages: list[dict]) -> dict:
         HTTPRequest(f"ws://{base}/ws/control", headers={"Origin": f"http://{base}"}),
         subprotocols=["operator", "token." + TOKEN],
     )
-    state = json.loads(await conn.read_message())  # sent on connect
+
+    async def read() -> dict:
+        text = await conn.read_message()
+        if text is None:  # closed: the station re-executed itself (a new master) meanwhile
+            raise StreamClosedError()
+        return json.loads(text)
+
+    state = await read()  # sent on connect
     for msg in messages:
         conn.write_message(json.dumps(msg))
         # The station also pushes its state at a rate: only the state after the request's
         # "ok" (the station broadcasts it then) shows the request's effect.
-        while (reply := json.loads(await conn.read_message()))["type"] == "state":
+        while (reply := await read())["type"] == "state":
             pass
         assert reply["type"] == "ok", reply
-        while (reply := json.loads(await conn.read_message()))["type"] != "state":
+        while (reply := await read())["type"] != "state":
             pass
         state = reply
     conn.close()
