@@ -383,22 +383,29 @@ def test_closing_the_tab_while_driving_stops_the_wheels_within_half_a_second(
     cmds = Recorder("/cmd_vel", Twist)
     try:
         t0 = time.monotonic()
-        browser.close()
+        browser.close()  # returns once the tab is gone
+        closed_s = time.monotonic()
         wait_for(chain.stopped, 3, period_s=0.01)
-        stopped_after_s = time.monotonic() - t0
+        stopped_s = time.monotonic()
+        stopped_after_s = stopped_s - closed_s
         zero_s = next(
-            (t - t0 for t, m in list(cmds.msgs) if t >= t0 and m.linear.x == 0.0), math.nan
+            (t - closed_s for t, m in list(cmds.msgs) if t >= t0 and m.linear.x == 0.0),
+            math.nan,
         )
     finally:
         cmds.close()
     browser.switch_to.window(first)
     print(  # pytest -rP shows it
-        f"wheels stopped {stopped_after_s:.3f} s after the tab was closed "
-        f"(the zero /cmd_vel after {zero_s:.3f} s)"
+        f"wheels stopped {stopped_after_s:.3f} s after the tab was closed, "
+        f"{stopped_s - t0:.3f} s after selenium was asked to close it "
+        f"(the close took {closed_s - t0:.3f} s; the zero /cmd_vel {zero_s:+.3f} s from the "
+        "tab gone)"
     )
-    # The station sends the zero when the socket closes or its dead-man fires, whichever is
-    # first (~0.05 s / 0.25 s); the rest is navbot, the serial line and the wheels braking.
-    assert zero_s <= 0.35, f"the zero /cmd_vel came {zero_s:.2f} s after the close"
+    # The station sends the zero when the page hides, its socket closes or its dead-man
+    # fires, whichever is first (~0.05 s / 0.25 s); the rest is navbot, the serial line and
+    # the wheels braking. The bound counts from the tab gone: selenium's close() (a
+    # WebDriver round trip, then chromium's teardown) took 0.07-0.46 s on a slow 2-core VM.
+    assert zero_s <= 0.3, f"the zero /cmd_vel came {zero_s:.2f} s after the tab was gone"
     assert stopped_after_s <= STOP_WITHIN_S, f"stopped {stopped_after_s:.2f} s after the close"
 
 
