@@ -35,7 +35,10 @@ class Chain:
         link = ros.tmp / "ttyMEGA"
         self.sim = MegaSim(ros, "mega_sim", link)
         ros.rosrun("navbot", "navbot", "navbot", f"_port:={link}")
-        ros.rosrun("people_and_distance", "person_following", "people_and_distance")
+        # One inference thread: the other core is the simulated board's and chromium's
+        # (a real board has its own CPU; at 2 threads the simulated one ran at 0.5-0.8x
+        # real time here on a slow VM, and its wheels braked that much slower).
+        ros.rosrun("people_and_distance", "person_following", "people_and_distance", "_threads:=1")
         self.port = free_port()
         ros.rosrun(
             "operator_station",

@@ -61,3 +61,23 @@ def test_the_wrapper_refuses_bad_fault_options(args: list[str]) -> None:
     )
     assert result.returncode == 2, result.stderr
     assert "mega_sim" in result.stderr
+
+
+PRIORITY_PROBE = """
+import os, sys
+from navbot.mega_sim import raise_priority
+if os.getuid() == 0:
+    os.setuid(65534)  # as nobody: no CAP_SYS_NICE
+before = os.nice(0)
+print(raise_priority(), os.nice(0) - before)
+"""
+
+
+def test_without_the_right_to_raise_its_priority_the_wrapper_says_so_and_runs_on() -> None:
+    result = subprocess.run(
+        [sys.executable, "-c", PRIORITY_PROBE], capture_output=True, text=True, timeout=30
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["False", "0"]
+    assert "mega_sim: running at normal priority" in result.stderr
+    assert "slower than real time" in result.stderr

@@ -30,6 +30,11 @@ from pathlib import Path
 
 SIM_ENV = "NAVBOT_MEGA_SIM"
 ELF_ENV = "NAVBOT_MEGA_ELF"
+SIM_NICE = -10
+"""The harness's niceness, relative: a real board has a CPU of its own, so the simulated one
+should not wait for the host's work. At the default 0, with the node detecting on both cores
+and chromium beside it, it ran at 0.46-0.78x real time on a slow 2-core VM, and the wheels
+took that much longer to brake in wall-clock time."""
 
 
 def repo_root() -> Path:
@@ -117,6 +122,20 @@ def _resolve(option: Path | None, env: str, default: Path) -> Path:
     return default
 
 
+def raise_priority(increment: int = SIM_NICE) -> bool:
+    """Run at ``increment`` niceness if allowed (root or CAP_SYS_NICE); say so if not."""
+    try:
+        os.nice(increment)
+    except OSError as exc:
+        print(
+            f"mega_sim: running at normal priority ({exc.strerror}); under load the "
+            "simulated board may run slower than real time",
+            file=sys.stderr,
+        )
+        return False
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` (default ``sys.argv[1:]``) and exec the harness; 1 if it is missing."""
     args_in = list(sys.argv[1:] if argv is None else argv)
@@ -148,6 +167,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.ticks_scale,
     )
     command = build_command(sim, elf, args.link, args.fast, args.status_hz, faults)
+    if not args.fast:
+        raise_priority()
     sys.stdout.flush()
     os.execv(command[0], command)
     return 0  # not reached: execv replaces this process
