@@ -409,7 +409,7 @@ def test_closing_the_tab_while_driving_stops_the_wheels_within_half_a_second(
     # the wheels braking. The bound counts from the tab gone: selenium's close() (a
     # WebDriver round trip, then chromium's teardown) took 0.07-0.46 s on a slow 2-core VM.
     assert zero_s <= 0.3, f"the zero /cmd_vel came {zero_s:.2f} s after the tab was gone"
-    assert stopped_after_s <= STOP_WITHIN_S, f"stopped {stopped_after_s:.2f} s after the close"
+    assert stopped_after_s <= STOP_WITHIN_S, f"stopped {stopped_after_s:.2f} s after the tab went"
 
 
 def test_a_frozen_page_stops_the_wheels_by_the_robot_side_timeout(chain: Chain, browser) -> None:  # noqa: ANN001

@@ -64,7 +64,7 @@ def test_the_wrapper_refuses_bad_fault_options(args: list[str]) -> None:
 
 
 PRIORITY_PROBE = """
-import os, sys
+import os
 from navbot.mega_sim import raise_priority
 if os.getuid() == 0:
     os.setuid(65534)  # as nobody: no CAP_SYS_NICE

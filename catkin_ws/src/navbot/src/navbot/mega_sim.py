@@ -32,9 +32,9 @@ SIM_ENV = "NAVBOT_MEGA_SIM"
 ELF_ENV = "NAVBOT_MEGA_ELF"
 SIM_NICE = -10
 """The harness's niceness, relative: a real board has a CPU of its own, so the simulated one
-should not wait for the host's work. At the default 0, with the node detecting on both cores
-and chromium beside it, it ran at 0.46-0.78x real time on a slow 2-core VM, and the wheels
-took that much longer to brake in wall-clock time."""
+should not wait for the host's work. Beside three busy loops on a slow 2-core VM it kept
+real time at -10 (5.0 s of sim time in 5 s) and fell to 0.8x at 0. It does not cure every
+load: beside the node detecting on both cores and chromium it still ran at 0.5-0.7x."""
 
 
 def repo_root() -> Path:
