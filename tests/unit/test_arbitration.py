@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from person_following.arbitration import (
+from person_following.control.arbitration import (
     SOURCE_ESTOP,
     SOURCE_FOLLOW,
     SOURCE_MANUAL,
@@ -13,7 +13,7 @@ from person_following.arbitration import (
     Arbiter,
     ArbitrationError,
 )
-from person_following.control import STOP, Command
+from person_following.control.command import STOP, Command
 
 FOLLOW = Command(0.4, -0.2, "forward")
 TIMEOUT_S = 0.3

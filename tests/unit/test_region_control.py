@@ -3,7 +3,8 @@
 import math
 
 import pytest
-from person_following.control import STOP, ControlError, RegionConfig, RegionController
+from person_following.control.command import STOP, ControlError
+from person_following.control.regions import RegionConfig, RegionController
 
 CTRL = RegionController(RegionConfig(left_bound_px=200, right_bound_px=440))
 

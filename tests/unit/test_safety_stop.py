@@ -5,15 +5,14 @@ import math
 
 import pytest
 from person_following import params
-from person_following.control import (
+from person_following.control.command import Command, ControlError
+from person_following.control.motion import PeopleMotion
+from person_following.control.proportional import ProportionalController
+from person_following.control.regions import RegionController
+from person_following.control.safety import (
     SAFETY_SLOW,
     SAFETY_STOP,
-    Command,
-    ControlError,
     Obstacle,
-    PeopleMotion,
-    ProportionalController,
-    RegionController,
     SafetyConfig,
     obstacle_distance_m,
     safe_command,

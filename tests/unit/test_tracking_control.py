@@ -3,17 +3,9 @@
 import math
 
 import pytest
-from person_following.control import (
-    LEFT,
-    MIDDLE,
-    RIGHT,
-    STOP,
-    ControlError,
-    ProportionalConfig,
-    ProportionalController,
-    SearchConfig,
-    search_command,
-)
+from person_following.control.command import LEFT, MIDDLE, RIGHT, STOP, ControlError
+from person_following.control.proportional import ProportionalConfig, ProportionalController
+from person_following.control.search import SearchConfig, search_command
 
 CFG = ProportionalConfig(image_width_px=640, focal_length_px=450.0, follow_distance_m=1.5)
 

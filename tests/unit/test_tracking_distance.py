@@ -5,13 +5,13 @@ import math
 
 import numpy as np
 import pytest
-from person_following.distance import Calibration
-from person_following.follow import (
+from person_following.control.follow import (
     DistanceFilter,
     DistanceFilterConfig,
     RobotTravel,
     SpeedEstimator,
 )
+from person_following.distance import Calibration
 from person_following.tracker import TrackingError
 
 CAL = Calibration(focal_length_px=450.0, person_width_m=0.5)

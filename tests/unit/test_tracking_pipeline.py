@@ -6,12 +6,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from person_following.control import (
-    ProportionalConfig,
-    ProportionalController,
-    RegionController,
-    SafetyConfig,
-)
+from person_following.control.proportional import ProportionalConfig, ProportionalController
+from person_following.control.regions import RegionController
+from person_following.control.safety import SafetyConfig
 from person_following.detection import Detection
 from person_following.distance import Calibration
 from person_following.pipeline import Pipeline, TrackingConfig

@@ -3,7 +3,12 @@ from setuptools import setup
 
 setup(
     **generate_distutils_setup(
-        packages=["person_following", "person_following.detection", "person_following.sim"],
+        packages=[
+            "person_following",
+            "person_following.control",
+            "person_following.detection",
+            "person_following.sim",
+        ],
         package_dir={"": "src"},
     )
 )

@@ -6,7 +6,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .control import RegionConfig
+from person_following.control.regions import RegionConfig
+
 from .pipeline import FrameResult
 
 _TARGET = (0, 220, 0)

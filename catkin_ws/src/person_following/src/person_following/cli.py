@@ -11,8 +11,9 @@ from pathlib import Path
 
 import cv2
 
+from person_following.control.regions import RegionController
+
 from . import params
-from .control import RegionController
 from .detection import DETECTORS, Detector, DetectorConfig, DetectorError, make_detector
 from .distance import (
     PAPER_PERSON_WIDTH_M,

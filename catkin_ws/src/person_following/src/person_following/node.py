@@ -43,19 +43,20 @@ from navbot.rosparams import private_params
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Bool, Empty, Int32, String
 
-from . import params
-from .annotate import annotate
-from .arbitration import (
+from person_following.control.arbitration import (
     OPERATOR_CMD_TOPIC,
     OPERATOR_MODE_TOPIC,
     SOURCE_MANUAL,
     Arbiter,
     ArbitrationError,
 )
+from person_following.control.command import STOP, Command
+from person_following.control.follow import RobotTravel
+
+from . import params
+from .annotate import annotate
 from .camera_node import JpegPublisher
-from .control import STOP, Command
 from .detection import DetectorError, make_detector
-from .follow import RobotTravel
 from .frames import FrameError, decode_compressed, decode_raw
 from .pipeline import FrameResult
 from .posewidth import width_source

@@ -12,20 +12,17 @@ from typing import Any
 
 import yaml
 
-from .control import (
-    ControlError,
-    ProportionalConfig,
-    ProportionalController,
-    RegionConfig,
-    RegionController,
-    SafetyConfig,
-    SearchConfig,
-)
+from person_following.control.command import ControlError
+from person_following.control.follow import DistanceFilterConfig
+from person_following.control.proportional import ProportionalConfig, ProportionalController
+from person_following.control.regions import RegionConfig, RegionController
+from person_following.control.safety import SafetyConfig
+from person_following.control.search import SearchConfig
+
 from .detection import Detector, DetectorConfig, DetectorError
 from .detection import validate as validate_detector
 from .detection.keypoints import PoseLandmarker
 from .distance import Calibration, CalibrationError
-from .follow import DistanceFilterConfig
 from .pipeline import Pipeline, TrackingConfig
 from .posewidth import PoseWidthError, SilhouetteWidth, TargetWidth
 from .target import TargetConfig

@@ -17,22 +17,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .control import (
-    MIDDLE,
-    STOP,
-    Command,
-    PeopleMotion,
-    RegionController,
+from person_following.control.command import MIDDLE, STOP, Command
+from person_following.control.follow import DistanceFilter, DistanceFilterConfig
+from person_following.control.motion import PeopleMotion
+from person_following.control.regions import RegionController
+from person_following.control.safety import (
     SafetyConfig,
-    SearchConfig,
     box_at_side,
     obstacle_distance_m,
     safe_command,
-    search_command,
 )
+from person_following.control.search import SearchConfig, search_command
+
 from .detection import Detection, Detector
 from .distance import Calibration, lateral_offset_m
-from .follow import DistanceFilter, DistanceFilterConfig
 from .posewidth import SilhouetteWidth, TargetWidth
 from .target import IDLE, LOCKED, SEARCHING, TargetConfig, TargetSelector, TargetStatus
 from .tracker import Track, Tracker, TrackerConfig

@@ -34,9 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .boxes import BOTTOM_CUT_PX, cut_by_side
-from .distance import Calibration
-from .tracker import TrackingError
+from person_following.boxes import BOTTOM_CUT_PX, cut_by_side
+from person_following.distance import Calibration
+from person_following.tracker import TrackingError
 
 # At a low frame rate (a busy machine) the window may hold too few samples for a slope;
 # samples up to this many windows old then complete the minimum, older ones never do.

@@ -18,7 +18,7 @@ import math
 import threading
 from dataclasses import dataclass
 
-from .control import STOP, Command
+from person_following.control.command import STOP, Command
 
 # The operator station publishes these inputs; people_and_distance arbitrates them (the
 # e-stop topic is navbot's: navbot.node.ESTOP_TOPIC, honoured there too).
