@@ -24,7 +24,7 @@ import yaml
 from person_following.bagio import read_frames
 from person_following.boxes import iou_tlwh
 from person_following.detection import Detection, Detector, make_detector
-from person_following.distance import distance_m, focal_length_px
+from person_following.ranging.distance import distance_m, focal_length_px
 
 HERE = Path(__file__).resolve().parent
 MATCH_IOU = 0.3  # a detection counts as the person if its box overlaps the truth this much

@@ -24,7 +24,7 @@ import yaml
 from person_following.bagio import CAMERA_TOPIC as IMAGE_TOPIC
 from person_following.bagio import TRUTH_TOPIC
 from person_following.detection import Detector, make_detector
-from person_following.distance import PAPER_REFERENCE_DISTANCE_M
+from person_following.ranging.distance import PAPER_REFERENCE_DISTANCE_M
 from person_following.scene import Camera, Cutout, Person, SceneRenderer, truths_to_dicts
 from rosbags.rosbag1 import Writer
 from rosbags.typesys import Stores, get_typestore

@@ -31,7 +31,7 @@ from person_following import evaluate, params  # noqa: E402
 from person_following.bagio import read_frames  # noqa: E402
 from person_following.detection import Detector, make_detector  # noqa: E402
 from person_following.detection.keypoints import PoseLandmarker  # noqa: E402
-from person_following.posewidth import SilhouetteWidth  # noqa: E402
+from person_following.ranging.posewidth import SilhouetteWidth  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"

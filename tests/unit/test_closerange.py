@@ -16,7 +16,7 @@ from person_following import params
 from person_following.boxes import iou_tlwh
 from person_following.detection import make_detector
 from person_following.detection.keypoints import PoseLandmarker
-from person_following.posewidth import PoseWidthState, pose_width_px
+from person_following.ranging.posewidth import PoseWidthState, pose_width_px
 
 SET = Path(__file__).resolve().parents[1] / "data" / "closerange"
 SPEC = yaml.safe_load((SET / "set.yaml").read_text())

@@ -3,7 +3,7 @@
 import math
 
 import pytest
-from person_following.distance import (
+from person_following.ranging.distance import (
     PAPER_PERSON_WIDTH_M,
     PAPER_REFERENCE_DISTANCE_M,
     Calibration,

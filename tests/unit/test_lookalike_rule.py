@@ -2,12 +2,12 @@
 these two"; motion and size say which, and when they cannot, the robot waits."""
 
 import numpy as np
-from person_following.appearance import AppearanceConfig
 from person_following.boxes import tlwh_to_xyah
 from person_following.detection import Detection
-from person_following.kalman import KalmanFilter
-from person_following.target import AMBIGUOUS, LOCKED, STATES, TargetConfig, TargetSelector
-from person_following.tracker import TRACKED, Track
+from person_following.tracking.appearance import AppearanceConfig
+from person_following.tracking.kalman import KalmanFilter
+from person_following.tracking.target import AMBIGUOUS, LOCKED, STATES, TargetConfig, TargetSelector
+from person_following.tracking.tracker import TRACKED, Track
 
 BINS = AppearanceConfig().bins
 CFG = TargetConfig(lock_time_s=0.5, reacquire_frames=2)

@@ -14,7 +14,7 @@ from person_following.detection.keypoints import (
     Keypoint,
     PoseLandmarker,
 )
-from person_following.posewidth import (
+from person_following.ranging.posewidth import (
     PoseWidthConfig,
     PoseWidthError,
     PoseWidthState,

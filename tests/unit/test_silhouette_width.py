@@ -13,8 +13,8 @@ from person_following import params
 from person_following.bagio import read_frames
 from person_following.detection import make_detector
 from person_following.detection.keypoints import PoseLandmarker
-from person_following.distance import Calibration, CalibrationError
-from person_following.posewidth import PoseWidthError, SilhouetteWidth
+from person_following.ranging.distance import Calibration, CalibrationError
+from person_following.ranging.posewidth import PoseWidthError, SilhouetteWidth
 
 BAGS = Path(__file__).resolve().parents[2] / "bags"
 
@@ -93,7 +93,7 @@ def test_auto_ranges_by_the_silhouette_where_the_calibration_has_it_and_yolo_by_
     """The default (auto): SSDLite's shipped calibration carries silhouette_per_box, so
     the target is ranged by her silhouette; YOLO's does not (the paper's pipeline stays
     the paper's), nor does the keypoint width give way to it."""
-    from person_following.posewidth import TargetWidth, width_source
+    from person_following.ranging.posewidth import TargetWidth, width_source
 
     p = params.resolve({})
     assert p["silhouette_width"] == "auto"

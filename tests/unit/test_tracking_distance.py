@@ -11,8 +11,8 @@ from person_following.control.follow import (
     RobotTravel,
     SpeedEstimator,
 )
-from person_following.distance import Calibration
-from person_following.tracker import TrackingError
+from person_following.ranging.distance import Calibration
+from person_following.tracking.tracker import TrackingError
 
 CAL = Calibration(focal_length_px=450.0, person_width_m=0.5)
 H = 480  # image height px

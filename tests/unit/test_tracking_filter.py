@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 from person_following.boxes import covered_fraction, iou_matrix, tlwh_to_xyah, xyah_to_tlwh
-from person_following.kalman import KalmanFilter
-from person_following.matching import fuse_appearance, iou_cost, linear_assignment
+from person_following.tracking.kalman import KalmanFilter
+from person_following.tracking.matching import fuse_appearance, iou_cost, linear_assignment
 
 
 def test_box_formats_round_trip():

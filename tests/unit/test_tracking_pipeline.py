@@ -10,10 +10,10 @@ from person_following.control.proportional import ProportionalConfig, Proportion
 from person_following.control.regions import RegionController
 from person_following.control.safety import SafetyConfig
 from person_following.detection import Detection
-from person_following.distance import Calibration
 from person_following.pipeline import Pipeline, TrackingConfig
+from person_following.ranging.distance import Calibration
 from person_following.scene import Camera, Cutout, Person, SceneRenderer
-from person_following.target import TargetConfig
+from person_following.tracking.target import TargetConfig
 
 BAGS = Path(__file__).resolve().parents[2] / "bags"
 CAMERA = Camera(focal_length_px=450.0, height_m=1.4)

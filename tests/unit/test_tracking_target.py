@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
-from person_following.appearance import AppearanceConfig
 from person_following.boxes import tlwh_to_xyah
 from person_following.detection import Detection
-from person_following.kalman import KalmanFilter
-from person_following.target import (
+from person_following.tracking.appearance import AppearanceConfig
+from person_following.tracking.kalman import KalmanFilter
+from person_following.tracking.target import (
     IDLE,
     LOCKED,
     LOST,
@@ -16,8 +16,8 @@ from person_following.target import (
     TargetConfig,
     TargetSelector,
 )
-from person_following.tracker import LOST as TRACK_LOST
-from person_following.tracker import TRACKED, Track, TrackingError
+from person_following.tracking.tracker import LOST as TRACK_LOST
+from person_following.tracking.tracker import TRACKED, Track, TrackingError
 
 BINS = AppearanceConfig().bins
 CFG = TargetConfig(lock_time_s=1.0, occluded_timeout_s=1.0, search_time_s=2.0, reacquire_frames=2)

@@ -7,7 +7,9 @@ setup(
             "person_following",
             "person_following.control",
             "person_following.detection",
+            "person_following.ranging",
             "person_following.sim",
+            "person_following.tracking",
         ],
         package_dir={"": "src"},
     )

@@ -30,11 +30,12 @@ import time
 import cv2
 import numpy as np
 
+from person_following.ranging.distance import PAPER_PERSON_WIDTH_M
+
 from . import params
 from .annotate import annotate
 from .detection import DetectorError, make_detector
 from .detection.prepare import default_model_paths
-from .distance import PAPER_PERSON_WIDTH_M
 from .frames import FrameError
 from .framesets import EncodedFrame, FrameSetError, load_frames
 from .pipeline import Pipeline

@@ -12,16 +12,16 @@ from pathlib import Path
 import cv2
 
 from person_following.control.regions import RegionController
-
-from . import params
-from .detection import DETECTORS, Detector, DetectorConfig, DetectorError, make_detector
-from .distance import (
+from person_following.ranging.distance import (
     PAPER_PERSON_WIDTH_M,
     PAPER_REFERENCE_DISTANCE_M,
     Calibration,
     CalibrationError,
     focal_length_px,
 )
+
+from . import params
+from .detection import DETECTORS, Detector, DetectorConfig, DetectorError, make_detector
 from .pipeline import Pipeline
 
 

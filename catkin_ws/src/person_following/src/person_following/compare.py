@@ -40,13 +40,14 @@ import cv2
 import numpy as np
 import yaml
 
+from person_following.ranging.distance import Calibration, CalibrationError, focal_length_px
+from person_following.ranging.posewidth import PoseWidthState, pose_width_px
+
 from . import params
 from .bagio import read_frames
 from .boxes import iou_tlwh
 from .detection import Detection, Detector, DetectorConfig, DetectorError, make_detector
 from .detection.keypoints import PoseLandmarker
-from .distance import Calibration, CalibrationError, focal_length_px
-from .posewidth import PoseWidthState, pose_width_px
 
 ROOT = Path(__file__).resolve().parents[5]
 BAGS = ROOT / "bags"

@@ -52,6 +52,7 @@ from person_following.control.arbitration import (
 )
 from person_following.control.command import STOP, Command
 from person_following.control.follow import RobotTravel
+from person_following.ranging.posewidth import width_source
 
 from . import params
 from .annotate import annotate
@@ -59,7 +60,6 @@ from .camera_node import JpegPublisher
 from .detection import DetectorError, make_detector
 from .frames import FrameError, decode_compressed, decode_raw
 from .pipeline import FrameResult
-from .posewidth import width_source
 from .source import CameraSource, SourceError
 from .staleness import FrameDelay
 

@@ -18,15 +18,15 @@ from person_following.control.proportional import ProportionalConfig, Proportion
 from person_following.control.regions import RegionConfig, RegionController
 from person_following.control.safety import SafetyConfig
 from person_following.control.search import SearchConfig
+from person_following.ranging.distance import Calibration, CalibrationError
+from person_following.ranging.posewidth import PoseWidthError, SilhouetteWidth, TargetWidth
+from person_following.tracking.target import TargetConfig
+from person_following.tracking.tracker import TrackerConfig, TrackingError
 
 from .detection import Detector, DetectorConfig, DetectorError
 from .detection import validate as validate_detector
 from .detection.keypoints import PoseLandmarker
-from .distance import Calibration, CalibrationError
 from .pipeline import Pipeline, TrackingConfig
-from .posewidth import PoseWidthError, SilhouetteWidth, TargetWidth
-from .target import TargetConfig
-from .tracker import TrackerConfig, TrackingError
 
 CONTROLLERS = ("proportional", "region")
 TARGET_POLICIES = ("lock", "nearest")

@@ -28,12 +28,19 @@ from person_following.control.safety import (
     safe_command,
 )
 from person_following.control.search import SearchConfig, search_command
+from person_following.ranging.distance import Calibration, lateral_offset_m
+from person_following.ranging.posewidth import SilhouetteWidth, TargetWidth
+from person_following.tracking.target import (
+    IDLE,
+    LOCKED,
+    SEARCHING,
+    TargetConfig,
+    TargetSelector,
+    TargetStatus,
+)
+from person_following.tracking.tracker import Track, Tracker, TrackerConfig
 
 from .detection import Detection, Detector
-from .distance import Calibration, lateral_offset_m
-from .posewidth import SilhouetteWidth, TargetWidth
-from .target import IDLE, LOCKED, SEARCHING, TargetConfig, TargetSelector, TargetStatus
-from .tracker import Track, Tracker, TrackerConfig
 
 
 @dataclass(frozen=True)

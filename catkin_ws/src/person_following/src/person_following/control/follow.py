@@ -35,8 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from person_following.boxes import BOTTOM_CUT_PX, cut_by_side
-from person_following.distance import Calibration
-from person_following.tracker import TrackingError
+from person_following.ranging.distance import Calibration
+from person_following.tracking.tracker import TrackingError
 
 # At a low frame rate (a busy machine) the window may hold too few samples for a slope;
 # samples up to this many windows old then complete the minimum, older ones never do.

@@ -13,11 +13,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import appearance as app
-from .boxes import covered_fraction, tlwh_to_xyah, xyah_to_tlwh
-from .detection import Detection
-from .kalman import KalmanConfig, KalmanFilter
-from .matching import INFEASIBLE, fuse_appearance, iou_cost, linear_assignment
+from person_following.boxes import covered_fraction, tlwh_to_xyah, xyah_to_tlwh
+from person_following.detection import Detection
+from person_following.tracking import appearance as app
+from person_following.tracking.kalman import KalmanConfig, KalmanFilter
+from person_following.tracking.matching import (
+    INFEASIBLE,
+    fuse_appearance,
+    iou_cost,
+    linear_assignment,
+)
 
 TENTATIVE, TRACKED, LOST = "tentative", "tracked", "lost"
 

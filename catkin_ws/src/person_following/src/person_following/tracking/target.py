@@ -40,8 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import appearance as app
-from .tracker import Track, TrackingError
+from person_following.tracking import appearance as app
+from person_following.tracking.tracker import Track, TrackingError
 
 IDLE, LOCKED, OCCLUDED, SEARCHING, LOST = "idle", "locked", "occluded", "searching", "lost"
 AMBIGUOUS = "ambiguous"  # a look-alike in view and motion and size cannot tell: wait

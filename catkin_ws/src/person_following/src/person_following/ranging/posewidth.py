@@ -41,9 +41,9 @@ from dataclasses import dataclass
 import numpy as np
 from navbot import checks
 
-from .boxes import cut_by_side
-from .detection.base import DetectorError
-from .detection.keypoints import BodyKeypoints, PoseLandmarker
+from person_following.boxes import cut_by_side
+from person_following.detection.base import DetectorError
+from person_following.detection.keypoints import BodyKeypoints, PoseLandmarker
 
 # The limbs whose position tells a clean pose from one that widens the box.
 ARMS = (

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from .boxes import iou_matrix
+from person_following.boxes import iou_matrix
 
 INFEASIBLE = 1e6  # a cost no threshold accepts; keeps the solver's matrix finite
 

@@ -1,0 +1,1 @@
+"""Tracking: who is who across frames, and which one of them is the target."""
