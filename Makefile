@@ -20,7 +20,7 @@ report: setup ## the paper's experiments from the bags: Table 2, Fig. 7-10, trac
 	@$(ENV) python scripts/report.py
 
 compare: setup ## every detector on the same frames (sweep, recall/FP, close-range, ms): results/compare/, docs/
-	@$(ENV) python -m person_following.compare --docs docs
+	@$(ENV) python -m person_following.tools.compare --docs docs
 
 lint: setup  ## ruff only
 	@$(ENV) ruff check . && ruff format --check .

@@ -21,9 +21,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import yaml
-from person_following.bagio import read_frames
 from person_following.boxes import iou_tlwh
 from person_following.detection import Detection, Detector, make_detector
+from person_following.io.bagio import read_frames
 from person_following.ranging.distance import distance_m, focal_length_px
 
 HERE = Path(__file__).resolve().parent

@@ -4,7 +4,7 @@
     python bags/make_bags.py walk demo  # only these bags (people.yaml is always rewritten)
 
 Real: the people (cut out of photos, see people/SOURCES.md) and the background photo.
-Synthetic: where they stand and how they move, composited by person_following.scene's
+Synthetic: where they stand and how they move, composited by person_following.sim.scene's
 pinhole camera. Each bag has /camera/image_raw/compressed (sensor_msgs/CompressedImage,
 JPEG) at 15 Hz and, right after each image, /ground_truth (std_msgs/String, JSON).
 """
@@ -21,11 +21,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 import yaml
-from person_following.bagio import CAMERA_TOPIC as IMAGE_TOPIC
-from person_following.bagio import TRUTH_TOPIC
 from person_following.detection import Detector, make_detector
+from person_following.io.bagio import CAMERA_TOPIC as IMAGE_TOPIC
+from person_following.io.bagio import TRUTH_TOPIC
 from person_following.ranging.distance import PAPER_REFERENCE_DISTANCE_M
-from person_following.scene import Camera, Cutout, Person, SceneRenderer, truths_to_dicts
+from person_following.sim.scene import Camera, Cutout, Person, SceneRenderer, truths_to_dicts
 from rosbags.rosbag1 import Writer
 from rosbags.typesys import Stores, get_typestore
 

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from person_following.rosproc import RosEnv, wait_for
 from person_following.sim.rig import RigError, start_mega
+from person_following.testing.rosproc import RosEnv, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 

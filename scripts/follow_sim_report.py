@@ -21,8 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from person_following.rosproc import RosEnv
 from person_following.sim import rig, scenarios
+from person_following.testing.rosproc import RosEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 CONTROLLERS = ("proportional", "region")

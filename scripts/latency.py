@@ -33,7 +33,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from person_following.rosproc import RosEnv
+from person_following.testing.rosproc import RosEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_BAG = ROOT / "bags" / "walk.bag"
@@ -45,7 +45,7 @@ WARMUP_S = 2.0
 
 def load_jpegs(paths: list[str]) -> list[bytes]:
     import cv2
-    from person_following.framesets import load_frames
+    from person_following.tools.framesets import load_frames
 
     if not paths:
         if DEFAULT_BAG.is_file():

@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 import psutil
-from person_following.rosproc import RosEnv, free_port, wait_for
 from person_following.sim.rig import start_mega
+from person_following.testing.rosproc import RosEnv, free_port, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))

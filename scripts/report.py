@@ -7,7 +7,7 @@
   own calibration. The estimate is the paper's: Eq. 5 on the widest box of each frame.
 - Figure 10 from bags/regions.bag: the command in each region (Table 1).
 - Per-frame time of the node's pipeline (detect, track, control) on every bag.
-- Following the chosen person (person_following.evaluate) on the multi-person bags.
+- Following the chosen person (person_following.tools.evaluate) on the multi-person bags.
 
 ROS-free and deterministic: the bags are read with rosbags and each frame goes
 through the same Pipeline the node runs. Writes results/report/ and prints the
@@ -27,11 +27,12 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from person_following import evaluate, params  # noqa: E402
-from person_following.bagio import read_frames  # noqa: E402
+from person_following import params  # noqa: E402
 from person_following.detection import Detector, make_detector  # noqa: E402
 from person_following.detection.keypoints import PoseLandmarker  # noqa: E402
+from person_following.io.bagio import read_frames  # noqa: E402
 from person_following.ranging.posewidth import SilhouetteWidth  # noqa: E402
+from person_following.tools import evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"

@@ -4,7 +4,7 @@
     sudo python scripts/two_hosts_bench.py --seconds 20      # (root: ip netns)
 
 Two runs, each in fresh network namespaces "robot" (10.77.0.1) and "station"
-(10.77.0.2) joined by a veth (person_following.twohosts):
+(10.77.0.2) joined by a veth (person_following.testing.twohosts):
 
 * **two hosts**: roscore, the camera node (a video of bags/walk.bag at 15 Hz, the
   default JPEG quality) and navbot on "robot"; people_and_distance on "station";
@@ -89,8 +89,8 @@ def veth_tx_bytes() -> int:
 
 
 def run(two_hosts: bool, seconds: float, tmp: Path) -> dict:
-    from person_following import twohosts
-    from person_following.twohosts import Host, TwoHosts
+    from person_following.testing import twohosts
+    from person_following.testing.twohosts import Host, TwoHosts
 
     with TwoHosts() as _hosts:
         uri = twohosts.master_uri()

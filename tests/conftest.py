@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from person_following.rosproc import RosEnv, free_port, wait_for
+from person_following.testing.rosproc import RosEnv, free_port, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"

@@ -11,8 +11,8 @@ import time
 from collections import deque
 from pathlib import Path
 
-from person_following.bagio import read_frames
-from person_following.rosproc import RosEnv
+from person_following.io.bagio import read_frames
+from person_following.testing.rosproc import RosEnv
 
 CMD_RATE_HZ = 10.0
 """/cmd_vel rate of CmdVel, as a controller publishes."""

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import rospy
 from conftest import wait_for
-from person_following.frames import decode_compressed
-from person_following.source import write_video
+from person_following.io.frames import decode_compressed
+from person_following.io.source import write_video
 from rostools import Recorder
 from sensor_msgs.msg import CompressedImage
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import pytest
 from conftest import ROOT, wait_for
-from person_following import graph
+from person_following.tools import graph
 from rostools import MegaSim
 
 pytestmark = pytest.mark.ros

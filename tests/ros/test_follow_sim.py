@@ -40,9 +40,9 @@ import time
 
 import pytest
 from conftest import RosEnv, wait_for
-from person_following.scene import Camera
 from person_following.sim import rig
 from person_following.sim.metrics import compute, load_bag
+from person_following.sim.scene import Camera
 
 pytestmark = pytest.mark.ros
 PERSONAL_SPACE_M = 0.8  # the follower's ~personal_space_m default

@@ -13,7 +13,7 @@ import pytest
 import rospy
 from conftest import ROOT, wait_for
 from geometry_msgs.msg import Twist, TwistStamped
-from person_following.bagio import read_images
+from person_following.io.bagio import read_images
 from rostools import Recorder
 from sensor_msgs.msg import CompressedImage
 

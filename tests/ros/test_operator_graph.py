@@ -12,7 +12,7 @@ import time
 
 import pytest
 from conftest import ROOT, free_port, wait_for
-from person_following import graph
+from person_following.tools import graph
 from rostools import MegaSim
 from test_fig5_graph import FIGURE5_EDGES
 from test_navbot_e2e import CmdVel

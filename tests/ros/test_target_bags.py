@@ -20,7 +20,7 @@ import rosgraph
 import rospy
 from conftest import ROOT, wait_for
 from geometry_msgs.msg import TwistStamped
-from person_following.evaluate import best_match
+from person_following.tools.evaluate import best_match
 from rostools import truth_by_stamp
 from std_msgs.msg import Int32, String
 

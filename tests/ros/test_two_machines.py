@@ -19,8 +19,8 @@ from pathlib import Path
 
 import pytest
 from conftest import ROOT, wait_for
-from person_following import twohosts
-from person_following.twohosts import Host, NetnsError, TwoHosts
+from person_following.testing import twohosts
+from person_following.testing.twohosts import Host, NetnsError, TwoHosts
 from rostools import MegaSim
 
 pytestmark = pytest.mark.ros

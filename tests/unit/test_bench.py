@@ -9,7 +9,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from person_following import bagio, bench, framesets
+from person_following.io import bagio
+from person_following.tools import bench, framesets
 
 PHOTO = Path("/usr/share/darknet/data/person.jpg")
 KEYS = {"fps", "p50_ms", "p95_ms", "rss_mb", "frames", "backend", "input"}

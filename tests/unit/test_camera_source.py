@@ -10,8 +10,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from person_following.frames import decode_compressed, encode_jpeg
-from person_following.source import (
+from person_following.io.frames import decode_compressed, encode_jpeg
+from person_following.io.source import (
     CameraSource,
     SourceError,
     camera_config,
@@ -19,7 +19,7 @@ from person_following.source import (
     fit,
     write_video,
 )
-from person_following.staleness import FrameDelay
+from person_following.io.staleness import FrameDelay
 
 
 def video(path: Path, frames: int, size: tuple[int, int] = (64, 48)) -> Path:
@@ -112,7 +112,7 @@ def test_video_file_without_repeat_stops_at_its_end(tmp_path):
 
 
 def test_missing_device_is_reported_once_and_retried(monkeypatch):
-    import person_following.source as source
+    import person_following.io.source as source
 
     monkeypatch.setattr(source, "RETRY_PERIOD_S", 0.05)
     opened = []
@@ -199,7 +199,7 @@ class FlakyCamera:
 
 
 def test_a_camera_that_vanishes_is_reported_once_and_comes_back(monkeypatch):
-    import person_following.source as source
+    import person_following.io.source as source
 
     monkeypatch.setattr(source, "RETRY_PERIOD_S", 0.05)
     monkeypatch.setattr(source.cv2, "VideoCapture", FlakyCamera)

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from person_following import compare, params
+from person_following import params
 from person_following.detection import make_detector
 from person_following.detection.keypoints import PoseLandmarker
+from person_following.tools import compare
 
 
 def _close_range(name: str) -> compare.Row:

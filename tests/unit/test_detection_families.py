@@ -133,7 +133,7 @@ def test_a_yolo_file_given_to_another_family_is_refused():
 
 def _man_grey_alone(bag_name: str) -> list[tuple]:
     """(frame, his box) where man_grey is the only person in view, wholly."""
-    from person_following.bagio import read_frames
+    from person_following.io.bagio import read_frames
 
     bag = Path(__file__).resolve().parents[2] / "bags" / bag_name
     alone = []
@@ -172,7 +172,7 @@ def test_the_zoom_and_the_tiles_find_the_far_man_the_whole_frame_passes_miss():
     """man_grey 4 m away crossing behind the target (crossing_behind.bag), 61 px wide: the
     whole frame at 300x300 gives him 29 px, and neither its colour nor its grey pass
     finds most of his views; the zoom and the tiles, twice the pixels, find most."""
-    from person_following.bagio import read_frames
+    from person_following.io.bagio import read_frames
 
     bag = Path(__file__).resolve().parents[2] / "bags" / "crossing_behind.bag"
     views = []
@@ -198,8 +198,8 @@ def test_the_zoom_keeps_the_far_man_it_found_from_frame_to_frame():
     in some the whole frame scores him below the zoom's floor (0.03), or a background box
     outranks him; the zoom looks again where it found him a frame before and misses him in
     none. Looking at the best candidate alone, it missed 11 of these frames."""
-    from person_following.bagio import read_frames
     from person_following.boxes import iou_tlwh
+    from person_following.io.bagio import read_frames
 
     bag = Path(__file__).resolve().parents[2] / "bags" / "crossing_behind.bag"
     zoom = make_detector(
@@ -219,8 +219,8 @@ def test_the_zoom_keeps_the_far_man_it_found_from_frame_to_frame():
 def test_the_zoom_forgets_a_person_who_is_gone():
     """After a frame where the zoom found man_grey, a frame of the empty street: the
     square where he was is looked at again, holds nobody, and no box comes of it."""
-    from person_following.bagio import read_frames
     from person_following.boxes import iou_tlwh
+    from person_following.io.bagio import read_frames
 
     bags = Path(__file__).resolve().parents[2] / "bags"
     street = cv2.resize(cv2.imread(str(bags / "backgrounds" / "street.jpg")), (640, 480))
@@ -256,8 +256,8 @@ def test_the_zoom_square_is_around_the_candidate_and_inside_the_frame():
 def test_the_zoom_rescores_a_weak_box_and_adds_no_other():
     """A frame where the whole frame's pass scores man_grey below the threshold: with the
     zoom he is found, once, and everyone found without it is still found as before."""
-    from person_following.bagio import read_frames
     from person_following.boxes import iou_tlwh
+    from person_following.io.bagio import read_frames
 
     bag = Path(__file__).resolve().parents[2] / "bags" / "reenter.bag"
     colour = make_detector(DetectorConfig(detector="ssdlite", threads=2))

@@ -3,7 +3,7 @@
 import cv2
 import numpy as np
 import pytest
-from person_following.frames import FrameError, decode_compressed, decode_raw
+from person_following.io.frames import FrameError, decode_compressed, decode_raw
 
 RNG = np.random.default_rng(0)
 BGR = RNG.integers(0, 255, (4, 5, 3), dtype=np.uint8)

@@ -1,6 +1,6 @@
 """The Figure 5 drawing: rqt_graph's shapes and edges from a master's system state."""
 
-from person_following.graph import Graph, to_dot
+from person_following.tools.graph import Graph, to_dot
 
 FIG5 = Graph(
     publishers={

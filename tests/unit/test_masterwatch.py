@@ -8,7 +8,7 @@ import threading
 
 from navbot import masterwatch
 from navbot.masterwatch import BACK, LOST, NEW, MasterWatch
-from person_following.rosproc import free_port
+from person_following.testing.rosproc import free_port
 
 
 class Probe:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from person_following.detection import DetectorConfig, DetectorError, files, make_detector, prepare
 from person_following.detection import yolo_onnx as ob
-from person_following.quality import edge_diff_px, match
+from person_following.tools.quality import edge_diff_px, match
 
 PHOTOS = Path("/usr/share/darknet/data")
 BAGS = Path(__file__).resolve().parents[2] / "bags"
@@ -72,7 +72,7 @@ def test_woman_in_person_jpg_as_the_reference_sees_her():
 
 @pytest.mark.skipif(not (BAGS / "walk.bag").is_file(), reason="bags/walk.bag not built")
 def test_bag_frames_agree(ref):
-    from person_following.framesets import read_bag
+    from person_following.tools.framesets import read_bag
 
     det = _detector("onnxruntime", letterbox=False)
     for f in read_bag(BAGS / "walk.bag")[::15]:

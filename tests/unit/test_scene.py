@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from person_following.scene import (
+from person_following.sim.scene import (
     Camera,
     Cutout,
     Person,

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 from person_following import params
-from person_following.bagio import read_frames
 from person_following.detection import make_detector
 from person_following.detection.keypoints import PoseLandmarker
+from person_following.io.bagio import read_frames
 from person_following.ranging.distance import Calibration, CalibrationError
 from person_following.ranging.posewidth import PoseWidthError, SilhouetteWidth
 

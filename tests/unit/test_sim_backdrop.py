@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 from navbot.odometry import Pose2D
-from person_following.scene import Camera, SceneError
 from person_following.sim.backdrop import Panorama
 from person_following.sim.config import DEFAULT_BACKGROUND
+from person_following.sim.scene import Camera, SceneError
 
 CAMERA = Camera(focal_length_px=450.0, width_px=640, height_px=480, height_m=1.4)
 

@@ -7,7 +7,6 @@ import math
 
 import pytest
 from person_following.boxes import iou_tlwh as iou
-from person_following.scene import Camera
 from person_following.sim.metrics import (
     MetricsError,
     NodeFrame,
@@ -19,6 +18,7 @@ from person_following.sim.metrics import (
     node_frame,
 )
 from person_following.sim.plot import plot_run
+from person_following.sim.scene import Camera
 from person_following.sim.world import Pose2D
 
 CAMERA = Camera(focal_length_px=450.0, width_px=640, height_px=480, height_m=1.4)

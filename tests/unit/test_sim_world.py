@@ -6,7 +6,7 @@ import math
 
 import pytest
 from navbot.node import load_defaults
-from person_following.scene import Camera
+from person_following.sim.scene import Camera
 from person_following.sim.world import (
     MAX_EXTRAPOLATION_S,
     Actor,

@@ -5,7 +5,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from person_following.scene import Cutout, Person, SceneRenderer
+from person_following.sim.scene import Cutout, Person, SceneRenderer
 from person_following.tracking import appearance as app
 
 BAGS = Path(__file__).resolve().parents[2] / "bags"

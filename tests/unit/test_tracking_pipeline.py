@@ -12,7 +12,7 @@ from person_following.control.safety import SafetyConfig
 from person_following.detection import Detection
 from person_following.pipeline import Pipeline, TrackingConfig
 from person_following.ranging.distance import Calibration
-from person_following.scene import Camera, Cutout, Person, SceneRenderer
+from person_following.sim.scene import Camera, Cutout, Person, SceneRenderer
 from person_following.tracking.target import TargetConfig
 
 BAGS = Path(__file__).resolve().parents[2] / "bags"
@@ -227,9 +227,9 @@ def test_the_target_half_out_of_view_is_not_read_farther_in_a_real_bag():
     """reenter.bag: the node's own pipeline and detector; where her box touches the image's
     side, Eq. 5 alone puts her far beyond her true distance, the node does not."""
     from person_following import params
-    from person_following.bagio import read_frames
     from person_following.boxes import iou_tlwh
     from person_following.detection import make_detector
+    from person_following.io.bagio import read_frames
 
     p = params.resolve({})
     pipe = params.pipeline(p, make_detector(params.detector_config(p)), params.calibration(p))

@@ -25,7 +25,7 @@ from navbot.node import ESTOP_TOPIC
 from navbot.ratelog import RateLimitedLog
 from navbot.rosparams import private_params
 from person_following.control.arbitration import OPERATOR_CMD_TOPIC, OPERATOR_MODE_TOPIC
-from person_following.frames import FrameError, decode_raw
+from person_following.io.frames import FrameError, decode_raw
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool, Empty, Int32, String
 from tornado.httpserver import HTTPServer

@@ -52,16 +52,16 @@ from person_following.control.arbitration import (
 )
 from person_following.control.command import STOP, Command
 from person_following.control.follow import RobotTravel
+from person_following.io.camera_node import JpegPublisher
+from person_following.io.frames import FrameError, decode_compressed, decode_raw
+from person_following.io.source import CameraSource, SourceError
+from person_following.io.staleness import FrameDelay
 from person_following.ranging.posewidth import width_source
 
 from . import params
 from .annotate import annotate
-from .camera_node import JpegPublisher
 from .detection import DetectorError, make_detector
-from .frames import FrameError, decode_compressed, decode_raw
 from .pipeline import FrameResult
-from .source import CameraSource, SourceError
-from .staleness import FrameDelay
 
 NODE_NAME = "people_and_distance"
 CAMERA_JPEG_QUALITY = 90  # republished camera frames: near-lossless, ~50 KB at 640x480

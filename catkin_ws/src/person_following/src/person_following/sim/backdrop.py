@@ -18,7 +18,8 @@ import math
 import cv2
 import numpy as np
 
-from ..scene import Camera, SceneError
+from person_following.sim.scene import Camera, SceneError
+
 from .world import Pose2D
 
 DEFAULT_TILES = 4  # copies of the photo around the wall (even: mirror seams only)

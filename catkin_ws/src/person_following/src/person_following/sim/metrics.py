@@ -36,8 +36,9 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from person_following.sim.scene import Camera
+
 from ..boxes import iou_tlwh
-from ..scene import Camera
 from .world import Pose2D, in_view, relative
 
 WALKING_MPS = 0.05

@@ -35,8 +35,9 @@ from navbot.rosparams import private_params
 from sensor_msgs.msg import CompressedImage
 from std_msgs.msg import String
 
+from person_following.sim.scene import Camera, Cutout, Person, SceneError, SceneRenderer, load_cast
+
 from .. import params as follower_params
-from ..scene import Camera, Cutout, Person, SceneError, SceneRenderer, load_cast
 from . import config as sim_config
 from . import scenarios
 from .backdrop import Panorama

@@ -6,7 +6,8 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..scene import Camera
+from person_following.sim.scene import Camera
+
 from .metrics import Metrics, NodeFrame, TruthFrame
 
 COLOURS = {"woman_blue": "tab:blue", "woman_red": "tab:red", "man_grey": "0.45"}

@@ -14,7 +14,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..rosproc import RosEnv, wait_for
+from person_following.testing.rosproc import RosEnv, wait_for
 
 READY_TIMEOUT_S = 30.0
 # The follower runs on the shipped calibration (bags/calibration/, her front view over a

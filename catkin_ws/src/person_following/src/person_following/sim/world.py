@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from navbot.odometry import Pose2D, integrate
 
-from ..scene import Camera
+from person_following.sim.scene import Camera
 
 MIN_RENDER_DISTANCE_M = 0.2  # nearer than this a person fills the frame: not drawn
 MAX_WHEEL_GAP_S = 0.5  # a longer gap between wheel samples is not integrated (navbot's rule)

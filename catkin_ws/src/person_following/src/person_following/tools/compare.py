@@ -1,6 +1,6 @@
 """`make compare`: every detector on the same frames, against the paper's YOLO.
 
-    python -m person_following.compare [--detectors yolo,ssdlite,...] [-o results/compare]
+    python -m person_following.tools.compare [--detectors yolo,ssdlite,...] [-o results/compare]
 
 Per detector (each at the node's ~confidence and ~nms, 2 threads):
   * calibration: f = a*d/h (paper Eq. 4) with a = the median of its own widest box
@@ -40,16 +40,21 @@ import cv2
 import numpy as np
 import yaml
 
+from person_following import params
+from person_following.boxes import iou_tlwh
+from person_following.detection import (
+    Detection,
+    Detector,
+    DetectorConfig,
+    DetectorError,
+    make_detector,
+)
+from person_following.detection.keypoints import PoseLandmarker
+from person_following.io.bagio import read_frames
 from person_following.ranging.distance import Calibration, CalibrationError, focal_length_px
 from person_following.ranging.posewidth import PoseWidthState, pose_width_px
 
-from . import params
-from .bagio import read_frames
-from .boxes import iou_tlwh
-from .detection import Detection, Detector, DetectorConfig, DetectorError, make_detector
-from .detection.keypoints import PoseLandmarker
-
-ROOT = Path(__file__).resolve().parents[5]
+ROOT = Path(__file__).resolve().parents[6]
 BAGS = ROOT / "bags"
 CLOSE_RANGE = ROOT / "tests" / "data" / "closerange"
 REFERENCE_DISTANCE_M = 1.143

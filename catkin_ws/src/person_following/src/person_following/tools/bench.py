@@ -30,15 +30,14 @@ import time
 import cv2
 import numpy as np
 
+from person_following import params
+from person_following.annotate import annotate
+from person_following.detection import DetectorError, make_detector
+from person_following.detection.prepare import default_model_paths
+from person_following.io.frames import FrameError
+from person_following.pipeline import Pipeline
 from person_following.ranging.distance import PAPER_PERSON_WIDTH_M
-
-from . import params
-from .annotate import annotate
-from .detection import DetectorError, make_detector
-from .detection.prepare import default_model_paths
-from .frames import FrameError
-from .framesets import EncodedFrame, FrameSetError, load_frames
-from .pipeline import Pipeline
+from person_following.tools.framesets import EncodedFrame, FrameSetError, load_frames
 
 CAMERA_RATE_HZ = 30.0
 PAPER_INPUT_PX = 416
@@ -225,7 +224,7 @@ def yaml_value(text: str) -> object:
 
 def _child(args: argparse.Namespace, paper: bool, frames: int) -> dict:
     """Run one variant in a fresh interpreter; return its JSON line with the raw times."""
-    argv = [sys.executable, "-m", "person_following.bench", *args.frames, "--raw"]
+    argv = [sys.executable, "-m", "person_following.tools.bench", *args.frames, "--raw"]
     argv += ["--warmup", str(args.warmup), "--min-frames", str(frames)]
     argv += ["--topic", args.topic] if args.topic else []
     argv += ["--no-annotate"] if args.no_annotate else []
@@ -304,7 +303,7 @@ def main(argv: list[str] | None = None) -> int:
         p = params.resolve(_overrides(args.param))
         params.validate(p)
         if args.quality:
-            from .quality import compare_backends
+            from person_following.tools.quality import compare_backends
 
             return compare_backends(args.frames, p)
         frames = load_frames(args.frames, args.topic)

@@ -19,8 +19,14 @@ from navbot.ratelog import RateLimitedLog
 from navbot.rosparams import private_params
 from sensor_msgs.msg import CompressedImage
 
-from .frames import FrameError, encode_jpeg
-from .source import CameraSource, SourceError, camera_config, camera_defaults, fit
+from person_following.io.frames import FrameError, encode_jpeg
+from person_following.io.source import (
+    CameraSource,
+    SourceError,
+    camera_config,
+    camera_defaults,
+    fit,
+)
 
 NODE_NAME = "camera"
 

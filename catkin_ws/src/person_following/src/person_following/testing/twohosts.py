@@ -14,9 +14,9 @@ import subprocess
 import time
 from pathlib import Path
 
-from .bagio import read_frames
-from .rosproc import RosEnv
-from .source import write_video
+from person_following.io.bagio import read_frames
+from person_following.io.source import write_video
+from person_following.testing.rosproc import RosEnv
 
 ROBOT_NS, STATION_NS = "robot", "station"
 ROBOT_IP, STATION_IP = "10.77.0.1", "10.77.0.2"

@@ -12,8 +12,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .bagio import read_images
-from .frames import decode_compressed, decode_raw
+from person_following.io.bagio import read_images
+from person_following.io.frames import decode_compressed, decode_raw
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 JPEG_QUALITY = 90  # frames rebuilt from image files are re-encoded like a webcam's MJPEG

@@ -19,10 +19,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import params
-from .boxes import iou_tlwh
-from .detection import Detection, Detector, DetectorConfig, make_detector
-from .framesets import load_frames
+from person_following import params
+from person_following.boxes import iou_tlwh
+from person_following.detection import Detection, Detector, DetectorConfig, make_detector
+from person_following.tools.framesets import load_frames
 
 MATCH_IOU = 0.5  # same person, same box (a different person overlaps far less)
 TRUTH_IOU = 0.3  # as bags/check_bags.py counts a ground-truth hit

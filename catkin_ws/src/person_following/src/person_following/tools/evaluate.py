@@ -1,7 +1,7 @@
 """How well the robot follows the right person through a bag, against its ground truth.
 
-    python -m person_following.evaluate bags/crossing_front.bag bags/occlusion.bag ...
-    python -m person_following.evaluate --select bags/distractor_middle.bag
+    python -m person_following.tools.evaluate bags/crossing_front.bag bags/occlusion.bag ...
+    python -m person_following.tools.evaluate --select bags/distractor_middle.bag
 
 Runs the node's own Pipeline (params and calibration from config/, as the node
 starts with no arguments) on every frame of each bag, with the frame stamps as the
@@ -28,12 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import params
-from .bagio import read_frames
-from .boxes import iou_matrix
-from .detection import Detector, DetectorError, make_detector
-from .frames import FrameError
-from .pipeline import FrameResult, Pipeline
+from person_following import params
+from person_following.boxes import iou_matrix
+from person_following.detection import Detector, DetectorError, make_detector
+from person_following.io.bagio import read_frames
+from person_following.io.frames import FrameError
+from person_following.pipeline import FrameResult, Pipeline
 
 FOLLOW_MATCH_IOU = 0.3  # the followed box is this person if it overlaps their box this much
 TRACK_MATCH_IOU = 0.5  # a track carries the target's identity if its box overlaps this much

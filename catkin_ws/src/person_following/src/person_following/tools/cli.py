@@ -11,7 +11,16 @@ from pathlib import Path
 
 import cv2
 
+from person_following import params
 from person_following.control.regions import RegionController
+from person_following.detection import (
+    DETECTORS,
+    Detector,
+    DetectorConfig,
+    DetectorError,
+    make_detector,
+)
+from person_following.pipeline import Pipeline
 from person_following.ranging.distance import (
     PAPER_PERSON_WIDTH_M,
     PAPER_REFERENCE_DISTANCE_M,
@@ -19,10 +28,6 @@ from person_following.ranging.distance import (
     CalibrationError,
     focal_length_px,
 )
-
-from . import params
-from .detection import DETECTORS, Detector, DetectorConfig, DetectorError, make_detector
-from .pipeline import Pipeline
 
 
 class CliError(RuntimeError):
@@ -101,7 +106,7 @@ def calibrate(argv: list[str] | None = None) -> int:
     detector = _detector(args)
     landmarker = None
     if args.silhouette:
-        from .detection.keypoints import PoseLandmarker
+        from person_following.detection.keypoints import PoseLandmarker
 
         landmarker = PoseLandmarker()
     widths, silhouettes, size = [], [], None

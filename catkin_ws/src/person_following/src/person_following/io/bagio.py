@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.highlevel import AnyReader
 
-from .frames import FrameError, decode_compressed, decode_raw
+from person_following.io.frames import FrameError, decode_compressed, decode_raw
 
 CAMERA_TOPIC = "/camera/image_raw/compressed"
 TRUTH_TOPIC = "/ground_truth"

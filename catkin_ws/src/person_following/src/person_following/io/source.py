@@ -24,7 +24,7 @@ import numpy as np
 import yaml
 
 RETRY_PERIOD_S = 1.0
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"
 CAMERA_DEFAULTS_FILE = CONFIG_DIR / "camera.yaml"
 MIN_SIZE_PX, MAX_SIZE_PX = 16, 4096
 MAX_RATE_HZ = 120.0

@@ -1,0 +1,1 @@
+"""Frames in and out: decoding, the camera source and node, bag reading, staleness."""

@@ -1,0 +1,1 @@
+"""Harness for tests and scripts only: ROS processes on free ports, two hosts in namespaces."""
