@@ -21,13 +21,13 @@ from pathlib import Path
 
 import pytest
 from conftest import RosEnv
-from navbot import bringup
+from navbot.bringup import analysis
 from rostools import MegaSim
 
 pytestmark = pytest.mark.ros
 
 ROOT = Path(__file__).resolve().parents[2]
-CONFIG = bringup.read_config_h(ROOT / "arduino" / "navbot" / "config.h")
+CONFIG = analysis.read_config_h(ROOT / "arduino" / "navbot" / "config.h")
 TICKS = f"{CONFIG.ticks_per_m:g}"
 # The simulated motors' full-duty speeds (left, right), from the harness itself.
 SIM_FULL_DUTY_MPS = [

@@ -1,4 +1,4 @@
-"""The self-test's analysis (navbot.bringup) on hand-made samples, and its parameters."""
+"""The self-test's analysis (navbot.bringup.analysis) on hand-made samples, and its parameters."""
 
 from __future__ import annotations
 
@@ -6,11 +6,11 @@ import math
 from pathlib import Path
 
 import pytest
-from navbot import bringup, selftest
-from navbot.bringup import Channel, Sample, Seen, Segment
+from navbot.bringup import analysis, selftest
+from navbot.bringup.analysis import Channel, Sample, Seen, Segment
 
 ROOT = Path(__file__).resolve().parents[2]
-CONFIG = bringup.read_config_h(ROOT / "arduino" / "navbot" / "config.h")
+CONFIG = analysis.read_config_h(ROOT / "arduino" / "navbot" / "config.h")
 DT_S = 0.05
 
 
@@ -56,20 +56,20 @@ def sound_runs(gain: float = 1.0, duty_scale: float = 1.0) -> list[Segment]:
 
 def test_config_h_is_read_not_retyped() -> None:
     text = (ROOT / "arduino" / "navbot" / "config.h").read_text()
-    defines = bringup.parse_defines(text)
-    assert CONFIG.ticks_per_m == bringup.c_number(defines["TICKS_PER_M"])
-    assert CONFIG.wheel_offset_m == bringup.c_number(defines["WHEEL_OFFSET_M"])
+    defines = analysis.parse_defines(text)
+    assert CONFIG.ticks_per_m == analysis.c_number(defines["TICKS_PER_M"])
+    assert CONFIG.wheel_offset_m == analysis.c_number(defines["WHEEL_OFFSET_M"])
     assert CONFIG.nominal_top_speed_mps == CONFIG.pwm_max / CONFIG.pid_kf
     assert {"PIN_LEFT_PWM", "PIN_RIGHT_ENC_B"} <= set(CONFIG.pins)
-    with pytest.raises(bringup.BringupError, match="no #define TICKS_PER_M"):
+    with pytest.raises(analysis.BringupError, match="no #define TICKS_PER_M"):
         bad = ROOT / "tests" / "data" / "rosserial_vectors.txt"
-        bringup.read_config_h(bad)
+        analysis.read_config_h(bad)
 
 
 @pytest.mark.parametrize("wheel", [0, 1])
 @pytest.mark.parametrize("speed_mps", [0.1, -0.3])
 def test_one_wheel_twist_moves_that_wheel_only(wheel: int, speed_mps: float) -> None:
-    linear, angular = bringup.one_wheel_twist(wheel, speed_mps, CONFIG.wheel_offset_m)
+    linear, angular = analysis.one_wheel_twist(wheel, speed_mps, CONFIG.wheel_offset_m)
     # The firmware's mixing (navbot.ino accept_twist): left = v - w b, right = v + w b.
     left = linear - angular * CONFIG.wheel_offset_m
     right = linear + angular * CONFIG.wheel_offset_m
@@ -77,8 +77,8 @@ def test_one_wheel_twist_moves_that_wheel_only(wheel: int, speed_mps: float) -> 
 
 
 def test_sound_runs_are_all_good_with_figures() -> None:
-    reports, faults = bringup.diagnose(sound_runs(), {}, CONFIG)
-    assert bringup.verdict_lines(faults) == ["VERDICT all good"]
+    reports, faults = analysis.diagnose(sound_runs(), {}, CONFIG)
+    assert analysis.verdict_lines(faults) == ["VERDICT all good"]
     for report in reports:
         assert report.counts and not report.reversed and not report.crossed
         assert report.top_speed_mps == pytest.approx(CONFIG.nominal_top_speed_mps, rel=0.02)
@@ -102,12 +102,12 @@ def test_sound_runs_are_all_good_with_figures() -> None:
     ],
 )
 def test_segment_classification(segment: Segment, channel: Channel, is_reversed: bool) -> None:
-    response = bringup.analyse_segment(segment)
+    response = analysis.analyse_segment(segment)
     assert (response.channel, response.reversed) == (channel, is_reversed)
 
 
 def _verdicts(segments: list[Segment], seen: dict[int, Seen | None]) -> list[str]:
-    return bringup.verdict_lines(bringup.diagnose(segments, seen, CONFIG)[1])
+    return analysis.verdict_lines(analysis.diagnose(segments, seen, CONFIG)[1])
 
 
 def test_reversed_wheel_motor_or_encoder_by_what_was_seen() -> None:
@@ -168,35 +168,35 @@ def test_motors_within_their_rating_are_not_a_ticks_fault() -> None:
 def test_step_metrics_of_an_overshooting_step() -> None:
     times = [-0.05, 0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5]
     speeds = [0.0, 0.0, 0.1, 0.2, 0.26, 0.22, 0.2, 0.19, 0.19, 0.19, 0.19, 0.19]
-    m = bringup.step_metrics(times, speeds, 0.2)
+    m = analysis.step_metrics(times, speeds, 0.2)
     # 10 % (0.02) at 0.01 s, 90 % (0.18) at 0.09 s.
     assert m.rise_time_s == pytest.approx(0.08)
     assert m.overshoot_pct == pytest.approx(30.0)
     assert m.steady_error_pct == pytest.approx(-5.0)
-    backward = bringup.step_metrics(times, [-v for v in speeds], -0.2)
+    backward = analysis.step_metrics(times, [-v for v in speeds], -0.2)
     assert backward == m
-    never = bringup.step_metrics(times, [0.0] * len(times), 0.2)
+    never = analysis.step_metrics(times, [0.0] * len(times), 0.2)
     assert math.isinf(never.rise_time_s) and never.steady_error_pct == -100.0
-    with pytest.raises(bringup.BringupError):
-        bringup.step_metrics([0.0, 0.1], [0.0, 0.1], 0.2)
+    with pytest.raises(analysis.BringupError):
+        analysis.step_metrics([0.0, 0.1], [0.0, 0.1], 0.2)
 
 
-def _with_step(overshoot: float, error_pct: float, rise_s: float) -> list[bringup.Fault]:
+def _with_step(overshoot: float, error_pct: float, rise_s: float) -> list[analysis.Fault]:
     reports = [
-        bringup.WheelReport(
+        analysis.WheelReport(
             wheel=w,
             counts=True,
             reversed=False,
             crossed=False,
             top_speed_mps=CONFIG.nominal_top_speed_mps,
             ticks_per_m_estimate=CONFIG.ticks_per_m,
-            step=bringup.StepMetrics(rise_s, overshoot, error_pct),
+            step=analysis.StepMetrics(rise_s, overshoot, error_pct),
             step_target_mps=0.2,
             tracking_error_pct=abs(error_pct),
         )
         for w in (0, 1)
     ]
-    return bringup.tuning_faults(reports, CONFIG)
+    return analysis.tuning_faults(reports, CONFIG)
 
 
 def test_pid_verdicts_name_the_constant_and_its_new_value() -> None:
@@ -210,21 +210,21 @@ def test_pid_verdicts_name_the_constant_and_its_new_value() -> None:
 
 
 def test_should_abort_at_the_first_sign_of_a_fault() -> None:
-    guard = bringup.guard_duty_for(0.2, CONFIG)
+    guard = analysis.guard_duty_for(0.2, CONFIG)
     assert guard < CONFIG.pwm_max
     sound = run(0, 0.2).samples
-    assert not any(bringup.should_abort(sound[: i + 1], 0, 0.2, guard) for i in range(len(sound)))
+    assert not any(analysis.should_abort(sound[: i + 1], 0, 0.2, guard) for i in range(len(sound)))
     for bad in (run(0, 0.2, gain=-1), run(0, 0.2, counting=1)):
         stops = [
             i
             for i in range(len(bad.samples))
-            if bringup.should_abort(bad.samples[: i + 1], 0, 0.2, guard)
+            if analysis.should_abort(bad.samples[: i + 1], 0, 0.2, guard)
         ]
         assert stops and stops[0] <= 3, stops
     # No counts anywhere: it is the duty guard that stops it.
     dead = run(0, 0.2, gain=0, duty=guard + 1).samples
-    assert bringup.should_abort(dead, 0, 0.2, guard)
-    assert not bringup.should_abort(run(0, 0.2, gain=0, duty=guard - 1).samples, 0, 0.2, guard)
+    assert analysis.should_abort(dead, 0, 0.2, guard)
+    assert not analysis.should_abort(run(0, 0.2, gain=0, duty=guard - 1).samples, 0, 0.2, guard)
 
 
 @pytest.mark.parametrize(
@@ -242,20 +242,20 @@ def test_should_abort_at_the_first_sign_of_a_fault() -> None:
     ],
 )
 def test_parse_seen(answer: str, seen: Seen | None) -> None:
-    assert bringup.parse_seen(answer) == seen
+    assert analysis.parse_seen(answer) == seen
 
 
 def test_floor_measurement() -> None:
     # The configured ticks over half a metre: the wheels really give twice TICKS_PER_M.
     ticks = round(CONFIG.ticks_per_m)
-    result = bringup.floor_ticks_per_m((ticks, -ticks), 0.5)
+    result = analysis.floor_ticks_per_m((ticks, -ticks), 0.5)
     assert result.mean_ticks_per_m == pytest.approx(2 * ticks)
-    (fault,) = bringup.floor_faults(result, CONFIG)
+    (fault,) = analysis.floor_faults(result, CONFIG)
     assert f"change TICKS_PER_M from {CONFIG.ticks_per_m:g} to {2 * ticks}" in fault.text
-    near = bringup.floor_ticks_per_m((ticks, round(ticks * 1.01)), 1.0)
-    assert bringup.floor_faults(near, CONFIG) == []
-    with pytest.raises(bringup.BringupError):
-        bringup.floor_ticks_per_m((1, 1), 0.0)
+    near = analysis.floor_ticks_per_m((ticks, round(ticks * 1.01)), 1.0)
+    assert analysis.floor_faults(near, CONFIG) == []
+    with pytest.raises(analysis.BringupError):
+        analysis.floor_ticks_per_m((1, 1), 0.0)
 
 
 def test_parameters_are_validated_by_name() -> None:

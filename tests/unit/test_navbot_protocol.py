@@ -263,7 +263,7 @@ def test_device_topics_and_md5s_match_config_h() -> None:
 
 
 def test_wheel_diag_topic_matches_config_h() -> None:
-    from navbot import selftest
+    from navbot.bringup import selftest
     from std_msgs.msg import Int32MultiArray
 
     defines = _c_defines(CONFIG_H)

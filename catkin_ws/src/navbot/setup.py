@@ -1,4 +1,4 @@
 from catkin_pkg.python_setup import generate_distutils_setup
 from setuptools import setup
 
-setup(**generate_distutils_setup(packages=["navbot"], package_dir={"": "src"}))
+setup(**generate_distutils_setup(packages=["navbot", "navbot.bringup"], package_dir={"": "src"}))

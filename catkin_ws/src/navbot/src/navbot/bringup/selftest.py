@@ -13,7 +13,7 @@ Everything it sends is slow (<= 0.3 m/s per wheel) and short; the firmware's run
 miswired wheel is cut by a duty guard; on any error, on Ctrl-C and on SIGTERM it sends a zero
 Twist and the tx-stop frame. Exit status: 0 all good, 1 faults found, 2 error, 130 interrupted.
 
-The analysis is :mod:`navbot.bringup` (pure functions, unit-tested); this module is the I/O.
+The analysis is :mod:`navbot.bringup.analysis` (pure, unit-tested); this module is the I/O.
 """
 
 from __future__ import annotations
@@ -34,8 +34,9 @@ import yaml
 from geometry_msgs.msg import Twist
 from roslib.message import get_message_class
 
-from navbot import bringup, checks
-from navbot.bringup import BringupError, FirmwareConfig, Sample, Seen, Segment
+from navbot import checks
+from navbot.bringup import analysis
+from navbot.bringup.analysis import BringupError, FirmwareConfig, Sample, Seen, Segment
 from navbot.host import Endpoint, RosserialHost
 from navbot.mega_sim import repo_root
 from navbot.protocol import RosserialError
@@ -65,7 +66,7 @@ WATCH_RUN_S = 0.6
 WATCH_PULSES = 3
 MAX_SAMPLES = 4000
 
-CONFIG_FILE = Path(__file__).resolve().parents[2] / "config" / "selftest.yaml"
+CONFIG_FILE = Path(__file__).resolve().parents[3] / "config" / "selftest.yaml"
 DEFAULT_CONFIG_H = repo_root() / "arduino" / "navbot" / "config.h"
 
 EXIT_OK, EXIT_FAULTS, EXIT_ERROR, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -355,15 +356,15 @@ class Session:
         """One commanded wheel at ``target_mps`` from rest, stopped at the first sign of a
         fault (``watching``: only when the duty runs away, so the builder sees the wheel
         turn); then settle."""
-        linear, angular = bringup.one_wheel_twist(wheel, target_mps, self.config.wheel_offset_m)
-        guard = bringup.guard_duty_for(target_mps, self.config)
+        linear, angular = analysis.one_wheel_twist(wheel, target_mps, self.config.wheel_offset_m)
+        guard = analysis.guard_duty_for(target_mps, self.config)
 
         def until(got: list[Sample]) -> bool:
             if max(abs(v) for v in got[-1].speed_mps) > 2 * MAX_SELFTEST_SPEED_MPS:
                 return True
             if watching:
-                return bringup.runaway(got[-1], wheel, target_mps, guard)
-            return bringup.should_abort(got, wheel, target_mps, guard)
+                return analysis.runaway(got[-1], wheel, target_mps, guard)
+            return analysis.should_abort(got, wheel, target_mps, guard)
 
         samples, aborted = self.drive(linear, angular, run_s, until=until)
         self.settle()
@@ -392,7 +393,7 @@ def watch_and_ask(
     session: Session, wheel: int, speed_mps: float, run_s: float, stdin: TextIO
 ) -> Seen | None:
     """Drive ``wheel`` forward once more while the builder watches; ask what turned."""
-    name = bringup.WHEEL_NAMES[wheel]
+    name = analysis.WHEEL_NAMES[wheel]
     out = session.out
     print(
         f"WATCH the wheels: the firmware now nudges its {name.upper()} output forward "
@@ -413,7 +414,7 @@ def watch_and_ask(
         )
         if answer is None:
             return None
-        seen = bringup.parse_seen(answer)
+        seen = analysis.parse_seen(answer)
         if seen is not None:
             return seen
         print(f"selftest: did not understand {answer.strip()!r}", file=out, flush=True)
@@ -423,12 +424,12 @@ def watch_and_ask(
 # --- reporting ---
 
 
-def describe_segment(segment: Segment, response: bringup.Response) -> str:
-    name = bringup.WHEEL_NAMES[segment.wheel]
+def describe_segment(segment: Segment, response: analysis.Response) -> str:
+    name = analysis.WHEEL_NAMES[segment.wheel]
     what = {
-        bringup.Channel.OWN: "its own encoder",
-        bringup.Channel.OTHER: "the OTHER wheel's encoder",
-        bringup.Channel.NONE: "no encoder",
+        analysis.Channel.OWN: "its own encoder",
+        analysis.Channel.OTHER: "the OTHER wheel's encoder",
+        analysis.Channel.NONE: "no encoder",
     }[response.channel]
     note = " (stopped early: the wheel did not follow the command)" if segment.aborted else ""
     return (
@@ -439,8 +440,8 @@ def describe_segment(segment: Segment, response: bringup.Response) -> str:
     )
 
 
-def describe_wheel(report: bringup.WheelReport, config: FirmwareConfig) -> list[str]:
-    name = bringup.WHEEL_NAMES[report.wheel].upper()
+def describe_wheel(report: analysis.WheelReport, config: FirmwareConfig) -> list[str]:
+    name = analysis.WHEEL_NAMES[report.wheel].upper()
     lines = [
         f"{name}: encoder counts: {'yes' if report.counts else 'NO'}; sign: "
         f"{'REVERSED' if report.reversed else 'as commanded'}; left/right: "
@@ -448,7 +449,7 @@ def describe_wheel(report: bringup.WheelReport, config: FirmwareConfig) -> list[
     ]
     if report.top_speed_mps is not None and report.ticks_per_m_estimate is not None:
         ratio = report.top_speed_mps / config.nominal_top_speed_mps
-        agrees = abs(ratio - 1.0) <= bringup.TICKS_RATIO_TOLERANCE
+        agrees = abs(ratio - 1.0) <= analysis.TICKS_RATIO_TOLERANCE
         lines.append(
             f"{name}: top speed {report.top_speed_mps:.2f} m/s (extrapolated to full duty, "
             f"{ratio:.2f}x PID_KF's nominal); ticks per metre "
@@ -471,7 +472,7 @@ def describe_wheel(report: bringup.WheelReport, config: FirmwareConfig) -> list[
 
 
 def plot_steps(
-    segments: Sequence[Segment], reports: Sequence[bringup.WheelReport], path: str
+    segments: Sequence[Segment], reports: Sequence[analysis.WheelReport], path: str
 ) -> bool:
     """Draw each sound wheel's step response into ``path`` (PNG); False if none to draw."""
     drawable = [r for r in reports if r.step is not None and r.step_target_mps is not None]
@@ -503,7 +504,7 @@ def plot_steps(
         s = report.step
         assert s is not None
         ax.set_title(
-            f"{bringup.WHEEL_NAMES[report.wheel]}: rise {s.rise_time_s:.2f} s, "
+            f"{analysis.WHEEL_NAMES[report.wheel]}: rise {s.rise_time_s:.2f} s, "
             f"overshoot {s.overshoot_pct:.0f} %, error {s.steady_error_pct:+.1f} %",
             fontsize=9,
         )
@@ -526,7 +527,7 @@ def wiring_test(session: Session, params: Params, stdin: TextIO) -> int:
     segments: list[Segment] = []
     seen: dict[int, Seen | None] = {}
     for wheel in (0, 1):
-        name = bringup.WHEEL_NAMES[wheel]
+        name = analysis.WHEEL_NAMES[wheel]
         print(
             f"selftest: {name} wheel alone, forward and back at "
             f"{', '.join(f'{s:.2f}' for s in params.speeds_mps)} m/s, {params.run_s:g} s each",
@@ -537,23 +538,23 @@ def wiring_test(session: Session, params: Params, stdin: TextIO) -> int:
         for speed in params.speeds_mps:
             for direction in (1.0, -1.0):
                 segment = session.run_wheel(wheel, direction * speed, params.run_s)
-                response = bringup.analyse_segment(segment)
+                response = analysis.analyse_segment(segment)
                 segments.append(segment)
                 print(describe_segment(segment, response), file=out, flush=True)
-                faulty = response.channel is not bringup.Channel.OWN or response.reversed
+                faulty = response.channel is not analysis.Channel.OWN or response.reversed
                 if faulty:
                     break  # do not keep driving a miswired wheel
             if faulty:
                 break
         if faulty and params.ask:
             seen[wheel] = watch_and_ask(session, wheel, min(params.speeds_mps), WATCH_RUN_S, stdin)
-    reports, faults = bringup.diagnose(segments, seen, config)
+    reports, faults = analysis.diagnose(segments, seen, config)
     for report in reports:
         for line in describe_wheel(report, config):
             print(line, file=out)
     if params.plot and plot_steps(segments, reports, params.plot):
         print(f"step response plot: {params.plot}", file=out)
-    for line in bringup.verdict_lines(faults):
+    for line in analysis.verdict_lines(faults):
         print(line, file=out)
     out.flush()
     return EXIT_FAULTS if faults else EXIT_OK
@@ -602,7 +603,7 @@ def floor_test(session: Session, params: Params, stdin: TextIO) -> int:
         return EXIT_ERROR
     try:
         measured_m = float(answer)
-        result = bringup.floor_ticks_per_m(ticks, measured_m)
+        result = analysis.floor_ticks_per_m(ticks, measured_m)
     except (ValueError, BringupError) as exc:
         raise SelftestError(f"bad distance {answer.strip()!r}: {exc}") from exc
     print(
@@ -611,8 +612,8 @@ def floor_test(session: Session, params: Params, stdin: TextIO) -> int:
         f"(config.h TICKS_PER_M {config.ticks_per_m:g})",
         file=out,
     )
-    faults = bringup.floor_faults(result, config)
-    for line in bringup.verdict_lines(faults):
+    faults = analysis.floor_faults(result, config)
+    for line in analysis.verdict_lines(faults):
         print(line, file=out)
     out.flush()
     return EXIT_FAULTS if faults else EXIT_OK
@@ -632,7 +633,7 @@ def run(
     session = None
     try:
         params = read_params(argv)
-        config = bringup.read_config_h(
+        config = analysis.read_config_h(
             Path(params.config_h) if params.config_h else DEFAULT_CONFIG_H
         )
         if params.baud != config.serial_baud:
