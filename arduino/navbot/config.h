@@ -95,8 +95,14 @@ enum { WHEEL_LEFT = 0, WHEEL_RIGHT = 1, WHEEL_COUNT = 2 };
 /* Feed-forward: duty per m/s of target, the nominal motor (255 duty ~ 1 m/s).
  * It does most of the work; PI removes the per-motor gain error. */
 #define PID_KF 255.0f
-#define PID_KP 150.0f
+#define PID_KP 300.0f /* duty per m/s: the rise (10-90 %) in ~0.1 s */
 #define PID_KI 1500.0f /* duty per (m/s * s) */
+/* The integrator runs only while |error| <= this fraction of |target|. During
+ * a step's rise the error is the whole step: integrating it then stored ~30
+ * duty that became 15-20 % overshoot once the wheel got there. Feed-forward
+ * plus P bring any motor within the self-test's +-35 % rating tolerance to
+ * within 30 % of its target, where the integrator takes over. */
+#define PID_I_BAND 0.3f
 #define PID_KD 0.0f    /* encoder quantisation makes D pure noise at 10 ms */
 /* Speed estimate smoothing (first-order, 0..1 weight of the new sample):
  * one tick per 10 ms is 0.025 m/s, so raw samples are coarse. */

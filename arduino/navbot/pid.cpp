@@ -3,6 +3,8 @@
 
 #include "config.h"
 
+#include <math.h>
+
 void pid_reset(Pid* pid) {
   pid->integral = 0.0f;
   pid->prev_error = 0.0f;
@@ -15,10 +17,12 @@ int16_t pid_update(Pid* pid, float target_mps, float measured_mps, float dt_s) {
   const float base = PID_KF * target_mps + PID_KP * error + PID_KD * derivative;
   const float candidate = pid->integral + PID_KI * error * dt_s;
   float out = base + candidate;
-  // Anti-windup: integrate only while the output is not saturated, or when
-  // the step brings it back; otherwise a stalled wheel winds up for seconds.
-  if ((out <= PWM_MAX && out >= -PWM_MAX) || (out > PWM_MAX && error < 0.0f) ||
-      (out < -PWM_MAX && error > 0.0f)) {
+  // Anti-windup: integrate only near the target (PID_I_BAND, not during a
+  // step's rise), and only while the output is not saturated, or when the
+  // step brings it back; otherwise a stalled wheel winds up for seconds.
+  const bool near = fabsf(error) <= PID_I_BAND * fabsf(target_mps);
+  if (near && ((out <= PWM_MAX && out >= -PWM_MAX) || (out > PWM_MAX && error < 0.0f) ||
+               (out < -PWM_MAX && error > 0.0f))) {
     pid->integral = candidate;
   }
   out = base + pid->integral;

@@ -146,21 +146,34 @@ def test_clean_board_is_all_good_and_plots_the_step(ros: RosEnv, tmp_path: Path)
         (("--swap-encoders",), r"left and right encoders are swapped: swap the encoder cables"),
         (("--swap-motors",), r"left and right motors are swapped: swap the two motors' leads"),
         (("--drop-encoder", "left"), r"the left encoder gives no counts: check its A -> D18"),
+        (("--drop-encoder", "right"), r"the right encoder gives no counts: check its A -> D20"),
     ],
-    ids=["invert-motor", "swap-encoder-ab", "swap-encoders", "swap-motors", "drop-encoder"],
+    ids=[
+        "invert-motor",
+        "swap-encoder-ab",
+        "swap-encoders",
+        "swap-motors",
+        "drop-encoder",
+        "drop-encoder-full",
+    ],
 )
 def test_each_wiring_fault_gets_one_verdict_naming_its_fix(
-    ros: RosEnv, tmp_path: Path, faults: tuple[str, ...], expected: str
-) -> None:
+    ros: RosEnv, tmp_path: Path, faults: tuple[str, ...], expected: str, request
+) -> None:  # noqa: ANN001 - pytest's request
     sim = start(ros, tmp_path, *faults)
-    test = Selftest(ros, sim, "_quick:=true", "_plot:=")
+    # The right wheel's unplugged encoder with the full speed list (up to the 0.3 m/s cap),
+    # on the motor faster than its feed-forward: the worst case for the duty guard.
+    full = request.node.callspec.id.endswith("full")
+    test = Selftest(ros, sim, "_plot:=", *(() if full else ("_quick:=true",)))
     rc, lines = test.run()
     verdicts = test.verdicts()
     assert len(verdicts) == 1 and re.search(expected, verdicts[0]), lines
     assert rc == 1
-    # Slow and bounded even when the wheel runs away: the duty guard cut every run short.
-    peak = max(max(s["left"]["speed_mps"], s["right"]["speed_mps"], key=abs) for s in sim.since(0))
-    assert abs(peak) < 0.7, peak
+    # Slow and bounded even when the wheel runs away or its encoder is unplugged: the mega_sim's
+    # true wheel speeds never passed the self-test's cap by more than its margin.
+    cap_mps = analysis.MAX_SPEED_MPS * (1 + analysis.CAP_MARGIN)
+    peak = max(max(abs(s["left"]["speed_mps"]), abs(s["right"]["speed_mps"])) for s in sim.since(0))
+    assert peak <= cap_mps, peak
     # And the motors are stopped at the end.
     time.sleep(0.6)
     last = sim.latest()

@@ -227,6 +227,19 @@ def test_should_abort_at_the_first_sign_of_a_fault() -> None:
     assert not analysis.should_abort(run(0, 0.2, gain=0, duty=guard - 1).samples, 0, 0.2, guard)
 
 
+def test_the_guard_keeps_an_unplugged_wheel_under_its_cap() -> None:
+    """Every wheel's first run is at PROBE_MPS, where the most duty the guard lets through
+    turns a motor at the top of its rating no faster than the cap plus its margin."""
+    cap_mps = analysis.MAX_SPEED_MPS * (1 + analysis.CAP_MARGIN)
+    for speeds in ((0.1, 0.2, 0.3), (0.2,), (0.3, 0.05)):
+        first = analysis.run_speeds(speeds)[0]
+        assert first <= analysis.PROBE_MPS and set(speeds) <= set(analysis.run_speeds(speeds))
+        assert analysis.worst_speed_mps(analysis.guard_duty_for(first, CONFIG), CONFIG) <= cap_mps
+    # And the guard still lets a sound wheel's step through: the firmware's own step duty.
+    for target in (0.1, 0.3):
+        assert analysis.guard_duty_for(target, CONFIG) > (CONFIG.pid_kf + CONFIG.pid_kp) * target
+
+
 @pytest.mark.parametrize(
     ("answer", "seen"),
     [

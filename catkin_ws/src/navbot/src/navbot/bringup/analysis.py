@@ -39,8 +39,20 @@ resolution or gear ratio is a factor of 2 or more."""
 FLOOR_TOLERANCE = 0.03
 """Measured ticks per metre this far from config.h: change TICKS_PER_M."""
 MAX_OVERSHOOT_PCT = 40.0
-"""The stock firmware overshoots 15-25 % on the simulated motors (feed-forward plus PI on a
-motor faster than PID_KF assumes); beyond this the gains are clearly too high."""
+"""The stock firmware overshoots 3-6 % on the simulated motors (its integrator waits until the
+wheel is near its target, PID_I_BAND); beyond this the gains are clearly too high."""
+GUARD_MARGIN_DUTY = 5.0
+"""Duty above the firmware's step duty (:func:`guard_duty_for`) that trips the runaway guard."""
+PROBE_MPS = 0.05
+"""Each wheel's first run. A wheel whose encoder is unplugged, or which runs away, is found
+there, and the guard's duty at this speed (:func:`guard_duty_for`) turns even a motor at the
+top of its rating no faster than MAX_SPEED_MPS x (1 + CAP_MARGIN). Slow enough that a
+reversed wheel counts MIN_COUNTS backward before its duty reaches the guard."""
+MAX_SPEED_MPS = 0.3
+"""No run of the self-test commands a wheel faster than this."""
+CAP_MARGIN = 0.1
+"""No wheel of the self-test turns faster than MAX_SPEED_MPS by more than this fraction."""
+
 MAX_STEADY_ERROR_PCT = 10.0
 MAX_RISE_TIME_S = 0.6
 SPEED_TRACK_TOLERANCE = 0.25
@@ -205,8 +217,31 @@ def should_abort(
 
 
 def guard_duty_for(target_mps: float, config: FirmwareConfig) -> float:
-    """Duty that no sound wheel needs at ``target_mps``: twice the feed-forward plus margin."""
-    return min(float(config.pwm_max), 2.0 * config.pid_kf * abs(target_mps) + 40.0)
+    """Duty that no sound wheel needs at ``target_mps``: the firmware's own step duty
+    (feed-forward plus the whole step through P, or twice the feed-forward) and a margin, or
+    at slow speeds the duty of the cap (:func:`cap_duty`). Beyond it the loop is winding up
+    on a wheel that does not answer."""
+    step_duty = max(config.pid_kf + config.pid_kp, 2.0 * config.pid_kf) * abs(target_mps)
+    return min(float(config.pwm_max), max(step_duty + GUARD_MARGIN_DUTY, cap_duty(config)))
+
+
+def cap_duty(config: FirmwareConfig) -> float:
+    """Most duty that keeps a motor at the top of its rating (:func:`worst_speed_mps`) within
+    MAX_SPEED_MPS x (1 + CAP_MARGIN)."""
+    return MAX_SPEED_MPS * (1 + CAP_MARGIN) / worst_speed_mps(1.0, config)
+
+
+def worst_speed_mps(duty: float, config: FirmwareConfig) -> float:
+    """Fastest a motor within its rating (TICKS_RATIO_TOLERANCE over the feed-forward's
+    nominal) turns at ``duty``: what an unplugged encoder cannot show."""
+    return abs(duty) / config.pwm_max * config.nominal_top_speed_mps * (1 + TICKS_RATIO_TOLERANCE)
+
+
+def run_speeds(speeds_mps: Sequence[float]) -> tuple[float, ...]:
+    """The speeds each wheel is run at, in order: PROBE_MPS first when the list starts faster,
+    so an encoder that gives nothing is found where its duty guard keeps the wheel slow."""
+    ordered = tuple(sorted(speeds_mps))
+    return ordered if ordered[0] <= PROBE_MPS else (PROBE_MPS, *ordered)
 
 
 def _steady(samples: Sequence[Sample]) -> Sequence[Sample]:

@@ -47,8 +47,6 @@ DIAG_TOPIC = "wheel_diag"
 duty] (config.h TOPIC_ID_WHEEL_DIAG)."""
 CMD_VEL_TOPIC = "cmd_vel"
 
-MAX_SELFTEST_SPEED_MPS = 0.3
-"""No run of the self-test commands a wheel faster than this."""
 QUICK_SPEEDS_MPS = (0.2,)
 QUICK_RUN_S = 1.0
 FLOOR_SPEED_MPS = 0.1
@@ -152,7 +150,7 @@ def validate(raw: dict[str, Any]) -> Params:
         baud=baud,
         speeds_mps=QUICK_SPEEDS_MPS
         if quick
-        else tuple(_number("speeds_mps", s, 0.01, MAX_SELFTEST_SPEED_MPS) for s in speeds),
+        else tuple(_number("speeds_mps", s, 0.01, analysis.MAX_SPEED_MPS) for s in speeds),
         run_s=QUICK_RUN_S if quick else _number("run_s", raw["run_s"], 0.5, 3.0),
         quick=quick,
         floor_distance_m=_number("floor_distance_m", raw["floor_distance_m"], 0.0, 3.0),
@@ -360,7 +358,7 @@ class Session:
         guard = analysis.guard_duty_for(target_mps, self.config)
 
         def until(got: list[Sample]) -> bool:
-            if max(abs(v) for v in got[-1].speed_mps) > 2 * MAX_SELFTEST_SPEED_MPS:
+            if max(abs(v) for v in got[-1].speed_mps) > 2 * analysis.MAX_SPEED_MPS:
                 return True
             if watching:
                 return analysis.runaway(got[-1], wheel, target_mps, guard)
@@ -528,14 +526,15 @@ def wiring_test(session: Session, params: Params, stdin: TextIO) -> int:
     seen: dict[int, Seen | None] = {}
     for wheel in (0, 1):
         name = analysis.WHEEL_NAMES[wheel]
+        speeds = analysis.run_speeds(params.speeds_mps)
         print(
             f"selftest: {name} wheel alone, forward and back at "
-            f"{', '.join(f'{s:.2f}' for s in params.speeds_mps)} m/s, {params.run_s:g} s each",
+            f"{', '.join(f'{s:.2f}' for s in speeds)} m/s, {params.run_s:g} s each",
             file=out,
             flush=True,
         )
         faulty = False
-        for speed in params.speeds_mps:
+        for speed in speeds:
             for direction in (1.0, -1.0):
                 segment = session.run_wheel(wheel, direction * speed, params.run_s)
                 response = analysis.analyse_segment(segment)
@@ -547,7 +546,9 @@ def wiring_test(session: Session, params: Params, stdin: TextIO) -> int:
             if faulty:
                 break
         if faulty and params.ask:
-            seen[wheel] = watch_and_ask(session, wheel, min(params.speeds_mps), WATCH_RUN_S, stdin)
+            seen[wheel] = watch_and_ask(
+                session, wheel, analysis.run_speeds(params.speeds_mps)[0], WATCH_RUN_S, stdin
+            )
     reports, faults = analysis.diagnose(segments, seen, config)
     for report in reports:
         for line in describe_wheel(report, config):
