@@ -2,7 +2,7 @@
 SHELL := /bin/bash
 ENV   := source scripts/env.sh &&
 
-.PHONY: help setup demo test lint firmware bench report compare follow-sim selftest-sim faults bench-operator two-hosts-bench clean
+.PHONY: help setup demo test lint firmware bench report compare follow-sim selftest-sim faults soak bench-operator two-hosts-bench clean
 help:        ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/' | column -t -s $$'\t'
 
@@ -42,6 +42,10 @@ selftest-sim: setup ## the bring-up self-test on the simulated Mega (FAULTS="--i
 
 faults: setup ## inject the issue-10 faults into the running chain and print what the wheels did (~2 min)
 	@set -o pipefail; $(ENV) python -m pytest -s -q tests/ros/test_navbot_e2e.py tests/ros/test_master_restart.py tests/firmware/test_firmware.py -k "handshake or burst or master or far_beyond or drive_stop" 2>&1 | grep -E "corrupted one|burst at|roscore killed|mixed good|after the last|NaN twist|navbot shutdown| passed| failed"
+
+MINUTES ?= 30
+soak: setup  ## MINUTES (30) of following, both controllers, seeded random faults, invariants checked all the time (SEED= replays); results/soak/table.md
+	@$(ENV) python scripts/soak.py --minutes $(MINUTES) $(if $(SEED),--seed $(SEED))
 
 two-hosts-bench: setup ## root: robot and station in network namespaces vs one host: image KB/s, frame->command latency
 	@$(ENV) python scripts/two_hosts_bench.py $(if $(SECONDS_PER_RUN),--seconds $(SECONDS_PER_RUN))
