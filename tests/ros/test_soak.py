@@ -37,7 +37,7 @@ def test_two_minutes_of_faults_break_no_invariant(tmp_path: Path) -> None:
         seed,
         MINUTES,
         # Single-person walks: the crowd scenarios are the 30-minute soak's (make soak).
-        scenarios=("straight_away", "zig_zag"),
+        scenarios=("straight_away", "stop_and_go"),
         scenario_s=40.0,
         out=say,
         schedule_kw=SHORT_SCHEDULE,

@@ -96,6 +96,10 @@ def test_recovery_is_counted_from_the_clear_without_the_time_between_scenarios()
     late = _monitor(Fault(10.0, soak.FOLLOWER_KILL, 2.0))
     (v,) = late.following(22.5, False)
     assert v.invariant == "recovery" and v.fault == "follower_kill (cleared)"
+    assert not late.following(23.0, False)  # reported once ...
+    assert not late.following(31.0, True)  # ... and timed until it comes
+    assert late.results[0].recovery_s == pytest.approx(19.0)
+    assert [v.invariant for v in late.finish(40.0, 0)] == ["stop"]  # no wheel state fed here
 
 
 def test_scenario_metrics_nearest_and_wrong_person() -> None:

@@ -192,6 +192,8 @@ class FaultResult:
     """Fault start to both wheels undriven; None: not a command-path fault, or never seen."""
     recovery_s: float | None = None
     """Fault end to following again; None: not (yet) seen."""
+    late: bool = False
+    """Not following RECOVER_WITHIN_S after it cleared (reported once)."""
 
 
 @dataclass
@@ -218,11 +220,8 @@ class Monitor:
     processes: dict[tuple[str, int, int], ProcessTrack] = field(default_factory=dict)
     _epoch: dict[str, int] = field(default_factory=dict)
     _gaps: list[list[float]] = field(default_factory=list)
-    _driven_since_s: float | None = None
     _estop_s: float | None = None
-    _following: bool = False
     _last_t_s: float = 0.0
-    _started: set[int] = field(default_factory=set)
 
     def __post_init__(self) -> None:
         self.results = [FaultResult(f, f.start_s, f.end_s) for f in self.faults]
@@ -298,7 +297,6 @@ class Monitor:
         """Whether the chain follows (the station says its follower follows the target in
         follow mode, with the board's link up)."""
         out: list[Violation] = []
-        self._following = following
         for r in self.results:
             f = r.fault
             if r.recovery_s is not None or t_s < r.end_s:
@@ -307,9 +305,8 @@ class Monitor:
             if following:
                 r.recovery_s = waited
                 self._worse("recovery", waited)
-            elif waited > RECOVER_WITHIN_S:
-                r.recovery_s = waited
-                self._worse("recovery", waited)
+            elif waited > RECOVER_WITHIN_S and not r.late:
+                r.late = True  # one violation; its recovery is still timed until it comes
                 out.append(
                     self.violate(
                         t_s, "recovery", f"{f.kind}: not following {waited:.1f} s after it cleared"
@@ -400,7 +397,7 @@ class Monitor:
         for r in self.results:
             if stop_budget_s(r.fault.kind) is not None and r.stop_s is None and r.start_s < t_s:
                 out.append(self.violate(t_s, "stop", f"{r.fault.kind}: no wheel state seen"))
-            if r.recovery_s is None and r.end_s + RECOVER_WITHIN_S <= t_s:
+            if r.recovery_s is None and not r.late and r.end_s + RECOVER_WITHIN_S <= t_s:
                 out.append(self.violate(t_s, "recovery", f"{r.fault.kind}: never followed again"))
         return out
 
