@@ -38,7 +38,7 @@ def test_two_minutes_of_faults_break_no_invariant(tmp_path: Path) -> None:
         MINUTES,
         # Single-person walks: the crowd scenarios are the 30-minute soak's (make soak).
         scenarios=("straight_away", "stop_and_go"),
-        scenario_s=40.0,
+        scenario_s=25.0,  # the third scenario, the first in region mode, ends before 120 s
         out=say,
         schedule_kw=SHORT_SCHEDULE,
     )

@@ -307,6 +307,9 @@ class Soak:
                 and not state.get("estop")
                 and state.get("link_up")
                 and (state.get("target") or {}).get("state") == "locked"
+                # The station keeps a dead follower's last target state: the follower must
+                # also be processing frames (its ~cmd_stamped over the last 2 s).
+                and (state.get("detector") or {}).get("fps", 0) > 0
             )
             with self._lock:
                 if state is not None:
