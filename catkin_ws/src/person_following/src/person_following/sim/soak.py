@@ -416,7 +416,8 @@ class Monitor:
             mine = [r for r in self.results if r.fault.kind == kind and r.start_s < self._last_t_s]
             stops = [r.stop_s for r in mine if r.stop_s is not None]
             backs = [r.recovery_s for r in mine if r.recovery_s is not None]
-            stop = f"{max(stops):.2f}" if stops else ("-" if stop_budget_s(kind) is None else "?")
+            unseen = "?" if mine and stop_budget_s(kind) is not None else "-"
+            stop = f"{max(stops):.2f}" if stops else unseen
             back = f"{max(backs):.1f}" if backs else "-"
             rows.append(f"| {kind} | {len(mine)} | {stop} | {back} |")
         rows += ["", "| invariant | bound | worst | violations |", "|---|---|---|---|"]
