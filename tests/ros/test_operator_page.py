@@ -1,6 +1,9 @@
 """The operator page in a real browser (headless Debian chromium, selenium) against a real
 chain: ``rosbag play -l`` of a two-person bag, people_and_distance, navbot, the simulated
 Mega and operator_station, all rosrun'd. The wheels are judged by mega_sim's true state.
+
+Here the station runs with ``_webrtc:=false``: the page shows the JPEG WebSocket, the
+fallback. test_operator_call.py runs the same stop tests again during a WebRTC call.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ STOP_WITHIN_S = 0.5  # the issue's bound for a page that goes away while driving
 
 
 class Chain:
-    def __init__(self, ros: RosEnv) -> None:
+    def __init__(self, ros: RosEnv, *operator_args: str) -> None:
         self.ros = ros
         link = ros.tmp / "ttyMEGA"
         self.sim = MegaSim(ros, "mega_sim", link)
@@ -46,6 +49,7 @@ class Chain:
             "operator_station",
             f"_port:={self.port}",
             f"_token:={TOKEN}",
+            *operator_args,
         )
         wait_for(lambda: (s := self.sim.latest()) and s["rx_bytes"] > 0, 20)
         wait_for(lambda: "serving on" in ros.log("operator_station"), 20)
@@ -64,7 +68,7 @@ class Chain:
 def chain(ros_master: RosEnv, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Chain]:
     ros_master.tmp = tmp_path_factory.mktemp("operator")
     try:
-        yield Chain(ros_master)
+        yield Chain(ros_master, "_webrtc:=false")
     finally:
         ros_master.stop_all()
 
@@ -87,14 +91,15 @@ def page(chain: Chain, browser):  # noqa: ANN001, ANN201
     browser.get(chain.url)
     state = wait_for(lambda: browser.execute_script("return window.operator.state"), 20)
     assert state["type"] == "state"
+    wait_for(lambda: browser.execute_script("return window.operator.transport") == "jpeg")
     browser.find_element("id", "resume").click()
     browser.find_element("id", "follow").click()
     wait_for(lambda: browser.execute_script("return window.operator.state.mode") == "follow")
     return browser
 
 
-def frame_pixels(driver) -> np.ndarray:  # noqa: ANN001
-    png = driver.find_element("id", "video").screenshot_as_png
+def frame_pixels(driver, element_id: str = "video") -> np.ndarray:  # noqa: ANN001
+    png = driver.find_element("id", element_id).screenshot_as_png
     return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR).astype(np.int16)
 
 

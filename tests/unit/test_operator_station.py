@@ -4,6 +4,7 @@ tornado server on a free port, no ROS)."""
 
 from __future__ import annotations
 
+import asyncio
 import json
 
 import cv2
@@ -11,7 +12,9 @@ import numpy as np
 import pytest
 import tornado.testing
 import tornado.websocket
+from aiortc import RTCConfiguration, RTCPeerConnection, RTCSessionDescription
 from operator_station import params
+from operator_station.call import CallConfig, Calls, LatestFrame
 from operator_station.commands import RequestError, parse, pick_track
 from operator_station.station import Station, Telemetry
 from operator_station.teleop import Teleop
@@ -170,6 +173,13 @@ def test_telemetry_reports_link_fps_and_ignores_replayed_stamps() -> None:
         ("token", "short"),
         ("host", ""),
         ("max_fps", "fast"),
+        ("webrtc", "yes"),
+        ("ice_servers", "stun:example.org"),
+        ("ice_servers", ["http://example.org"]),
+        ("ice_servers", [{"urls": "turn:example.org", "password": "x"}]),
+        ("audio_in", "/no/such/tone.wav"),
+        ("audio_out", 3),
+        ("max_calls", 0),
     ],
 )
 def test_bad_parameters_are_named(name: str, value: object) -> None:
@@ -183,6 +193,12 @@ def test_default_parameters_are_valid_and_loopback() -> None:
     assert not params.validate({"host": "0.0.0.0"}).loopback
     with pytest.raises(params.ConfigError, match="unknown"):
         params.validate({"hots": "x"})
+    # No STUN or TURN server unless one is configured: host candidates only.
+    assert cfg.call.enabled and cfg.call.ice_servers == ()
+    assert (cfg.call.audio_in, cfg.call.audio_out) == ("default", "default")
+    turn = {"urls": "turn:turn.example.org:3478", "username": "u", "credential": "c"}
+    servers = params.validate({"ice_servers": ["stun:stun.example.org", turn]}).call.ice_servers
+    assert servers == ({"urls": ["stun:stun.example.org"]}, {**turn, "urls": [turn["urls"]]})
 
 
 def test_latest_jpeg_keeps_only_the_newest_and_rate_limits() -> None:
@@ -199,14 +215,35 @@ def test_latest_jpeg_keeps_only_the_newest_and_rate_limits() -> None:
     assert cv2.imdecode(np.frombuffer(blob[12:], np.uint8), cv2.IMREAD_COLOR).shape == (48, 64, 3)
 
 
-class TestWebServer(tornado.testing.AsyncHTTPTestCase):
+class _Server(tornado.testing.AsyncHTTPTestCase):
+    """The station's web server (web.Hub) on a free port, with no ROS."""
+
+    webrtc = False
+
     def get_app(self):  # noqa: ANN201
         self.station, self.out = make_station()
         self.video = LatestJpeg(70, 15.0)
         self.viewers: list[int] = []
-        self.hub = Hub(self.station, self.video, TOKEN, 10.0, 15.0, self.viewers.append)
+        self.frames = LatestFrame(self.io_loop.asyncio_loop)
+        self.warnings: list[str] = []
+        self.calls = Calls(
+            CallConfig(self.webrtc, (), "", "", 2),
+            self.frames,
+            lambda n: None,
+            self.warnings.append,
+        )
+        self.hub = Hub(self.station, self.video, TOKEN, 10.0, 15.0, self.viewers.append, self.calls)
         return make_app(self.hub)
 
+    def _ws(self, path: str, protocols: list[str], origin: str | None = None):  # noqa: ANN202
+        headers = {"Origin": origin or self.get_url("")}
+        url = self.get_url(path).replace("http", "ws", 1)
+        return tornado.websocket.websocket_connect(
+            HTTPRequest(url, headers=headers), subprotocols=protocols
+        )
+
+
+class TestWebServer(_Server):
     def test_page_is_public_but_data_needs_the_token(self) -> None:
         assert self.fetch("/").code == 200
         assert b"app.js" in self.fetch("/").body
@@ -220,13 +257,6 @@ class TestWebServer(tornado.testing.AsyncHTTPTestCase):
         # Authorised but no frame yet.
         assert self.fetch("/snapshot.jpg", headers={"Authorization": "Bearer " + TOKEN}).code == 503
         assert self.fetch("/nothing-here").code == 404
-
-    def _ws(self, path: str, protocols: list[str], origin: str | None = None):  # noqa: ANN202
-        headers = {"Origin": origin or self.get_url("")}
-        url = self.get_url(path).replace("http", "ws", 1)
-        return tornado.websocket.websocket_connect(
-            HTTPRequest(url, headers=headers), subprotocols=protocols
-        )
 
     @tornado.testing.gen_test
     async def test_websockets_need_the_token_and_our_origin(self) -> None:
@@ -244,6 +274,13 @@ class TestWebServer(tornado.testing.AsyncHTTPTestCase):
     async def test_control_socket_acts_and_refuses_malformed_requests(self) -> None:
         conn = await self._ws("/ws/control", ["operator", "token." + TOKEN])
         assert json.loads(await conn.read_message())["type"] == "state"
+        assert json.loads(await conn.read_message()) == {
+            "type": "call_config",
+            "enabled": False,
+            "ice_servers": [],
+        }
+        conn.write_message('{"type": "call", "sdp": "v=0"}')  # WebRTC is off: refused
+        assert json.loads(await conn.read_message())["type"] == "call_error"
         conn.write_message('{"type": "drive", "linear": 9, "angular": 0}')
         reply = json.loads(await conn.read_message())
         assert reply == {"type": "error", "status": 400, "message": reply["message"]}
@@ -269,4 +306,45 @@ class TestWebServer(tornado.testing.AsyncHTTPTestCase):
         nxt = await conn.read_message()
         assert int.from_bytes(nxt[:8], "big") == 4
         assert self.viewers[0] == 1
+        conn.close()
+
+
+class TestCallSignalling(_Server):
+    """A real aiortc peer (as the page would be) calls over the control socket."""
+
+    webrtc = True
+
+    @tornado.testing.gen_test(timeout=30)
+    async def test_an_offer_gets_an_answer_and_video_flows_and_hangup_ends_it(self) -> None:
+        conn = await self._ws("/ws/control", ["operator", "token." + TOKEN])
+        await conn.read_message()  # state
+        assert json.loads(await conn.read_message())["enabled"] is True
+        page = RTCPeerConnection(RTCConfiguration(iceServers=[]))
+        page.addTransceiver("video", direction="recvonly")
+        got: list = []
+        page.on("track", lambda track: got.append(track))
+        await page.setLocalDescription(await page.createOffer())
+        conn.write_message(json.dumps({"type": "call", "sdp": page.localDescription.sdp}))
+        while (answer := json.loads(await conn.read_message()))["type"] != "call_answer":
+            pass
+        await page.setRemoteDescription(RTCSessionDescription(answer["sdp"], "answer"))
+        # The robot's answer offers only host candidates: no server was asked.
+        candidates = [x for x in answer["sdp"].splitlines() if x.startswith("a=candidate")]
+        assert candidates and all(" typ host" in x for x in candidates)
+        for i in range(200):
+            self.frames.put(np.full((96, 128, 3), i % 255, np.uint8))
+            await asyncio.sleep(0.02)
+            if got and page.connectionState == "connected":
+                break
+        frame = await asyncio.wait_for(got[0].recv(), 10)
+        assert (frame.width, frame.height) == (128, 96)
+        assert self.calls.stats()["peers"] == 1
+        assert self.out.log == []  # the call is no command
+        conn.write_message('{"type": "hangup"}')
+        for _ in range(100):
+            if self.calls.stats()["peers"] == 0:
+                break
+            await asyncio.sleep(0.05)
+        assert self.calls.stats()["peers"] == 0
+        await page.close()
         conn.close()

@@ -27,3 +27,19 @@ state_rate_hz: 10.0
 follower: /people_and_distance
 # No /speed message for this long: the board's link (navbot) is shown as down, s.
 link_timeout_s: 0.5
+
+# The call (docs/operator-station.md): video and two-way sound over WebRTC, signalled on
+# the page's authenticated control socket. false = the page shows the JPEG stream only.
+webrtc: true
+# STUN/TURN servers for calls across NATs: a list of URLs ("stun:host:3478") or of
+# {urls: [...], username: ..., credential: ...}. [] (the default) = host candidates only:
+# the robot calls out to nobody, which works on a LAN and between machines that route.
+ice_servers: []
+# The robot's microphone and speaker: ALSA device names, or a file path (starting with /
+# or .) standing in for either: a sound file played in a loop as the microphone, a WAV
+# written afresh by each call as the speaker. "" = none. A device that cannot open is
+# logged once and the call goes on without that sound.
+audio_in: default
+audio_out: default
+# At most this many calls at once (each encodes its own video stream).
+max_calls: 4

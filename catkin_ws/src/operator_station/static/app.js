@@ -12,8 +12,15 @@ const KEYS = {
 };
 const $ = (id) => document.getElementById(id);
 
-// What tests and the benchmark read: frames shown, and stamp -> display latency.
-window.operator = { frames: 0, lastSeq: 0, latencies: [], state: null, errors: [] };
+const CALL_TIMEOUT_MS = 10000;  // no WebRTC connection by then: the JPEG stream instead
+const ICE_GATHER_MS = 3000;  // the offer goes with the candidates found by then (no trickle)
+
+// What tests and the benchmark read: frames shown, and stamp -> display latency (JPEG);
+// the video in use, the call's state and its frames shown (WebRTC).
+window.operator = {
+  frames: 0, lastSeq: 0, latencies: [], state: null, errors: [],
+  transport: "none", call: "idle", rtcFrames: 0, analyser: null, pc: null,
+};
 
 let control = null;
 const held = new Set();
@@ -51,11 +58,16 @@ function connectControl() {
   control.onopen = () => { $("conn").textContent = "connected"; $("conn").className = "badge up"; };
   control.onclose = () => {
     $("conn").textContent = "disconnected"; $("conn").className = "badge down";
+    endCall("disconnected");
     setTimeout(connectControl, 1000);
   };
   control.onmessage = (ev) => {
     const msg = JSON.parse(ev.data);
     if (msg.type === "state") showState(msg);
+    else if (msg.type === "call_config") {
+      if (msg.enabled) startCall(msg.ice_servers); else useJpeg("WebRTC off on the robot");
+    } else if (msg.type === "call_answer") answered(msg.sdp);
+    else if (msg.type === "call_error") { endCall("refused: " + msg.message); useJpeg("call refused"); }
     else if (msg.type === "error") {
       $("error").textContent = msg.message;
       window.operator.errors.push(msg);
@@ -80,8 +92,155 @@ function showState(s) {
   $("link").className = "badge " + (s.link_up ? "up" : "down");
 }
 
+let jpegSocket = null;
+
+function showTransport(name, why) {
+  window.operator.transport = name;
+  $("transport").textContent = "video: " + (name === "webrtc" ? "WebRTC" : "JPEG") + (why ? " (" + why + ")" : "");
+  $("transport").className = "badge " + (name === "webrtc" ? "up" : "");
+  $("video").hidden = name === "webrtc";
+  $("rtcvideo").hidden = name !== "webrtc";
+}
+
+function useJpeg(why) {
+  showTransport("jpeg", why);
+  if (!jpegSocket) connectVideo();
+}
+
+function stopJpeg() {
+  if (!jpegSocket) return;
+  const sock = jpegSocket;
+  jpegSocket = null;
+  sock.close();
+}
+
+// --- The call: the robot's view and sound in, this page's microphone out (WebRTC). ---
+let pc = null;
+let mic = null;  // this page's microphone track, or null (none, or refused)
+let talking = false;
+let callTimer = null;
+let audioCtx = null;
+let robotGain = null;
+
+function micOn() {
+  if (mic) mic.enabled = talking || $("micopen").checked;
+}
+
+function setCallState(text) {
+  window.operator.call = text;
+  $("callstat").textContent = "call: " + text;
+}
+
+function endCall(why) {
+  clearTimeout(callTimer);
+  if (pc) { pc.close(); pc = null; window.operator.pc = null; }
+  if (mic) { mic.stop(); mic = null; }
+  setCallState(why);
+}
+
+async function startCall(iceServers) {
+  endCall("calling");
+  const conn = new RTCPeerConnection({ iceServers });
+  pc = conn;
+  window.operator.pc = conn;
+  try {
+    // Echo cancellation on (the robot's voice must not come back to it); no noise
+    // suppression or gain control, which would fade a steady sound (a machine's hum, a tone).
+    const stream = await navigator.mediaDevices.getUserMedia({
+      audio: { echoCancellation: true, noiseSuppression: false, autoGainControl: false },
+      video: false,
+    });
+    mic = stream.getAudioTracks()[0] || null;
+  } catch (err) {
+    mic = null;  // no microphone, or refused: the call goes on, listening only
+  }
+  if (pc !== conn) { if (mic) mic.stop(); return; }
+  micOn();
+  conn.addTransceiver("video", { direction: "recvonly" });
+  if (mic) conn.addTransceiver(mic, { direction: "sendrecv" });
+  else conn.addTransceiver("audio", { direction: "recvonly" });
+  conn.ontrack = (ev) => {
+    if (ev.track.kind === "video") $("rtcvideo").srcObject = new MediaStream([ev.track]);
+    else hearRobot(new MediaStream([ev.track]));
+  };
+  conn.onconnectionstatechange = () => {
+    if (pc !== conn) return;
+    setCallState(conn.connectionState);
+    if (conn.connectionState === "connected") {
+      clearTimeout(callTimer);
+      stopJpeg();
+      showTransport("webrtc");
+    } else if (conn.connectionState === "failed") {
+      send({ type: "hangup" });
+      endCall("failed");
+      useJpeg("WebRTC failed");
+    }
+  };
+  callTimer = setTimeout(() => {
+    if (pc !== conn) return;
+    send({ type: "hangup" });
+    endCall("no connection");
+    useJpeg("WebRTC did not connect");
+  }, CALL_TIMEOUT_MS);
+  await conn.setLocalDescription(await conn.createOffer());
+  await new Promise((done) => {
+    if (conn.iceGatheringState === "complete") return done();
+    conn.addEventListener("icegatheringstatechange", () => {
+      if (conn.iceGatheringState === "complete") done();
+    });
+    setTimeout(done, ICE_GATHER_MS);
+  });
+  if (pc !== conn) return;
+  send({ type: "call", sdp: conn.localDescription.sdp });
+}
+
+async function answered(sdp) {
+  if (pc) await pc.setRemoteDescription({ type: "answer", sdp });
+}
+
+// The robot's sound plays through WebAudio: the mute is a gain before the analyser, so
+// what the page measures is what the operator hears. (Chromium only pulls a remote
+// track's audio into WebAudio while a media element plays it too: #robotaudio, muted.)
+function hearRobot(stream) {
+  $("robotaudio").srcObject = stream;
+  if (!audioCtx) {
+    audioCtx = new AudioContext();
+    robotGain = audioCtx.createGain();
+    const analyser = audioCtx.createAnalyser();
+    analyser.fftSize = 4096;
+    robotGain.connect(analyser);
+    analyser.connect(audioCtx.destination);
+    window.operator.analyser = analyser;
+    window.operator.audioRate = audioCtx.sampleRate;
+  }
+  audioCtx.createMediaStreamSource(stream).connect(robotGain);
+  robotGain.gain.value = $("mute").checked ? 0 : 1;
+  audioCtx.resume();
+}
+
+$("mute").addEventListener("change", () => {
+  if (robotGain) robotGain.gain.value = $("mute").checked ? 0 : 1;
+});
+$("micopen").addEventListener("change", micOn);
+$("talk").addEventListener("pointerdown", (ev) => {
+  talking = true; $("talk").classList.add("held"); micOn(); ev.preventDefault();
+});
+for (const end of ["pointerup", "pointerleave", "pointercancel"]) {
+  $("talk").addEventListener(end, () => { talking = false; $("talk").classList.remove("held"); micOn(); });
+}
+// Browsers start sound only after a gesture on the page.
+document.addEventListener("pointerdown", () => { if (audioCtx) audioCtx.resume(); });
+
+function countRtcFrames() {
+  const v = $("rtcvideo");
+  const tick = () => { window.operator.rtcFrames += 1; v.requestVideoFrameCallback(tick); };
+  v.requestVideoFrameCallback(tick);
+}
+countRtcFrames();
+
 function connectVideo() {
   const video = new WebSocket(WS + "/ws/video", PROTOCOLS);
+  jpegSocket = video;
   video.binaryType = "arraybuffer";
   let url = null;
   video.onmessage = (ev) => {
@@ -105,17 +264,22 @@ function connectVideo() {
     };
     img.src = next;
   };
-  video.onclose = () => setTimeout(connectVideo, 1000);
+  video.onclose = () => {
+    if (jpegSocket !== video) return;  // closed on purpose: the call shows the video
+    jpegSocket = null;
+    setTimeout(() => { if (window.operator.transport === "jpeg" && !jpegSocket) connectVideo(); }, 1000);
+  };
 }
 
-$("video").addEventListener("click", (ev) => {
-  const img = ev.currentTarget;
-  if (!img.naturalWidth) return;
-  const rect = img.getBoundingClientRect();
-  const x = (ev.clientX - rect.left) * img.naturalWidth / rect.width;
-  const y = (ev.clientY - rect.top) * img.naturalHeight / rect.height;
+function clickOnView(ev, naturalW, naturalH) {
+  if (!naturalW) return;
+  const rect = ev.currentTarget.getBoundingClientRect();
+  const x = (ev.clientX - rect.left) * naturalW / rect.width;
+  const y = (ev.clientY - rect.top) * naturalH / rect.height;
   send({ type: "click", x: Math.round(x), y: Math.round(y) });
-});
+}
+$("video").addEventListener("click", (ev) => clickOnView(ev, ev.currentTarget.naturalWidth, ev.currentTarget.naturalHeight));
+$("rtcvideo").addEventListener("click", (ev) => clickOnView(ev, ev.currentTarget.videoWidth, ev.currentTarget.videoHeight));
 
 document.addEventListener("keydown", (ev) => {
   if (ev.code === "Space") { send({ type: "estop" }); ev.preventDefault(); return; }
@@ -144,4 +308,3 @@ $("follow").addEventListener("click", () => send({ type: "mode", mode: "follow" 
 $("release").addEventListener("click", () => send({ type: "release" }));
 
 connectControl();
-connectVideo();

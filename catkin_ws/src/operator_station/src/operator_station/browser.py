@@ -7,6 +7,7 @@ Not used by the node. Debian's ``chromium`` and ``chromium-driver`` (scripts/apt
 from __future__ import annotations
 
 import shutil
+from pathlib import Path
 
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
@@ -20,8 +21,19 @@ class BrowserError(RuntimeError):
     """chromium or chromedriver is missing."""
 
 
-def headless_chromium() -> webdriver.Chrome:
-    """A new headless chromium session (the caller quits it)."""
+def fake_media_args(tone_wav: Path) -> list[str]:
+    """chromium's test camera, and ``tone_wav`` as its microphone, granted without asking;
+    sound may start without a click on the page."""
+    return [
+        "--use-fake-device-for-media-stream",
+        "--use-fake-ui-for-media-stream",
+        f"--use-file-for-fake-audio-capture={tone_wav}",
+        "--autoplay-policy=no-user-gesture-required",
+    ]
+
+
+def headless_chromium(*extra_args: str) -> webdriver.Chrome:
+    """A new headless chromium session (the caller quits it); ``extra_args``: more flags."""
     if not (shutil.which(CHROMIUM) and shutil.which(CHROMEDRIVER)):
         raise BrowserError(f"{CHROMIUM} / {CHROMEDRIVER} missing: run make setup")
     options = webdriver.ChromeOptions()
@@ -35,6 +47,7 @@ def headless_chromium() -> webdriver.Chrome:
         # Tabs in the background must keep their timers running at full rate.
         "--disable-background-timer-throttling",
         "--disable-renderer-backgrounding",
+        *extra_args,
     ):
         options.add_argument(arg)
     return webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)

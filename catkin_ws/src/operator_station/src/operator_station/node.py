@@ -32,6 +32,7 @@ from tornado.httpserver import HTTPServer
 from tornado.ioloop import IOLoop, PeriodicCallback
 from tornado.netutil import bind_sockets
 
+from .call import Calls, LatestFrame, start_workers
 from .commands import Request
 from .params import ConfigError, OperatorConfig, validate
 from .station import Station, Telemetry
@@ -40,6 +41,9 @@ from .video import LatestJpeg
 from .web import Hub, make_app, start_state_push
 
 NODE_NAME = "operator_station"
+# Threads that encode the calls' frames (aiortc): two keep up with ~max_calls streams at
+# the camera's rate and leave the detector its cores.
+CALL_WORKERS = 2
 # Repeated faults: one line per reason per 5 s, with a count of those held back.
 FAULTS = RateLimitedLog(rospy.logwarn)
 
@@ -78,20 +82,40 @@ class RosOutputs:
 
 
 class VideoFeed:
-    """Subscribes ~annotated while at least one page watches, encodes the newest frame."""
+    """Subscribes ~annotated while at least one page watches (by JPEG or in a call);
+    encodes the newest frame as JPEG for the JPEG viewers, hands every frame to the calls."""
 
     def __init__(
-        self, topic: str, video: LatestJpeg, loop: IOLoop, notify: Callable[[], None]
+        self,
+        topic: str,
+        video: LatestJpeg,
+        loop: IOLoop,
+        notify: Callable[[], None],
+        frames: LatestFrame,
     ) -> None:
         self.topic = topic
         self.video = video
         self.loop = loop
         self.notify = notify  # runs on the IOLoop: a new JPEG is there
+        self.frames = frames
         self._lock = threading.Lock()
         self._sub: rospy.Subscriber | None = None
+        self._viewers = 0
+        self._calls = 0
         self.bad_frames = 0
 
     def clients(self, count: int) -> None:
+        """``count`` pages watch the JPEG stream."""
+        self._viewers = count
+        self._resubscribe()
+
+    def calls(self, count: int) -> None:
+        """``count`` calls send the video."""
+        self._calls = count
+        self._resubscribe()
+
+    def _resubscribe(self) -> None:
+        count = self._viewers + self._calls
         with self._lock:
             if count and self._sub is None:
                 self._sub = rospy.Subscriber(
@@ -103,7 +127,8 @@ class VideoFeed:
 
     def _on_image(self, msg: Image) -> None:
         now_s = time.monotonic()
-        if not self.video.due(now_s):
+        jpeg = self._viewers > 0 and self.video.due(now_s)
+        if not (jpeg or self._calls):
             return
         try:
             bgr = decode_raw(msg.encoding, msg.width, msg.height, msg.step, bytes(msg.data))
@@ -111,7 +136,9 @@ class VideoFeed:
             self.bad_frames += 1
             FAULTS("bad_frame", f"operator_station: bad frame on {self.topic}: {exc}")
             return
-        if self.video.put(bgr, msg.header.stamp.to_nsec(), now_s) is not None:
+        if self._calls:
+            self.frames.put(bgr)
+        if jpeg and self.video.put(bgr, msg.header.stamp.to_nsec(), now_s) is not None:
             self.loop.add_callback(self.notify)
 
 
@@ -175,8 +202,11 @@ def main() -> int:
         # Engaged before roscore restarted: latch it again on the new master.
         station.apply(Request("estop"), time.monotonic())
     video = LatestJpeg(cfg.jpeg_quality, cfg.max_fps)
-    feed = VideoFeed(cfg.follower + "/annotated", video, loop, lambda: hub.frame_ready())
-    hub = Hub(station, video, token, cfg.state_rate_hz, cfg.max_fps, feed.clients)
+    start_workers(loop.asyncio_loop, CALL_WORKERS)
+    frames = LatestFrame(loop.asyncio_loop)
+    feed = VideoFeed(cfg.follower + "/annotated", video, loop, lambda: hub.frame_ready(), frames)
+    calls = Calls(cfg.call, frames, feed.calls, rospy.logwarn)
+    hub = Hub(station, video, token, cfg.state_rate_hz, cfg.max_fps, feed.clients, calls)
     _subscribe_telemetry(cfg, tel)
     try:
         sockets = bind_sockets(cfg.port, address=cfg.host)
@@ -198,10 +228,23 @@ def main() -> int:
         "this machine only" if cfg.loopback else "network, token required",
         "given" if cfg.token else "generated",
     )
+    c = cfg.call
+    rospy.loginfo(
+        "operator_station: calls %s (ICE servers: %s), microphone %r, speaker %r, at most %d",
+        "on (WebRTC)" if c.enabled else "off (JPEG only)",
+        ", ".join(u for s in c.ice_servers for u in s["urls"]) or "none, host candidates only",
+        c.audio_in,
+        c.audio_out,
+        c.max_calls,
+    )
+
+    async def hang_up_and_stop() -> None:
+        await calls.close_all()
+        loop.stop()
 
     def stop() -> None:
         station.page_left(time.monotonic())  # the zero that ends a manual motion
-        loop.add_callback(loop.stop)
+        loop.add_callback(hang_up_and_stop)
 
     def before_restart() -> None:
         # The new master knows none of our topics: re-executed, we register afresh, with

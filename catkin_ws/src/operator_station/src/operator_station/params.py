@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import ipaddress
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
 from navbot import checks
+
+from .call import CallConfig, check_device, check_ice_server
 
 PACKAGE_DIR = Path(__file__).resolve().parents[2]
 DEFAULTS_FILE = PACKAGE_DIR / "config" / "operator_station.yaml"
@@ -34,6 +36,7 @@ class OperatorConfig:
     state_rate_hz: float
     follower: str
     link_timeout_s: float
+    call: CallConfig
 
     @property
     def loopback(self) -> bool:
@@ -70,6 +73,18 @@ def validate(given: dict[str, Any]) -> OperatorConfig:
     if token and (len(token) < 16 or not all(c.isalnum() or c in "-_" for c in token)):
         # The token travels in a WebSocket subprotocol: letters, digits, - and _ only.
         raise ConfigError('~token must be >= 16 characters of A-Z a-z 0-9 - _ (or "")')
+    if not isinstance(raw["webrtc"], bool):
+        raise ConfigError(f"~webrtc must be true or false, got {raw['webrtc']!r}")
+    servers = raw["ice_servers"] or []
+    if not isinstance(servers, list):
+        raise ConfigError("~ice_servers must be a list")
+    call = CallConfig(
+        enabled=raw["webrtc"],
+        ice_servers=tuple(check_ice_server(s, "~ice_servers", ConfigError) for s in servers),
+        audio_in=check_device("~audio_in", raw["audio_in"], ConfigError, must_exist=True),
+        audio_out=check_device("~audio_out", raw["audio_out"], ConfigError, must_exist=False),
+        max_calls=_integer("max_calls", raw["max_calls"], 1, 16),
+    )
     cfg = OperatorConfig(
         host=raw["host"],
         port=_integer("port", raw["port"], 0, 65535),
@@ -87,10 +102,11 @@ def validate(given: dict[str, Any]) -> OperatorConfig:
         state_rate_hz=_number("state_rate_hz", raw["state_rate_hz"], 0.0, 50.0),
         follower=raw["follower"].rstrip("/"),
         link_timeout_s=_number("link_timeout_s", raw["link_timeout_s"], 0.0),
+        call=call,
     )
     if 1.0 / cfg.command_rate_hz >= cfg.manual_timeout_s:
         raise ConfigError("~command_rate_hz must repeat commands faster than ~manual_timeout_s")
     return cfg
 
 
-PARAM_NAMES = tuple(f.name for f in fields(OperatorConfig))
+PARAM_NAMES = tuple(defaults())

@@ -2,7 +2,8 @@
 
 * ``/`` and ``/static/...``: the page itself (plain files, no data, no secret).
 * ``/api/state`` (JSON) and ``/snapshot.jpg``: need ``Authorization: Bearer TOKEN``.
-* ``/ws/control`` and ``/ws/video``: WebSockets; the browser sends the token as the
+* ``/ws/control`` and ``/ws/video``: WebSockets (the control socket also carries the
+  call's signalling, call.py); the browser sends the token as the
   subprotocol ``token.TOKEN`` (next to ``operator``) in the upgrade request, so a request
   without it gets a plain 401 before any WebSocket exists. The Origin must be this
   server's own (tornado's same-origin check), so another site's page cannot connect.
@@ -22,13 +23,16 @@ import tornado.web
 import tornado.websocket
 from tornado.ioloop import IOLoop, PeriodicCallback
 
-from .commands import MAX_REQUEST_BYTES, RequestError, parse
+from .call import CallError, Calls
+from .commands import RequestError, parse
 from .params import STATIC_DIR
 from .station import Station
 from .video import LatestJpeg, pack
 
 SUBPROTOCOL = "operator"
 TOKEN_PREFIX = "token."
+CALL_MESSAGES = ("call", "hangup")
+MAX_CALL_MESSAGE_BYTES = 32 * 1024  # an offer's SDP with its candidates is a few kB
 log = logging.getLogger("operator_station")
 
 
@@ -43,6 +47,7 @@ class Hub:
         state_rate_hz: float,
         max_fps: float,
         on_video_clients: Callable[[int], None],
+        calls: Calls,
     ) -> None:
         self.station = station
         self.video = video
@@ -50,6 +55,7 @@ class Hub:
         self.state_period_s = 1.0 / state_rate_hz
         self.max_fps = max_fps
         self.on_video_clients = on_video_clients
+        self.calls = calls
         self.control: set[ControlSocket] = set()
         self.viewers: set[VideoSocket] = set()
         self.refused = 0
@@ -60,6 +66,7 @@ class Hub:
     def state(self) -> dict:
         out = self.station.state(time.monotonic())
         out["pages"] = len(self.control)
+        out["call"] = self.calls.stats()
         return out
 
     def broadcast_state(self) -> None:
@@ -130,12 +137,29 @@ class _Socket(_Guarded, tornado.websocket.WebSocketHandler):
         return True
 
 
+def _call_message(message: str | bytes) -> dict | None:
+    """The signalling message in ``message``, or None if it is a command (commands.py)."""
+    if len(message) > MAX_CALL_MESSAGE_BYTES:
+        return None  # commands.parse refuses it as too long
+    try:
+        obj = json.loads(message)
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    return obj if isinstance(obj, dict) and obj.get("type") in CALL_MESSAGES else None
+
+
 class ControlSocket(_Socket):
     def open(self) -> None:
         self.hub.control.add(self)
         self.send(json.dumps(self.hub.state()))
+        self.send(json.dumps(self.hub.calls.page_config()))
 
     def on_message(self, message: str | bytes) -> None:
+        signal = _call_message(message)
+        if signal is not None:
+            # The call's signalling: never a command, never a dead-man's repeat.
+            IOLoop.current().spawn_callback(self._signal, signal)
+            return
         try:
             req = parse(message)
             self.hub.station.apply(req, time.monotonic())
@@ -146,10 +170,29 @@ class ControlSocket(_Socket):
             self.send(json.dumps({"type": "ok", "request": req.kind}))
             self.hub.broadcast_state()
 
+    async def _signal(self, msg: dict) -> None:
+        if msg["type"] == "hangup":
+            await self.hub.calls.hangup(self)
+            return
+        sdp = msg.get("sdp")
+        if not isinstance(sdp, str):
+            self.send(json.dumps({"type": "call_error", "message": "bad call message"}))
+            return
+        try:
+            answer = await self.hub.calls.offer(self, sdp)
+        except CallError as exc:
+            self.send(json.dumps({"type": "call_error", "message": str(exc)}))
+            return
+        if self.ws_connection is None:  # the page left while the answer was made
+            await self.hub.calls.page_left(self)
+            return
+        self.send(json.dumps({"type": "call_answer", "sdp": answer}))
+
     def on_close(self) -> None:
         self.hub.control.discard(self)
         # Robot-side dead-man, fast path: a closed page drives nothing from now on.
         self.hub.station.page_left(time.monotonic())
+        IOLoop.current().spawn_callback(self.hub.calls.page_left, self)
 
 
 class VideoSocket(_Socket):
@@ -216,7 +259,7 @@ def make_app(hub: Hub) -> tornado.web.Application:
             (r"/ws/control", ControlSocket, {"hub": hub}),
             (r"/ws/video", VideoSocket, {"hub": hub}),
         ],
-        websocket_max_message_size=4 * MAX_REQUEST_BYTES,
+        websocket_max_message_size=MAX_CALL_MESSAGE_BYTES,
         websocket_ping_interval=2.0,
         websocket_ping_timeout=4.0,
     )

@@ -1,0 +1,275 @@
+"""The telepresence call in a real browser: headless Debian chromium with its fake camera
+and a known tone as its microphone, against the real chain of test_operator_page.py
+(rosbag, people_and_distance, navbot, the simulated Mega, operator_station) with the
+robot's microphone fed from a WAV of another tone and its speaker written to a WAV.
+
+The stop tests of test_operator_page.py run here again, during a call.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+from conftest import RosEnv, wait_for
+from test_operator_page import (  # noqa: F401 - the stop tests, run again during a call
+    TOKEN,
+    Chain,
+    _api_state,
+    frame_pixels,
+    test_a_frozen_page_stops_the_wheels_by_the_robot_side_timeout,
+    test_closing_the_tab_while_driving_stops_the_wheels_within_half_a_second,
+)
+
+pytestmark = pytest.mark.ros
+
+ROBOT_TONE_HZ = 440.0  # the robot's microphone file
+PAGE_TONE_HZ = 880.0  # chromium's fake microphone
+TONE_SECONDS = 10.0
+MIN_TONE_SHARE = 0.5  # of a recording's energy, near the tone's frequency
+LOUD_BYTE = 100  # WebAudio analyser byte (0..255) of a tone at half scale; silence is 0
+
+
+@pytest.fixture(scope="module")
+def media(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    from operator_station.tones import write_tone
+
+    tmp = tmp_path_factory.mktemp("call-media")
+    return {
+        "robot_mic": write_tone(tmp / "robot_mic.wav", ROBOT_TONE_HZ, TONE_SECONDS),
+        "page_mic": write_tone(tmp / "page_mic.wav", PAGE_TONE_HZ, TONE_SECONDS),
+        "speaker": tmp / "speaker.wav",
+    }
+
+
+@pytest.fixture(scope="module")
+def chain(
+    ros_master: RosEnv, tmp_path_factory: pytest.TempPathFactory, media: dict[str, Path]
+) -> Iterator[Chain]:
+    ros_master.tmp = tmp_path_factory.mktemp("operator-call")
+    try:
+        yield Chain(
+            ros_master, f"_audio_in:={media['robot_mic']}", f"_audio_out:={media['speaker']}"
+        )
+    finally:
+        ros_master.stop_all()
+
+
+def _chromium(media: dict[str, Path]):  # noqa: ANN202 - a selenium webdriver
+    from operator_station.browser import fake_media_args, headless_chromium
+
+    return headless_chromium(*fake_media_args(media["page_mic"]))
+
+
+@pytest.fixture(scope="module")
+def browser(media: dict[str, Path]):  # noqa: ANN201
+    driver = _chromium(media)
+    try:
+        yield driver
+    finally:
+        driver.quit()
+
+
+def _in_call(driver) -> bool:  # noqa: ANN001
+    return driver.execute_script("return window.operator.transport") == "webrtc"
+
+
+@pytest.fixture
+def page(chain: Chain, browser):  # noqa: ANN001, ANN201
+    """The page, freshly loaded, in a call, with the e-stop released and mode follow."""
+    browser.get("about:blank")
+    browser.get(chain.url)
+    wait_for(lambda: _in_call(browser), 20)
+    browser.find_element("id", "resume").click()
+    browser.find_element("id", "follow").click()
+    wait_for(lambda: browser.execute_script("return window.operator.state.mode") == "follow")
+    return browser
+
+
+def _station_pid(chain: Chain) -> int:
+    for name, proc in chain.ros.procs:
+        if name == "operator_station":
+            return proc.pid
+    raise AssertionError("operator_station is not running")
+
+
+def test_the_page_calls_by_webrtc_and_its_video_plays(chain: Chain, page) -> None:  # noqa: ANN001
+    assert "WebRTC" in page.find_element("id", "transport").text
+    assert page.find_element("id", "video").get_attribute("hidden")  # the JPEG <img>
+    assert _api_state(chain)["call"]["peers"] == 1
+    frames = page.execute_script("return window.operator.rtcFrames")
+    wait_for(lambda: page.execute_script("return window.operator.rtcFrames") >= frames + 5, 10)
+    first = frame_pixels(page, "rtcvideo")
+    frames = page.execute_script("return window.operator.rtcFrames")
+    wait_for(lambda: page.execute_script("return window.operator.rtcFrames") >= frames + 3, 10)
+    second = frame_pixels(page, "rtcvideo")
+    assert first.shape == second.shape and first.shape[0] > 100
+    assert float(np.abs(first - second).mean()) > 0.5, "the shown frames do not change"
+    assert first.std() > 10, "the video element shows a flat picture"
+    # No JPEG stream runs beside the call.
+    assert page.execute_script("return window.operator.frames") == 0
+
+
+def test_the_robot_hears_the_page_while_talk_is_held(
+    chain: Chain,
+    page,  # noqa: ANN001
+    media: dict[str, Path],
+) -> None:
+    from operator_station.tones import read_wav, tone_share
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    time.sleep(1.0)  # microphone closed: the robot hears silence
+    ActionChains(page).click_and_hold(page.find_element("id", "talk")).perform()
+    time.sleep(3.0)
+    ActionChains(page).release().perform()
+    page.get("about:blank")  # hangs up: the robot closes its recording
+    wait_for(lambda: _api_state(chain)["call"]["peers"] == 0, 10)
+    samples, rate_hz = read_wav(media["speaker"])
+    window = rate_hz // 10
+    rms = np.sqrt(np.convolve(samples**2, np.ones(window) / window, "valid"))
+    loud = samples[: rms.size][rms > 0.05]
+    assert loud.size >= 1.5 * rate_hz, (
+        f"{loud.size / rate_hz:.1f} s of sound in {samples.size / rate_hz:.1f} s recorded"
+    )
+    share = tone_share(loud, rate_hz, PAGE_TONE_HZ)
+    assert share >= MIN_TONE_SHARE, f"{share:.2f} of the sound near {PAGE_TONE_HZ:g} Hz"
+    # Before the button was held the microphone was closed: silence came first.
+    first_loud = int(np.argmax(rms > 0.05))
+    assert first_loud >= rate_hz // 4 and float(np.abs(samples[:first_loud]).max()) < 0.05, (
+        f"sound {first_loud / rate_hz:.2f} s into the recording, before the button was held"
+    )
+
+
+def _robot_sound(page) -> tuple[float, int]:  # noqa: ANN001
+    """(the loudest frequency Hz, its level 0..255) that the page's analyser sees now."""
+    return tuple(
+        page.execute_script(
+            """const a = window.operator.analyser;
+            if (!a) return [0, 0];
+            const bins = new Uint8Array(a.frequencyBinCount);
+            a.getByteFrequencyData(bins);
+            let best = 0;
+            for (let i = 1; i < bins.length; i++) if (bins[i] > bins[best]) best = i;
+            return [best * window.operator.audioRate / a.fftSize, bins[best]];"""
+        )
+    )
+
+
+def test_the_page_hears_the_robot_and_mute_silences_it(page) -> None:  # noqa: ANN001
+    freq_hz, level = wait_for(lambda: (s := _robot_sound(page))[1] >= LOUD_BYTE and s, 10)
+    assert abs(freq_hz - ROBOT_TONE_HZ) <= 15, f"the page hears {freq_hz:.0f} Hz"
+    page.find_element("id", "mute").click()
+    wait_for(lambda: _robot_sound(page)[1] == 0, 5)
+    time.sleep(0.5)
+    assert _robot_sound(page)[1] == 0
+    page.find_element("id", "mute").click()
+    wait_for(lambda: _robot_sound(page)[1] >= LOUD_BYTE, 5)
+
+
+async def _offer_without_token(port: int) -> int:
+    from tornado.httpclient import HTTPClientError, HTTPRequest
+    from tornado.websocket import websocket_connect
+
+    url = f"ws://127.0.0.1:{port}/ws/control"
+    origin = f"http://127.0.0.1:{port}"
+    try:
+        await websocket_connect(
+            HTTPRequest(url, headers={"Origin": origin}), subprotocols=["operator"]
+        )
+    except HTTPClientError as exc:
+        return exc.code
+    return 101
+
+
+def test_without_the_token_no_call_is_set_up(chain: Chain, browser) -> None:  # noqa: ANN001
+    browser.get("about:blank")
+    wait_for(lambda: _api_state(chain)["call"]["peers"] == 0, 10)
+    browser.get(f"http://127.0.0.1:{chain.port}/#token=wrong-token-0123456789")
+    time.sleep(3.0)
+    assert browser.execute_script("return window.operator.pc") is None
+    assert browser.execute_script("return window.operator.transport") == "none"
+    assert _api_state(chain)["call"]["peers"] == 0
+    assert asyncio.run(_offer_without_token(chain.port)) == 401
+
+
+def _held(station: psutil.Process) -> tuple[int, set[str], int]:
+    """(threads, open files, UDP sockets) of the station process."""
+    files = {f.path for f in station.open_files()}
+    udp = [c for c in station.net_connections("udp")]
+    return station.num_threads(), files, len(udp)
+
+
+def test_a_page_that_vanishes_mid_call_leaves_nothing_open(
+    chain: Chain,
+    browser,  # noqa: ANN001
+    media: dict[str, Path],
+) -> None:
+    station = psutil.Process(_station_pid(chain))
+    # One call first: what the first call in a process starts once (the codecs' shared
+    # threads) is no leak.
+    browser.get(chain.url)
+    wait_for(lambda: _in_call(browser), 20)
+    browser.get("about:blank")
+    wait_for(lambda: _api_state(chain)["call"]["peers"] == 0, 10)
+    time.sleep(1.0)
+    threads0, files0, udp0 = _held(station)
+    other = _chromium(media)
+    try:
+        other.get(chain.url)
+        wait_for(lambda: _in_call(other), 20)
+        mic, speaker = str(media["robot_mic"]), str(media["speaker"])
+        wait_for(lambda: {mic, speaker} <= _held(station)[1], 10)
+        threads, _, udp = _held(station)
+        assert udp > udp0 and threads > threads0
+        # The browser dies at once: no hangup, no pagehide; its sockets close.
+        for proc in psutil.Process(other.service.process.pid).children(recursive=True):
+            os.kill(proc.pid, signal.SIGKILL)
+        wait_for(lambda: _api_state(chain)["call"]["peers"] == 0, 15)
+        wait_for(lambda: _held(station)[1] <= files0, 10)
+        wait_for(lambda: _held(station)[2] <= udp0, 10)
+        wait_for(lambda: _held(station)[0] <= threads0, 10)
+    finally:
+        try:
+            other.quit()
+        except Exception:  # noqa: BLE001 - its browser was killed on purpose
+            pass
+
+
+async def _flood(port: int, offers: int) -> list[dict]:
+    from tornado.httpclient import HTTPRequest
+    from tornado.websocket import websocket_connect
+
+    conn = await websocket_connect(
+        HTTPRequest(
+            f"ws://127.0.0.1:{port}/ws/control",
+            headers={"Origin": f"http://127.0.0.1:{port}"},
+        ),
+        subprotocols=["operator", "token." + TOKEN],
+    )
+    for _ in range(offers):
+        conn.write_message(json.dumps({"type": "call", "sdp": "v=0 not an offer"}))
+    replies: list[dict] = []
+    deadline = time.monotonic() + 10.0
+    while len(replies) < offers and time.monotonic() < deadline:
+        msg = json.loads(await conn.read_message())
+        if msg["type"] == "call_error":
+            replies.append(msg)
+    conn.close()
+    return replies
+
+
+def test_a_flood_of_offers_is_refused_and_changes_nothing(chain: Chain) -> None:
+    before = _api_state(chain)
+    replies = asyncio.run(_flood(chain.port, 50))
+    assert len(replies) == 50, replies[-3:]
+    after = _api_state(chain)
+    assert after["call"]["peers"] == 0
+    assert (after["mode"], after["estop"]) == (before["mode"], before["estop"])
