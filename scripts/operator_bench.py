@@ -8,13 +8,20 @@ Starts a roscore on a free port, the simulated Mega and navbot, people_and_dista
 operator_station (all rosrun'd), and publishes bags/walk.bag's frames at --rate Hz with
 header.stamp = now, as a camera driver does. Then, each phase for --seconds:
 
-1. no client, and 2. five video clients (WebSocket clients in this process that ack each
-   frame at once, as the page does after showing it), alternated --rounds times: the
-   detector's frame rate (its ~cmd_stamped per second), the CPU time people_and_distance
-   and operator_station spend per processed frame (psutil, so other load on the machine
-   does not enter it), and bytes/s per client;
-3. one headless chromium showing the page: frame stamp -> displayed in the browser
-   (the page's own measurement, Date.now() at the image's onload), median and p95.
+1. no client, 2. five JPEG video clients (WebSocket clients in this process that ack each
+   frame at once, as the page does after showing it), and 3. three call clients (aiortc
+   peers in this process, signalled like the page, taking the video and the robot's
+   sound), alternated --rounds times: the detector's frame rate (its ~cmd_stamped per
+   second), the CPU time people_and_distance and operator_station spend per processed
+   frame (psutil, so other load on the machine does not enter it), and bytes/s per client;
+4. one headless chromium showing the page by JPEG (``#video=jpeg``), then in a call:
+   frame stamp -> displayed in the browser, median and p95. JPEG: the page's own
+   measurement (Date.now() at the image's onload). WebRTC: each camera frame carries its
+   stamp as a row of black and white blocks at the bottom; the page reads it back from
+   the video element at each frame it presents (requestVideoFrameCallback);
+5. the call's sound round trip: the robot runs with ``_audio_in:=echo`` (it sends back
+   what it hears); the page's fake microphone plays a tone; the time from opening the
+   microphone to the page's analyser hearing the tone come back, median of --echoes.
 
 The last line is one JSON object.
 """
@@ -24,6 +31,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import subprocess
 import sys
 import tempfile
 import threading
@@ -41,18 +49,27 @@ from latency import TOPIC, load_jpegs  # noqa: E402 - the frames latency.py publ
 
 TOKEN = "bench-token-0123456789abcdef"
 CLIENTS = 5
+CALL_CLIENTS = 3
+# The stamp code in each camera frame: STAMP_BITS blocks of CODE_PX, bottom left.
+STAMP_BITS = 32
+CODE_PX = 16
+CODE_X0_PX = 64
+CODE_BOTTOM_PX = 24  # the code's top row, from the frame's bottom
+TONE_HZ = 880.0
+LOUD = 100  # the page analyser's byte level (0..255) that counts as the tone heard
 
 
 class Camera:
     """Publishes the frames with current stamps; counts the detector's answers."""
 
     def __init__(self, jpegs: list[bytes], rate_hz: float) -> None:
+        import cv2
         import rospy
         from geometry_msgs.msg import TwistStamped
         from sensor_msgs.msg import CompressedImage
 
         self._msg_cls = CompressedImage
-        self.jpegs = jpegs
+        self.frames = [cv2.imdecode(np.frombuffer(j, np.uint8), cv2.IMREAD_COLOR) for j in jpegs]
         self.period_s = 1.0 / rate_hz
         self.pub = rospy.Publisher(TOPIC, CompressedImage, queue_size=1, tcp_nodelay=True)
         self.answers: list[float] = []
@@ -68,13 +85,17 @@ class Camera:
             self.answers.append(time.monotonic())
 
     def _run(self) -> None:
+        import cv2
         import rospy
 
         i = 0
         next_t = time.monotonic()
         while not self._stop.is_set():
-            msg = self._msg_cls(format="jpeg", data=self.jpegs[i % len(self.jpegs)])
-            msg.header.stamp = rospy.Time.now()
+            stamp = rospy.Time.now()
+            frame = stamp_code(self.frames[i % len(self.frames)], stamp.to_nsec() // 1_000_000)
+            ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, 90])
+            msg = self._msg_cls(format="jpeg", data=jpeg.tobytes())
+            msg.header.stamp = stamp
             self.pub.publish(msg)
             i += 1
             next_t += self.period_s
@@ -87,6 +108,116 @@ class Camera:
 
     def stop(self) -> None:
         self._stop.set()
+
+
+def stamp_code(bgr: np.ndarray, stamp_ms: int) -> np.ndarray:
+    """A copy of ``bgr`` with ``stamp_ms`` mod 2**32 as white (1) / black (0) blocks."""
+    out = bgr.copy()
+    top = out.shape[0] - CODE_BOTTOM_PX
+    for bit in range(STAMP_BITS):
+        on = (stamp_ms >> (STAMP_BITS - 1 - bit)) & 1
+        x = CODE_X0_PX + bit * CODE_PX
+        out[top : top + CODE_PX, x : x + CODE_PX] = 255 if on else 0
+    return out
+
+
+# The page side of the stamp code: read at each presented video frame.
+READ_CODE_JS = f"""
+window.bench = {{ lat: [] }};
+const v = document.getElementById("rtcvideo");
+const c = document.createElement("canvas");
+const g = c.getContext("2d", {{ willReadFrequently: true }});
+function tick() {{
+  const now = Date.now();
+  if (v.videoWidth) {{
+    c.width = v.videoWidth; c.height = v.videoHeight;
+    g.drawImage(v, 0, 0);
+    const y = v.videoHeight - {CODE_BOTTOM_PX} + {CODE_PX // 2};
+    const row = g.getImageData(0, y, v.videoWidth, 1).data;
+    let code = 0;
+    for (let i = 0; i < {STAMP_BITS}; i++) {{
+      const x = {CODE_X0_PX} + i * {CODE_PX} + {CODE_PX // 2};
+      code = code * 2 + (row[4 * x + 1] > 128 ? 1 : 0);
+    }}
+    const lat = (now % 2 ** 32 - code + 2 ** 32) % 2 ** 32;
+    if (lat < 5000) window.bench.lat.push(lat);
+  }}
+  v.requestVideoFrameCallback(tick);
+}}
+v.requestVideoFrameCallback(tick);
+"""
+
+# Open the microphone, time until the robot's echo of the tone is heard; close it and
+# wait for silence. Resolves with the round trips, ms.
+ECHO_JS = f"""
+const done = arguments[arguments.length - 1];
+const rounds = arguments[0];
+const a = window.operator.analyser;
+const bins = new Uint8Array(a.frequencyBinCount);
+const bin = Math.round({TONE_HZ} * a.fftSize / window.operator.audioRate);
+const level = () => {{ a.getByteFrequencyData(bins); return bins[bin]; }};
+const box = document.getElementById("micopen");
+const out = [];
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+(async () => {{
+  for (let i = 0; i < rounds; i++) {{
+    if (box.checked) box.click();
+    const quiet = performance.now();
+    while (level() >= {LOUD} && performance.now() - quiet < 5000) await sleep(5);
+    await sleep(500);
+    const t0 = performance.now();
+    box.click();
+    while (level() < {LOUD} && performance.now() - t0 < 5000) await sleep(2);
+    out.push(performance.now() - t0);
+  }}
+  if (box.checked) box.click();
+  done(out);
+}})();
+"""
+
+
+async def _caller(port: int, seconds: float, counts: list[int], index: int) -> None:
+    """One call like the page's, taking the video and the sound; bytes received."""
+    from aiortc import RTCConfiguration, RTCPeerConnection, RTCSessionDescription
+    from aiortc.contrib.media import MediaBlackhole
+    from tornado.httpclient import HTTPRequest
+    from tornado.websocket import websocket_connect
+
+    origin = f"http://127.0.0.1:{port}"
+    conn = await websocket_connect(
+        HTTPRequest(f"ws://127.0.0.1:{port}/ws/control", headers={"Origin": origin}),
+        subprotocols=["operator", "token." + TOKEN],
+    )
+    pc = RTCPeerConnection(RTCConfiguration(iceServers=[]))
+    pc.addTransceiver("video", direction="recvonly")
+    pc.addTransceiver("audio", direction="recvonly")
+    sink = MediaBlackhole()
+    pc.on("track", sink.addTrack)
+    await pc.setLocalDescription(await pc.createOffer())
+    conn.write_message(json.dumps({"type": "call", "sdp": pc.localDescription.sdp}))
+    while (msg := json.loads(await conn.read_message()))["type"] != "call_answer":
+        if msg["type"] == "call_error":
+            raise RuntimeError(msg["message"])
+    await pc.setRemoteDescription(RTCSessionDescription(msg["sdp"], "answer"))
+    await sink.start()
+    await asyncio.sleep(seconds)
+    stats = await pc.getStats()
+    counts[index] += sum(
+        getattr(s, "bytesReceived", 0) for s in stats.values() if s.type == "inbound-rtp"
+    )
+    await sink.stop()
+    await pc.close()
+    conn.close()
+
+
+def callers(port: int, seconds: float) -> list[int]:
+    counts = [0] * CALL_CLIENTS
+
+    async def run() -> None:
+        await asyncio.gather(*(_caller(port, seconds, counts, i) for i in range(CALL_CLIENTS)))
+
+    asyncio.run(run())
+    return counts
 
 
 async def _viewer(port: int, seconds: float, counts: list[int], index: int) -> None:
@@ -149,19 +280,90 @@ def save_screenshot(png: bytes, path: Path) -> None:
     cv2.imwrite(str(path), img, [cv2.IMWRITE_JPEG_QUALITY, 80])
 
 
+def _phase(
+    cam: Camera,
+    node: subprocess.Popen,
+    station: subprocess.Popen,
+    clients: tuple[str, int],
+    port: int,
+    seconds: float,  # noqa: ANN001
+) -> tuple[tuple[float, float, float], list[int]]:
+    """(detector fps, its CPU ms per frame, the station's), bytes per client."""
+    cpu0 = (cpu_s(node), cpu_s(station))
+    t0 = time.monotonic()
+    with cam._lock:
+        n0 = len(cam.answers)
+    kind, _ = clients
+    counts = []
+    if kind == "jpeg":
+        counts = five_viewers(port, seconds)
+    elif kind == "call":
+        counts = callers(port, seconds)
+    else:
+        time.sleep(seconds)
+    t1 = time.monotonic()
+    with cam._lock:
+        frames = len(cam.answers) - n0
+    return (
+        frames / (t1 - t0),
+        1e3 * (cpu_s(node) - cpu0[0]) / max(frames, 1),
+        1e3 * (cpu_s(station) - cpu0[1]) / max(frames, 1),
+    ), counts
+
+
+def _browser_video(driver, port: int, seconds: float, jpeg: bool) -> tuple[np.ndarray, int]:  # noqa: ANN001
+    """(stamp -> display latencies ms, bytes/s the call received) of one page, by JPEG
+    (bytes not counted: the JPEG clients of the phases count them) or in a call."""
+    from operator_station.browser import page_url
+
+    driver.get("about:blank")
+    driver.get(page_url(port, TOKEN) + ("&video=jpeg" if jpeg else ""))
+    if jpeg:
+        wait_for(lambda: driver.execute_script("return window.operator.frames") > 10, 30)
+        driver.execute_script("window.operator.latencies = []")
+    else:
+        wait_for(lambda: driver.execute_script("return window.operator.transport") == "webrtc", 30)
+        driver.execute_script(READ_CODE_JS)
+    bytes0 = 0 if jpeg else _call_bytes(driver)
+    time.sleep(seconds)
+    rate = 0 if jpeg else (_call_bytes(driver) - bytes0) / seconds
+    lat = driver.execute_script(
+        "return window.operator.latencies" if jpeg else "return window.bench.lat"
+    )
+    return np.asarray(lat, float), round(rate)
+
+
+def _call_bytes(driver) -> int:  # noqa: ANN001
+    """Bytes the page's call has received (RTP, video and sound)."""
+    return int(
+        driver.execute_async_script(
+            """const done = arguments[0];
+            window.operator.pc.getStats().then((r) => {
+              let n = 0;
+              r.forEach((s) => { if (s.type === "inbound-rtp") n += s.bytesReceived; });
+              done(n);
+            });"""
+        )
+    )
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--echoes", type=int, default=5, help="sound round trips to time (5)")
     ap.add_argument("--rate", type=float, default=30.0, help="camera frames per second (30)")
     ap.add_argument("--screenshot", type=Path, help="save the page as PNG here")
     args = ap.parse_args()
     jpegs = load_jpegs([])
+    phases: dict[str, list[tuple[float, float, float]]] = {"none": [], "jpeg": [], "call": []}
+    counts: dict[str, list[int]] = {"jpeg": [], "call": []}
     with tempfile.TemporaryDirectory(prefix="operator-bench-") as tmp:
         ros = RosEnv(Path(tmp))
         try:
             import rospy
-            from operator_station.browser import headless_chromium, page_url
+            from operator_station.browser import fake_media_args, headless_chromium
+            from operator_station.tones import write_tone
 
             link = start_mega(ros)
             ros.rosrun("navbot", "navbot", "navbot", f"_port:={link}")
@@ -175,84 +377,84 @@ def main() -> int:
                 "operator_station",
                 f"_port:={port}",
                 f"_token:={TOKEN}",
+                "_audio_in:=echo",
+                "_audio_out:=",
             )
             wait_for(lambda: "serving on" in ros.log("operator_station"), 30)
             rospy.init_node("operator_bench", anonymous=True, disable_signals=True)
             cam = Camera(jpegs, args.rate)
             wait_for(lambda: cam.answers, 60)
             time.sleep(3.0)  # warm-up
-            phases: dict[int, list[tuple[float, float, float]]] = {0: [], CLIENTS: []}
-            counts: list[int] = []
             for _ in range(args.rounds):
-                for clients in (0, CLIENTS):
-                    cpu0 = (cpu_s(node), cpu_s(station))
-                    t0 = time.monotonic()
-                    with cam._lock:
-                        n0 = len(cam.answers)
-                    if clients:
-                        counts += five_viewers(port, args.seconds)
-                    else:
-                        time.sleep(args.seconds)
-                    t1 = time.monotonic()
-                    with cam._lock:
-                        frames = len(cam.answers) - n0
-                    phases[clients].append(
-                        (
-                            frames / (t1 - t0),
-                            1e3 * (cpu_s(node) - cpu0[0]) / max(frames, 1),
-                            1e3 * (cpu_s(station) - cpu0[1]) / max(frames, 1),
-                        )
-                    )
-            fps0 = float(np.median([p[0] for p in phases[0]]))
-            fps5 = float(np.median([p[0] for p in phases[CLIENTS]]))
-            driver = headless_chromium()
+                for kind, n in (("none", 0), ("jpeg", CLIENTS), ("call", CALL_CLIENTS)):
+                    result, got = _phase(cam, node, station, (kind, n), port, args.seconds)
+                    phases[kind].append(result)
+                    if kind != "none":
+                        counts[kind] += got
+            tone = write_tone(Path(tmp) / "tone.wav", TONE_HZ, 30.0)
+            driver = headless_chromium(*fake_media_args(tone))
             try:
-                driver.get(page_url(port, TOKEN))
-                wait_for(lambda: driver.execute_script("return window.operator.frames") > 10, 30)
-                driver.execute_script("window.operator.latencies = []; window.operator.frames = 0")
                 tb = time.monotonic()
-                time.sleep(args.seconds)
-                lat = np.asarray(driver.execute_script("return window.operator.latencies"))
-                shown = driver.execute_script("return window.operator.frames")
+                lat_jpeg, _ = _browser_video(driver, port, args.seconds, jpeg=True)
                 fps_browser = cam.fps(tb, time.monotonic())
+                lat_rtc, rtc_page_bps = _browser_video(driver, port, args.seconds, jpeg=False)
                 if args.screenshot:
                     save_screenshot(driver.get_screenshot_as_png(), args.screenshot)
+                wait_for(lambda: driver.execute_script("return window.operator.analyser"), 10)
+                driver.set_script_timeout(30 + 12 * args.echoes)
+                echoes = np.asarray(driver.execute_async_script(ECHO_JS, args.echoes), float)
             finally:
                 driver.quit()
             cam.stop()
         finally:
             ros.close()
-    per_client = [c / args.seconds for c in counts]
-    node_ms0 = float(np.median([p[1] for p in phases[0]]))
-    node_ms5 = float(np.median([p[1] for p in phases[CLIENTS]]))
+    med = {k: [float(np.median([p[i] for p in v])) for i in range(3)] for k, v in phases.items()}
+    fps0, node_ms0, _ = med["none"]
+
+    def cost(kind: str) -> dict:
+        fps, node_ms, station_ms = med[kind]
+        per_client = [c / args.seconds for c in counts[kind]]
+        return {
+            "detector_fps": round(fps, 2),
+            "detector_cost_pct": round(100.0 * (1.0 - fps / fps0), 1),
+            "detector_cpu_ms_per_frame": round(node_ms, 2),
+            "detector_cpu_cost_pct": round(100.0 * (node_ms / node_ms0 - 1.0), 1),
+            "station_cpu_ms_per_frame": round(station_ms, 2),
+            "bytes_per_s_per_client": round(float(np.mean(per_client))),
+            "bytes_per_s_per_client_min": round(float(np.min(per_client))),
+        }
+
     result = {
         "detector_fps_0_clients": round(fps0, 2),
-        "detector_fps_5_clients": round(fps5, 2),
-        "detector_cost_5_clients_pct": round(100.0 * (1.0 - fps5 / fps0), 1),
         "detector_cpu_ms_per_frame_0_clients": round(node_ms0, 2),
-        "detector_cpu_ms_per_frame_5_clients": round(node_ms5, 2),
-        "detector_cpu_cost_5_clients_pct": round(100.0 * (node_ms5 / node_ms0 - 1.0), 1),
-        "station_cpu_ms_per_frame_5_clients": round(
-            float(np.median([p[2] for p in phases[CLIENTS]])), 2
-        ),
+        f"jpeg_{CLIENTS}_clients": cost("jpeg"),
+        f"call_{CALL_CLIENTS}_clients": cost("call"),
         "rounds": args.rounds,
         "load_average_1min": round(psutil.getloadavg()[0], 1),
-        "bytes_per_s_per_client": round(float(np.mean(per_client))),
-        "bytes_per_s_per_client_min": round(float(np.min(per_client))),
-        "browser_latency_p50_ms": round(float(np.median(lat)), 1),
-        "browser_latency_p95_ms": round(float(np.percentile(lat, 95)), 1),
-        "browser_frames_per_s": round(shown / args.seconds, 1),
+        "jpeg_latency_p50_ms": round(float(np.median(lat_jpeg)), 1),
+        "jpeg_latency_p95_ms": round(float(np.percentile(lat_jpeg, 95)), 1),
+        "jpeg_frames_per_s": round(lat_jpeg.size / args.seconds, 1),
+        "webrtc_latency_p50_ms": round(float(np.median(lat_rtc)), 1),
+        "webrtc_latency_p95_ms": round(float(np.percentile(lat_rtc, 95)), 1),
+        "webrtc_frames_per_s": round(lat_rtc.size / args.seconds, 1),
+        "webrtc_page_bytes_per_s": rtc_page_bps,
+        "audio_round_trip_ms": [round(float(e)) for e in echoes],
+        "audio_round_trip_p50_ms": round(float(np.median(echoes))),
         "detector_fps_with_browser": round(fps_browser, 2),
         "camera_rate_hz": args.rate,
         "seconds": args.seconds,
     }
+    j, c = result[f"jpeg_{CLIENTS}_clients"], result[f"call_{CALL_CLIENTS}_clients"]
     print(
-        f"detector {fps0:.1f} fps with no client, {fps5:.1f} fps with {CLIENTS} "
-        f"({result['detector_cost_5_clients_pct']:+.1f} %), CPU per frame {node_ms0:.1f} -> "
-        f"{node_ms5:.1f} ms ({result['detector_cpu_cost_5_clients_pct']:+.1f} %); "
-        f"{result['bytes_per_s_per_client'] / 1e3:.0f} kB/s per client; "
-        f"stamp -> browser display median {result['browser_latency_p50_ms']:.0f} ms, "
-        f"p95 {result['browser_latency_p95_ms']:.0f} ms"
+        f"detector {fps0:.1f} fps with no client, {j['detector_fps']:.1f} with {CLIENTS} JPEG "
+        f"clients ({j['detector_cost_pct']:+.1f} %), {c['detector_fps']:.1f} with "
+        f"{CALL_CLIENTS} calls ({c['detector_cost_pct']:+.1f} %); CPU per frame "
+        f"{node_ms0:.1f} / {j['detector_cpu_ms_per_frame']:.1f} / "
+        f"{c['detector_cpu_ms_per_frame']:.1f} ms; per client JPEG "
+        f"{j['bytes_per_s_per_client'] / 1e3:.0f} kB/s, call "
+        f"{c['bytes_per_s_per_client'] / 1e3:.0f} kB/s; stamp -> display median JPEG "
+        f"{result['jpeg_latency_p50_ms']:.0f} ms, WebRTC {result['webrtc_latency_p50_ms']:.0f} ms; "
+        f"sound round trip median {result['audio_round_trip_p50_ms']} ms"
     )
     print(json.dumps(result))
     return 0

@@ -63,10 +63,26 @@ def chain(
         ros_master.stop_all()
 
 
+BROWSER_NICE = 10
+
+
 def _chromium(media: dict[str, Path]):  # noqa: ANN202 - a selenium webdriver
+    """chromium with the fake media, niced: on a robot the operator's browser is on
+    another machine, here it shares two cores with the simulated board, whose braking
+    the stop tests time."""
     from operator_station.browser import fake_media_args, headless_chromium
 
-    return headless_chromium(*fake_media_args(media["page_mic"]))
+    driver = headless_chromium(*fake_media_args(media["page_mic"]))
+    _nice_browser(driver)
+    return driver
+
+
+def _nice_browser(driver) -> None:  # noqa: ANN001
+    for proc in psutil.Process(driver.service.process.pid).children(recursive=True):
+        try:
+            proc.nice(BROWSER_NICE)
+        except psutil.Error:
+            pass  # a helper process that is already gone
 
 
 @pytest.fixture(scope="module")
@@ -88,6 +104,7 @@ def page(chain: Chain, browser):  # noqa: ANN001, ANN201
     browser.get("about:blank")
     browser.get(chain.url)
     wait_for(lambda: _in_call(browser), 20)
+    _nice_browser(browser)  # its renderer for this page is new
     browser.find_element("id", "resume").click()
     browser.find_element("id", "follow").click()
     wait_for(lambda: browser.execute_script("return window.operator.state.mode") == "follow")
@@ -114,8 +131,10 @@ def test_the_page_calls_by_webrtc_and_its_video_plays(chain: Chain, page) -> Non
     assert first.shape == second.shape and first.shape[0] > 100
     assert float(np.abs(first - second).mean()) > 0.5, "the shown frames do not change"
     assert first.std() > 10, "the video element shows a flat picture"
-    # No JPEG stream runs beside the call.
-    assert page.execute_script("return window.operator.frames") == 0
+    # No JPEG stream runs beside the call (it showed the view until the call connected).
+    jpeg_frames = page.execute_script("return window.operator.frames")
+    time.sleep(1.0)
+    assert page.execute_script("return window.operator.frames") == jpeg_frames
 
 
 def test_the_robot_hears_the_page_while_talk_is_held(

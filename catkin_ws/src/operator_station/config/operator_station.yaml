@@ -37,8 +37,9 @@ webrtc: true
 ice_servers: []
 # The robot's microphone and speaker: ALSA device names, or a file path (starting with /
 # or .) standing in for either: a sound file played in a loop as the microphone, a WAV
-# written afresh by each call as the speaker. "" = none. A device that cannot open is
-# logged once and the call goes on without that sound.
+# written afresh by each call as the speaker. "" = none. audio_in "echo" sends the page's
+# own sound back (a sound check). A device that cannot open is logged once and the call
+# goes on without that sound.
 audio_in: default
 audio_out: default
 # At most this many calls at once (each encodes its own video stream).

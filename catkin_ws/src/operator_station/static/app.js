@@ -2,7 +2,9 @@
 // browser never sends to a server; this script sends it as a WebSocket subprotocol.
 "use strict";
 
-const TOKEN = new URLSearchParams(location.hash.slice(1)).get("token") || "";
+const HASH = new URLSearchParams(location.hash.slice(1));
+const TOKEN = HASH.get("token") || "";
+const JPEG_ONLY = HASH.get("video") === "jpeg";  // #token=...&video=jpeg: no call
 const PROTOCOLS = ["operator", "token." + TOKEN];
 const WS = (location.protocol === "https:" ? "wss://" : "ws://") + location.host;
 const DRIVE_PERIOD_MS = 50;  // held keys are repeated: the robot stops when they stop coming
@@ -65,7 +67,9 @@ function connectControl() {
     const msg = JSON.parse(ev.data);
     if (msg.type === "state") showState(msg);
     else if (msg.type === "call_config") {
-      if (msg.enabled) startCall(msg.ice_servers); else useJpeg("WebRTC off on the robot");
+      if (JPEG_ONLY) useJpeg("asked for");
+      else if (msg.enabled) { useJpeg("calling"); startCall(msg.ice_servers); }
+      else useJpeg("WebRTC off on the robot");
     } else if (msg.type === "call_answer") answered(msg.sdp);
     else if (msg.type === "call_error") { endCall("refused: " + msg.message); useJpeg("call refused"); }
     else if (msg.type === "error") {

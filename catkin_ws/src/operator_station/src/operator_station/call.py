@@ -24,6 +24,7 @@ import asyncio
 import concurrent.futures
 import fractions
 import gc
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -39,24 +40,36 @@ from aiortc import (
     RTCPeerConnection,
     RTCSessionDescription,
 )
-from aiortc.contrib.media import MediaPlayer
+from aiortc.contrib.media import MediaPlayer, MediaRelay
 from aiortc.mediastreams import MediaStreamError
 
 VIDEO_CLOCK_HZ = 90_000  # RTP's video clock
 VIDEO_TIME_BASE = fractions.Fraction(1, VIDEO_CLOCK_HZ)
 SPEAKER_RATE_HZ = 48_000
 ALSA = "alsa"
+WORKER_NICE = 10  # the encoders' priority below the node's (nice 0)
+# ``~audio_in: echo``: the robot sends back what it hears from the page (a sound check for
+# the operator; the benchmark's round trip).
+ECHO = "echo"
 # Per-socket ceiling on offers: a page that floods offers is refused, not served.
 MIN_OFFER_INTERVAL_S = 1.0
 
 
+def _yield_cpu() -> None:
+    # Linux nices threads one by one: the encoders give way to the detector, navbot and
+    # this node's own loop (commands, dead-man) whenever the CPU is short.
+    os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), WORKER_NICE)
+
+
 def start_workers(loop: asyncio.AbstractEventLoop, workers: int) -> None:
-    """Gives ``loop`` a default executor of ``workers`` threads, all started now.
+    """Gives ``loop`` a default executor of ``workers`` threads, all started now, niced.
 
     aiortc encodes every video and audio frame in the loop's default executor. A fixed
     pool bounds what the calls can take from the detector's CPU, and a call adds no
     thread that outlives it (a lazily grown pool would keep the threads it grew)."""
-    pool = concurrent.futures.ThreadPoolExecutor(workers, thread_name_prefix="call-worker")
+    pool = concurrent.futures.ThreadPoolExecutor(
+        workers, thread_name_prefix="call-worker", initializer=_yield_cpu
+    )
     started = threading.Barrier(workers + 1)
     for _ in range(workers):
         pool.submit(started.wait)
@@ -74,7 +87,7 @@ class CallConfig:
 
     enabled: bool
     ice_servers: tuple[dict, ...]  # each {"urls": [...], "username"?, "credential"?}
-    audio_in: str  # ALSA device name, a file path (starts with / or .), or "" for none
+    audio_in: str  # ALSA device name, a file path (starts with / or .), "echo", "" for none
     audio_out: str
     max_calls: int
 
@@ -288,10 +301,17 @@ class Calls:
         self._calls[key] = call
         self.on_count(self.count)
 
+        relay = MediaRelay()
+
         @pc.on("track")
         def on_track(track: MediaStreamTrack) -> None:
-            if track.kind == "audio":
-                self._spawn(call, self.speaker.play(call, track))
+            if track.kind != "audio":
+                return
+            if self.cfg.audio_in == ECHO:
+                # Runs inside setRemoteDescription, so the echo is in the answer.
+                pc.addTrack(relay.subscribe(track))
+                track = relay.subscribe(track)
+            self._spawn(call, self.speaker.play(call, track))
 
         @pc.on("connectionstatechange")
         async def on_state() -> None:
@@ -301,7 +321,7 @@ class Calls:
         try:
             await pc.setRemoteDescription(RTCSessionDescription(sdp=sdp, type="offer"))
             pc.addTrack(AnnotatedTrack(self.frames))
-            if self.cfg.audio_in:
+            if self.cfg.audio_in and self.cfg.audio_in != ECHO:
                 call.microphone = _open_microphone(self.cfg.audio_in, self._say)
                 if call.microphone is not None and call.microphone.audio is not None:
                     pc.addTrack(call.microphone.audio)
