@@ -210,16 +210,6 @@ async def _caller(port: int, seconds: float, counts: list[int], index: int) -> N
     conn.close()
 
 
-def callers(port: int, seconds: float) -> list[int]:
-    counts = [0] * CALL_CLIENTS
-
-    async def run() -> None:
-        await asyncio.gather(*(_caller(port, seconds, counts, i) for i in range(CALL_CLIENTS)))
-
-    asyncio.run(run())
-    return counts
-
-
 async def _viewer(port: int, seconds: float, counts: list[int], index: int) -> None:
     from tornado.httpclient import HTTPRequest
     from tornado.websocket import websocket_connect
@@ -244,11 +234,12 @@ async def _viewer(port: int, seconds: float, counts: list[int], index: int) -> N
     conn.close()
 
 
-def five_viewers(port: int, seconds: float) -> list[int]:
-    counts = [0] * CLIENTS
+def run_clients(client, count: int, port: int, seconds: float) -> list[int]:  # noqa: ANN001
+    """``count`` clients (``_viewer`` or ``_caller``) at once; the bytes each received."""
+    counts = [0] * count
 
     async def run() -> None:
-        await asyncio.gather(*(_viewer(port, seconds, counts, i) for i in range(CLIENTS)))
+        await asyncio.gather(*(client(port, seconds, counts, i) for i in range(count)))
 
     asyncio.run(run())
     return counts
@@ -296,9 +287,9 @@ def _phase(
     kind, _ = clients
     counts = []
     if kind == "jpeg":
-        counts = five_viewers(port, seconds)
+        counts = run_clients(_viewer, CLIENTS, port, seconds)
     elif kind == "call":
-        counts = callers(port, seconds)
+        counts = run_clients(_caller, CALL_CLIENTS, port, seconds)
     else:
         time.sleep(seconds)
     t1 = time.monotonic()
@@ -400,7 +391,7 @@ def main() -> int:
                 lat_rtc, rtc_page_bps = _browser_video(driver, port, args.seconds, jpeg=False)
                 if args.screenshot:
                     save_screenshot(driver.get_screenshot_as_png(), args.screenshot)
-                wait_for(lambda: driver.execute_script("return window.operator.analyser"), 10)
+                wait_for(lambda: driver.execute_script("return !!window.operator.analyser"), 10)
                 driver.set_script_timeout(30 + 12 * args.echoes)
                 echoes = np.asarray(driver.execute_async_script(ECHO_JS, args.echoes), float)
             finally:
