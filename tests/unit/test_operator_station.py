@@ -348,3 +348,36 @@ class TestCallSignalling(_Server):
         assert self.calls.stats()["peers"] == 0
         await page.close()
         conn.close()
+
+
+def test_a_missing_sound_card_is_one_line_and_the_calls_go_on() -> None:
+    from aiortc import AudioStreamTrack
+
+    async def run() -> tuple[list[str], list[str]]:
+        warnings: list[str] = []
+        frames = LatestFrame(asyncio.get_running_loop())
+        cfg = CallConfig(True, (), "no-such-card", "no-such-card", 2)
+        calls = Calls(cfg, frames, lambda n: None, warnings.append)
+        states = []
+        for key in ("first page", "second page"):
+            page = RTCPeerConnection(RTCConfiguration(iceServers=[]))
+            page.addTransceiver("video", direction="recvonly")
+            page.addTrack(AudioStreamTrack())  # the page speaks (silence)
+            await page.setLocalDescription(await page.createOffer())
+            answer = await calls.offer(key, page.localDescription.sdp)
+            await page.setRemoteDescription(RTCSessionDescription(answer, "answer"))
+            for _ in range(200):
+                frames.put(np.zeros((48, 64, 3), np.uint8))
+                await asyncio.sleep(0.02)
+                if page.connectionState == "connected" and len(warnings) >= 2:
+                    break
+            states.append(page.connectionState)
+            await page.close()
+        await calls.close_all()
+        return warnings, states
+
+    warnings, states = asyncio.run(run())
+    assert states == ["connected", "connected"]
+    assert len(warnings) == 2, warnings  # one line per device, not one per call
+    assert any("~audio_in 'no-such-card'" in w for w in warnings), warnings
+    assert any("~audio_out 'no-such-card'" in w for w in warnings), warnings
