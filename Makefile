@@ -31,7 +31,7 @@ firmware:    ## build the Mega firmware and the simulator (make -C arduino)
 bench: setup ## time the node's per-frame work against the paper's pipeline (BENCH_FRAMES=bags/walk.bag)
 	@$(ENV) rosrun person_following bench --compare $${BENCH_FRAMES:-bags/walk.bag}
 
-bench-operator: setup ## the operator page: detector fps/CPU with 0 and 5 video clients, bytes/s, stamp->browser latency; docs/operator_page.jpg
+bench-operator: setup ## the operator page: detector fps/CPU with 0, 5 JPEG and 3 call clients, bytes/s, stamp->display latency by JPEG and WebRTC, sound round trip; docs/operator_page.jpg
 	@$(ENV) python scripts/operator_bench.py --rounds 3 --screenshot docs/operator_page.jpg
 
 follow-sim: setup ## closed loop through the real chain, every scenario x both controllers (~8 min; SCENARIOS=, CONTROLLERS= pick), results/follow_sim/

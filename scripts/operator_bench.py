@@ -147,8 +147,8 @@ function tick() {{
 v.requestVideoFrameCallback(tick);
 """
 
-# Open the microphone, time until the robot's echo of the tone is heard; close it and
-# wait for silence. Resolves with the round trips, ms.
+# Wait for silence, open the microphone, time until the robot's echo of the tone is
+# heard. Resolves with the round trips, ms.
 ECHO_JS = f"""
 const done = arguments[arguments.length - 1];
 const rounds = arguments[0];
@@ -162,9 +162,13 @@ const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 (async () => {{
   for (let i = 0; i < rounds; i++) {{
     if (box.checked) box.click();
-    const quiet = performance.now();
-    while (level() >= {LOUD} && performance.now() - quiet < 5000) await sleep(5);
-    await sleep(500);
+    // Quiet for a whole second: the last echo of the tone has come back.
+    let quiet = performance.now();
+    const start = quiet;
+    while (performance.now() - quiet < 1000 && performance.now() - start < 10000) {{
+      if (level() >= {LOUD}) quiet = performance.now();
+      await sleep(5);
+    }}
     const t0 = performance.now();
     box.click();
     while (level() < {LOUD} && performance.now() - t0 < 5000) await sleep(2);

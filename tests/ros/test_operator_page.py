@@ -308,7 +308,7 @@ async def _ws_exchange(url: str, origin: str, messages: list[str]) -> list[dict]
         conn.write_message(text)
         while True:
             reply = json.loads(await conn.read_message())
-            if reply["type"] not in ("state", "call_config"):
+            if reply["type"] != "state":
                 replies.append(reply)
                 break
     conn.close()

@@ -273,12 +273,9 @@ class TestWebServer(_Server):
     @tornado.testing.gen_test
     async def test_control_socket_acts_and_refuses_malformed_requests(self) -> None:
         conn = await self._ws("/ws/control", ["operator", "token." + TOKEN])
-        assert json.loads(await conn.read_message())["type"] == "state"
-        assert json.loads(await conn.read_message()) == {
-            "type": "call_config",
-            "enabled": False,
-            "ice_servers": [],
-        }
+        first = json.loads(await conn.read_message())
+        assert first["type"] == "state"
+        assert first["call_config"] == {"enabled": False, "ice_servers": []}
         conn.write_message('{"type": "call", "sdp": "v=0"}')  # WebRTC is off: refused
         assert json.loads(await conn.read_message())["type"] == "call_error"
         conn.write_message('{"type": "drive", "linear": 9, "angular": 0}')
@@ -317,8 +314,7 @@ class TestCallSignalling(_Server):
     @tornado.testing.gen_test(timeout=30)
     async def test_an_offer_gets_an_answer_and_video_flows_and_hangup_ends_it(self) -> None:
         conn = await self._ws("/ws/control", ["operator", "token." + TOKEN])
-        await conn.read_message()  # state
-        assert json.loads(await conn.read_message())["enabled"] is True
+        assert json.loads(await conn.read_message())["call_config"]["enabled"] is True
         page = RTCPeerConnection(RTCConfiguration(iceServers=[]))
         page.addTransceiver("video", direction="recvonly")
         got: list = []

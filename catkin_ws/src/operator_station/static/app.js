@@ -65,10 +65,12 @@ function connectControl() {
   };
   control.onmessage = (ev) => {
     const msg = JSON.parse(ev.data);
-    if (msg.type === "state") showState(msg);
-    else if (msg.type === "call_config") {
+    if (msg.type === "state") {
+      showState(msg);
+      const cfg = msg.call_config;  // only in the first state a socket gets
+      if (!cfg) return;
       if (JPEG_ONLY) useJpeg("asked for");
-      else if (msg.enabled) { useJpeg("calling"); startCall(msg.ice_servers); }
+      else if (cfg.enabled) { useJpeg("calling"); startCall(cfg.ice_servers); }
       else useJpeg("WebRTC off on the robot");
     } else if (msg.type === "call_answer") answered(msg.sdp);
     else if (msg.type === "call_error") { endCall("refused: " + msg.message); useJpeg("call refused"); }

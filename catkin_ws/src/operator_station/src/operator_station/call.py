@@ -270,9 +270,8 @@ class Calls:
         return len(self._calls)
 
     def page_config(self) -> dict:
-        """What the page needs to place a call (sent on its control socket when it opens)."""
+        """What the page needs to place a call (in the first state its control socket gets)."""
         return {
-            "type": "call_config",
             "enabled": self.cfg.enabled,
             "ice_servers": list(self.cfg.ice_servers),
         }

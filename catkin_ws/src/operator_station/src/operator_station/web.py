@@ -151,8 +151,9 @@ def _call_message(message: str | bytes) -> dict | None:
 class ControlSocket(_Socket):
     def open(self) -> None:
         self.hub.control.add(self)
-        self.send(json.dumps(self.hub.state()))
-        self.send(json.dumps(self.hub.calls.page_config()))
+        first = self.hub.state()
+        first["call_config"] = self.hub.calls.page_config()  # how to place a call, once
+        self.send(json.dumps(first))
 
     def on_message(self, message: str | bytes) -> None:
         signal = _call_message(message)
