@@ -20,8 +20,9 @@ header.stamp = now, as a camera driver does. Then, each phase for --seconds:
    stamp as a row of black and white blocks at the bottom; the page reads it back from
    the video element at each frame it presents (requestVideoFrameCallback);
 5. the call's sound round trip: the robot runs with ``_audio_in:=echo`` (it sends back
-   what it hears); the page's fake microphone plays a tone; the time from opening the
-   microphone to the page's analyser hearing the tone come back, median of --echoes.
+   what it hears); the page's fake microphone plays a tone (its echo canceller off, which
+   would cancel it); the time from opening the microphone to the page's analyser hearing
+   the tone come back, median of --echoes.
 
 The last line is one JSON object.
 """
@@ -50,11 +51,13 @@ from latency import TOPIC, load_jpegs  # noqa: E402 - the frames latency.py publ
 TOKEN = "bench-token-0123456789abcdef"
 CLIENTS = 5
 CALL_CLIENTS = 3
-# The stamp code in each camera frame: STAMP_BITS blocks of CODE_PX, bottom left.
-STAMP_BITS = 32
-CODE_PX = 16
-CODE_X0_PX = 64
-CODE_BOTTOM_PX = 24  # the code's top row, from the frame's bottom
+# The stamp code in each camera frame, bottom left: STAMP_BITS blocks of CODE_PX, the stamp
+# (ms mod 2**STAMP_BITS) in one row and its complement in the row below; a frame whose two
+# rows disagree (the encoder blurred a block) is not counted.
+STAMP_BITS = 24
+CODE_PX = 24
+CODE_X0_PX = 16
+CODE_BOTTOM_PX = 2 * CODE_PX + 4  # the code's top row, from the frame's bottom
 TONE_HZ = 880.0
 LOUD = 100  # the page analyser's byte level (0..255) that counts as the tone heard
 
@@ -92,7 +95,8 @@ class Camera:
         next_t = time.monotonic()
         while not self._stop.is_set():
             stamp = rospy.Time.now()
-            frame = stamp_code(self.frames[i % len(self.frames)], stamp.to_nsec() // 1_000_000)
+            stamp_ms = (stamp.to_nsec() // 1_000_000) % (1 << STAMP_BITS)
+            frame = stamp_code(self.frames[i % len(self.frames)], stamp_ms)
             ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, 90])
             msg = self._msg_cls(format="jpeg", data=jpeg.tobytes())
             msg.header.stamp = stamp
@@ -111,13 +115,15 @@ class Camera:
 
 
 def stamp_code(bgr: np.ndarray, stamp_ms: int) -> np.ndarray:
-    """A copy of ``bgr`` with ``stamp_ms`` mod 2**32 as white (1) / black (0) blocks."""
+    """A copy of ``bgr`` with ``stamp_ms`` as white (1) / black (0) blocks, and below them
+    its complement."""
     out = bgr.copy()
     top = out.shape[0] - CODE_BOTTOM_PX
     for bit in range(STAMP_BITS):
         on = (stamp_ms >> (STAMP_BITS - 1 - bit)) & 1
         x = CODE_X0_PX + bit * CODE_PX
         out[top : top + CODE_PX, x : x + CODE_PX] = 255 if on else 0
+        out[top + CODE_PX : top + 2 * CODE_PX, x : x + CODE_PX] = 0 if on else 255
     return out
 
 
@@ -134,17 +140,26 @@ function tick() {{
     g.drawImage(v, 0, 0);
     const y = v.videoHeight - {CODE_BOTTOM_PX} + {CODE_PX // 2};
     const row = g.getImageData(0, y, v.videoWidth, 1).data;
-    let code = 0;
+    const inv = g.getImageData(0, y + {CODE_PX}, v.videoWidth, 1).data;
+    let code = 0, ok = true;
     for (let i = 0; i < {STAMP_BITS}; i++) {{
-      const x = {CODE_X0_PX} + i * {CODE_PX} + {CODE_PX // 2};
-      code = code * 2 + (row[4 * x + 1] > 128 ? 1 : 0);
+      const x = 4 * ({CODE_X0_PX} + i * {CODE_PX} + {CODE_PX // 2}) + 1;
+      const bit = row[x] > 128;
+      ok = ok && bit !== (inv[x] > 128);
+      code = code * 2 + (bit ? 1 : 0);
     }}
-    const lat = (now % 2 ** 32 - code + 2 ** 32) % 2 ** 32;
-    if (lat < 5000) window.bench.lat.push(lat);
+    const wrap = 2 ** {STAMP_BITS};
+    if (ok) window.bench.lat.push((now % wrap - code + wrap) % wrap);
   }}
   v.requestVideoFrameCallback(tick);
 }}
 v.requestVideoFrameCallback(tick);
+"""
+
+NO_ECHO_CANCELLER_JS = """
+const gum = navigator.mediaDevices.getUserMedia.bind(navigator.mediaDevices);
+const raw = { echoCancellation: false, noiseSuppression: false, autoGainControl: false };
+navigator.mediaDevices.getUserMedia = (c) => gum({ ...c, audio: raw });
 """
 
 # Wait for silence, open the microphone, time until the robot's echo of the tone is
@@ -388,6 +403,10 @@ def main() -> int:
                         counts[kind] += got
             tone = write_tone(Path(tmp) / "tone.wav", TONE_HZ, 30.0)
             driver = headless_chromium(*fake_media_args(tone))
+            # The page's echo canceller would cancel the very tone that comes back.
+            driver.execute_cdp_cmd(
+                "Page.addScriptToEvaluateOnNewDocument", {"source": NO_ECHO_CANCELLER_JS}
+            )
             try:
                 tb = time.monotonic()
                 lat_jpeg, _ = _browser_video(driver, port, args.seconds, jpeg=True)
