@@ -102,6 +102,7 @@ def _in_call(driver) -> bool:  # noqa: ANN001
 def page(chain: Chain, browser):  # noqa: ANN001, ANN201
     """The page, freshly loaded, in a call, with the e-stop released and mode follow."""
     browser.get("about:blank")
+    browser.execute_cdp_cmd("Page.bringToFront", {})  # after the stop tests' tabs
     browser.get(chain.url)
     wait_for(lambda: _in_call(browser), 20)
     _nice_browser(browser)  # its renderer for this page is new
@@ -234,6 +235,8 @@ def test_a_page_that_vanishes_mid_call_leaves_nothing_open(
     station = psutil.Process(_station_pid(chain))
     # One call first: what the first call in a process starts once (the codecs' shared
     # threads) is no leak.
+    browser.execute_cdp_cmd("Page.bringToFront", {})
+    browser.get("about:blank")  # a new token in the fragment alone would not reload the page
     browser.get(chain.url)
     wait_for(lambda: _in_call(browser), 20)
     browser.get("about:blank")

@@ -149,22 +149,28 @@ async function startCall(iceServers) {
   const conn = new RTCPeerConnection({ iceServers });
   pc = conn;
   window.operator.pc = conn;
-  try {
+  callTimer = setTimeout(() => {
+    if (pc !== conn) return;
+    send({ type: "hangup" });
+    endCall("no connection");
+    useJpeg("WebRTC did not connect");
+  }, CALL_TIMEOUT_MS);
+  conn.addTransceiver("video", { direction: "recvonly" });
+  // The microphone joins when the browser grants it (a hidden tab may wait): the call
+  // does not wait for it, and goes on listening only if there is none.
+  const voice = conn.addTransceiver("audio", { direction: "sendrecv" });
+  navigator.mediaDevices.getUserMedia({
     // Echo cancellation on (the robot's voice must not come back to it); no noise
     // suppression or gain control, which would fade a steady sound (a machine's hum, a tone).
-    const stream = await navigator.mediaDevices.getUserMedia({
-      audio: { echoCancellation: true, noiseSuppression: false, autoGainControl: false },
-      video: false,
-    });
-    mic = stream.getAudioTracks()[0] || null;
-  } catch (err) {
-    mic = null;  // no microphone, or refused: the call goes on, listening only
-  }
-  if (pc !== conn) { if (mic) mic.stop(); return; }
-  micOn();
-  conn.addTransceiver("video", { direction: "recvonly" });
-  if (mic) conn.addTransceiver(mic, { direction: "sendrecv" });
-  else conn.addTransceiver("audio", { direction: "recvonly" });
+    audio: { echoCancellation: true, noiseSuppression: false, autoGainControl: false },
+    video: false,
+  }).then((stream) => {
+    const track = stream.getAudioTracks()[0];
+    if (pc !== conn || !track) { for (const t of stream.getTracks()) t.stop(); return; }
+    mic = track;
+    micOn();
+    voice.sender.replaceTrack(track);
+  }).catch(() => { /* no microphone, or refused */ });
   conn.ontrack = (ev) => {
     if (ev.track.kind === "video") $("rtcvideo").srcObject = new MediaStream([ev.track]);
     else hearRobot(new MediaStream([ev.track]));
@@ -182,12 +188,6 @@ async function startCall(iceServers) {
       useJpeg("WebRTC failed");
     }
   };
-  callTimer = setTimeout(() => {
-    if (pc !== conn) return;
-    send({ type: "hangup" });
-    endCall("no connection");
-    useJpeg("WebRTC did not connect");
-  }, CALL_TIMEOUT_MS);
   await conn.setLocalDescription(await conn.createOffer());
   await new Promise((done) => {
     if (conn.iceGatheringState === "complete") return done();
