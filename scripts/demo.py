@@ -12,7 +12,6 @@ frames as a video and a contact strip into results/demo/.
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import threading
@@ -37,8 +36,8 @@ class Watcher:
     def __init__(self) -> None:
         import rospy
         from geometry_msgs.msg import TwistStamped, Vector3Stamped
+        from person_following.msg import TargetState
         from sensor_msgs.msg import Image
-        from std_msgs.msg import String
 
         self.lock = threading.Lock()
         self.speed: tuple[float, float] | None = None
@@ -47,7 +46,9 @@ class Watcher:
         self.lines: list[str] = []
         self.cmds: dict = {}
         rospy.Subscriber("/speed", Vector3Stamped, self._speed, queue_size=10)
-        rospy.Subscriber("/people_and_distance/target_state", String, self._state, queue_size=10)
+        rospy.Subscriber(
+            "/people_and_distance/target_state", TargetState, self._state, queue_size=10
+        )
         rospy.Subscriber(
             "/people_and_distance/cmd_stamped", TwistStamped, self._cmd, queue_size=100
         )
@@ -61,7 +62,7 @@ class Watcher:
 
     def _state(self, msg) -> None:  # noqa: ANN001
         with self.lock:
-            self.target_state = msg.data
+            self.target_state = f"  target #{msg.target_id} {msg.state}"
 
     def _cmd(self, msg) -> None:  # noqa: ANN001
         with self.lock:
@@ -80,13 +81,7 @@ class Watcher:
             self.frames.append(frame)
         n = len(self.frames)
         what = f"v {cmd.linear.x:+.2f} m/s  w {cmd.angular.z:+.2f} rad/s" if cmd else ""
-        extra = ""
-        if state:
-            try:
-                info = json.loads(state)
-                extra = f"  target #{info.get('id')} {info.get('state')}"
-            except ValueError:
-                pass
+        extra = state
         line = f"frame {n:4d}  t={msg.header.stamp.to_sec():8.2f}  {what}  {wheels}{extra}"
         self.lines.append(line)
         print(line, flush=True)

@@ -39,7 +39,7 @@ def test_video_file_is_published_as_stamped_jpeg_at_rate_and_loops(ros, tmp_path
         got = images.since(t0)
         assert 25 <= len(got) <= 45, len(got)  # 20 Hz for 2 s, with room for load
         msg = got[-1]
-        assert msg.format == "jpeg" and msg.header.frame_id == "camera"
+        assert msg.format == "jpeg" and msg.header.frame_id == "camera_optical_frame"
         assert abs((rospy.Time.now() - msg.header.stamp).to_sec()) < 1.0  # this host's clock
         frame = decode_compressed(bytes(msg.data))
         assert frame.shape == (120, 160, 3)

@@ -113,13 +113,13 @@ def _standing_person(not_id: int) -> dict:
     """A tracked person other than ``not_id`` who has stood still for 0.4 s (~people), so
     a click on where they are now still finds them when it reaches the station."""
     import rospy
-    from std_msgs.msg import String
+    from person_following.msg import People
 
     got: deque[tuple[float, dict[int, list]]] = deque(maxlen=100)
 
-    def on_people(m: String) -> None:
-        people = json.loads(m.data)["people"]
-        got.append((time.monotonic(), {p["track_id"]: p["box"] for p in people if "track_id" in p}))
+    def on_people(m: People) -> None:
+        boxes = {p.track_id: list(p.box_tlwh) for p in m.people if p.track_id >= 0}
+        got.append((time.monotonic(), boxes))
 
     def standing() -> dict | None:
         if not got:
@@ -133,7 +133,7 @@ def _standing_person(not_id: int) -> dict:
                 return {"track_id": track_id, "box": box}
         return None
 
-    sub = rospy.Subscriber("/people_and_distance/people", String, on_people)
+    sub = rospy.Subscriber("/people_and_distance/people", People, on_people)
     try:
         return wait_for(standing, 30)
     finally:
@@ -141,13 +141,13 @@ def _standing_person(not_id: int) -> dict:
 
 
 def test_clicking_a_person_makes_that_track_the_target(chain: Chain, page) -> None:  # noqa: ANN001
+    from person_following.msg import TargetState
     from selenium.webdriver.common.action_chains import ActionChains
-    from std_msgs.msg import String
 
-    states = Recorder("/people_and_distance/target_state", String)
+    states = Recorder("/people_and_distance/target_state", TargetState)
     try:
         wait_for(lambda: states.since(0), 10)
-        current = json.loads(states.since(0)[-1].data)["id"]
+        current = states.since(0)[-1].target_id
         img = page.find_element("id", "video")
         natural_w, shown_w = page.execute_script(
             "const i = arguments[0]; return [i.naturalWidth, i.clientWidth];", img
@@ -169,7 +169,7 @@ def test_clicking_a_person_makes_that_track_the_target(chain: Chain, page) -> No
             try:
                 wait_for(
                     lambda tid=person["track_id"], t0=t0: any(
-                        json.loads(m.data)["id"] == tid for m in states.since(t0)
+                        m.target_id == tid for m in states.since(t0)
                     ),
                     5,
                 )

@@ -10,7 +10,6 @@ Bags play at half speed so the node, on a slow test machine, still sees most fra
 
 from __future__ import annotations
 
-import json
 import threading
 import time
 from pathlib import Path
@@ -20,9 +19,11 @@ import rosgraph
 import rospy
 from conftest import ROOT, wait_for
 from geometry_msgs.msg import TwistStamped
+from person_following.msg import People, TargetState
+from person_following.sim.metrics import people_dict, state_dict
 from person_following.tools.evaluate import best_match
 from rostools import truth_by_stamp
-from std_msgs.msg import Int32, String
+from std_msgs.msg import Int32
 
 pytestmark = pytest.mark.ros
 BAGS = ROOT / "bags"
@@ -41,9 +42,9 @@ class JsonRecorder:
         self.sub = rospy.Subscriber(topic, cls, self._cb, queue_size=200)
 
     def _cb(self, msg) -> None:
-        if isinstance(msg, String):
-            data = json.loads(msg.data)
-            stamp = int(data["stamp_ns"])
+        if isinstance(msg, (TargetState, People)):
+            data = state_dict(msg) if isinstance(msg, TargetState) else people_dict(msg)
+            stamp = data["stamp_ns"]
         else:
             data, stamp = msg, msg.header.stamp.to_nsec()
         with self.lock:
@@ -60,8 +61,8 @@ class JsonRecorder:
 @pytest.fixture
 def recorders():
     recs = {
-        "state": JsonRecorder(f"{NODE}/target_state", String),
-        "people": JsonRecorder(f"{NODE}/people", String),
+        "state": JsonRecorder(f"{NODE}/target_state", TargetState),
+        "people": JsonRecorder(f"{NODE}/people", People),
         "cmd": JsonRecorder(f"{NODE}/cmd_stamped", TwistStamped),
     }
     yield recs

@@ -26,6 +26,7 @@ RANK = {
     "pipeline": 4,
     "params": 5,
     "annotate": 5,
+    "messages": 5,
     "node": 6,
     "testing": 7,
     "tools": 8,

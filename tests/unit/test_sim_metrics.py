@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
+import numpy as np
 import pytest
 from person_following.boxes import iou_tlwh as iou
 from person_following.sim.metrics import (
@@ -165,9 +167,13 @@ def test_node_frames_join_the_followed_box_from_people() -> None:
 def write_bag(path, truth, nodes, info) -> None:
     """The topics follow_sim and the follower publish, as `rosbag record` would keep them."""
     from rosbags.rosbag1 import Writer
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.ROS1_NOETIC)
+    msg_dir = Path(__file__).resolve().parents[2] / "catkin_ws/src/person_following/msg"
+    for name in ("Person", "People", "TargetState"):
+        text = (msg_dir / f"{name}.msg").read_text()
+        store.register(get_types_from_msg(text, f"person_following/msg/{name}"))
     T = store.types
     with Writer(path) as w:
         conns = {
@@ -177,8 +183,8 @@ def write_bag(path, truth, nodes, info) -> None:
                 ("/sim/people", "geometry_msgs/msg/PoseArray"),
                 ("/sim/people_info", "std_msgs/msg/String"),
                 ("/sim/info", "std_msgs/msg/String"),
-                ("/people_and_distance/target_state", "std_msgs/msg/String"),
-                ("/people_and_distance/people", "std_msgs/msg/String"),
+                ("/people_and_distance/target_state", "person_following/msg/TargetState"),
+                ("/people_and_distance/people", "person_following/msg/People"),
             )
         }
 
@@ -228,16 +234,25 @@ def write_bag(path, truth, nodes, info) -> None:
             ns = round(n.t_s * 1e9)
             put(
                 "/people_and_distance/target_state",
-                String(data=json.dumps({"id": 3, "state": n.state, "stamp_ns": ns})),
+                T["person_following/msg/TargetState"](
+                    header=header(ns), target_id=3, state=n.state, safety=""
+                ),
                 ns,
+            )
+            person = T["person_following/msg/Person"](
+                track_id=3,
+                box_tlwh=np.array(n.box_tlwh, np.float32),
+                score=0.9,
+                distance_m=1.5,
+                lateral_m=0.0,
+                region="middle",
+                range_cue="box",
+                is_target=True,
+                position=T["geometry_msgs/msg/Point"](x=1.5, y=0.0, z=1.4),
             )
             put(
                 "/people_and_distance/people",
-                String(
-                    data=json.dumps(
-                        {"stamp_ns": ns, "people": [{"box": list(n.box_tlwh), "track_id": 3}]}
-                    )
-                ),
+                T["person_following/msg/People"](header=header(ns), people=[person]),
                 ns,
             )
 

@@ -20,8 +20,11 @@ sync_timeout_s: 6.0
 reconnect_period_s: 1.0
 # frame_id of /odom (the fixed odometry frame).
 odom_frame: odom
-# child_frame_id of /odom (the robot body frame).
+# child_frame_id of /odom (the robot body frame: the floor below the wheel-axle midpoint).
 base_frame: base_link
+# true: broadcast TF odom_frame -> base_frame from the same pose and stamp as each /odom
+# message (turn off when something else, e.g. a localisation filter, broadcasts it).
+publish_tf: true
 # Distance between the two drive wheels' contact points, m (2 x the firmware's
 # wheel offset from the centre; a unit test checks it against arduino/navbot/config.h).
 track_width_m: 0.215

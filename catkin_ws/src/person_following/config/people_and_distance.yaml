@@ -44,7 +44,12 @@ second_pass: zoom           # ssdlite only: a second look that only adds (or res
 # --- distance: d* = w*f/Bx (paper Eq. 5) ---
 calibration: ""             # calibration YAML written by `calibrate`; "" = the detector's own:
                             # config/calibration.yaml (yolo), config/calibration_<detector>.yaml
-focal_length_px: 0.0        # > 0 overrides the calibration file's value
+focal_length_px: 0.0        # > 0 overrides the calibration file's value (and camera_info_url's)
+camera_info_url: ""         # the camera_info YAML cameracalibrator.py writes (file:///path or a path):
+                            # its fx replaces the calibration file's focal length (the person width
+                            # stays the calibration's); with camera set, its CameraInfo also goes out
+                            # beside the republished frames. "" = the calibration's (Eq. 4).
+                            # Missing, unreadable or no focal length: the node stops, naming the file
 person_width_m: 0.0         # > 0 overrides the calibration file's person width
 pose_width: false           # true = the target's width from her keypoints (MediaPipe pose, in her box):
                             # arms out or held objects do not widen it (posewidth.py); costs ~17-25 ms
@@ -127,6 +132,15 @@ robot_speed_topic: /odom    # nav_msgs/Odometry whose twist.linear.x is the robo
 
 # --- output ---
 annotate: true              # draw ~annotated (only while it has subscribers)
+marker_lifetime_s: 0.5      # ~markers (visualization_msgs/MarkerArray) vanish this long after their frame
+
+# --- where the camera sits on the robot: the static TF base_frame -> camera_frame -> camera_optical_frame
+# (REP 103), from camera_height_m above and these; ~target, ~people and ~markers are in base_frame ---
+base_frame: base_link       # the robot's body frame (navbot's ~base_frame): the floor below the wheel axle
+camera_frame: camera_link   # the camera's body frame (x forward along the optical axis, z up)
+camera_optical_frame: camera_optical_frame  # z forward, x right, y down: the frames' and CameraInfo's frame_id
+camera_forward_m: 0.0       # the lens ahead of the wheel axle, m (|x| <= 2)
+camera_pitch_deg: 0.0       # the optical axis below the horizontal, degrees (positive down, |x| <= 60)
 
 # --- operator station inputs (/estop, /operator/mode, /operator/cmd_vel; see arbitration.py) ---
 manual_timeout_s: 0.3       # a manual command older than this gives up its priority (a dead-man: in

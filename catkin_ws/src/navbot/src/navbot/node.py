@@ -14,6 +14,8 @@
 * ``/odom`` (nav_msgs/Odometry) is integrated from the device's ``speed`` publication
   (geometry_msgs/Vector3Stamped: x left, y right wheel m/s, stamped by the device); a
   sample with an impossible speed (corruption that passed the checksum) is dropped.
+  With ``~publish_tf`` (default on) the same pose goes out on TF as ``~odom_frame`` ->
+  ``~base_frame``, with the /odom message's stamp (as diff_drive_controller does).
 * The serial port is reopened every ``reconnect_period_s`` while it is missing or failing.
   On shutdown a zero Twist and then the tx-stop frame are sent.
 """
@@ -30,8 +32,9 @@ from typing import Any
 import genpy
 import rospy
 import serial
+import tf2_ros
 import yaml
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry as OdometryMsg
 from roslib.message import get_message_class
 from std_msgs.msg import Bool
@@ -95,6 +98,7 @@ class NodeConfig:
     reconnect_period_s: float
     odom_frame: str
     base_frame: str
+    publish_tf: bool
     track_width_m: float
     max_wheel_speed_mps: float
     cmd_timeout_s: float
@@ -118,6 +122,14 @@ def _name(name: str, value: Any) -> str:
     return value
 
 
+def _flag(name: str, value: Any) -> bool:
+    if isinstance(value, str) and value.lower() in ("true", "false"):
+        return value.lower() == "true"
+    if not isinstance(value, bool):
+        raise ConfigError(f"~{name} must be true or false, got {value!r}")
+    return value
+
+
 def _optional_name(name: str, value: Any) -> str:
     if not isinstance(value, str):
         raise ConfigError(f'~{name} must be a string ("" = off), got {value!r}')
@@ -138,6 +150,7 @@ def validate(raw: dict[str, Any]) -> NodeConfig:
         reconnect_period_s=_positive_number("reconnect_period_s", raw["reconnect_period_s"]),
         odom_frame=_name("odom_frame", raw["odom_frame"]),
         base_frame=_name("base_frame", raw["base_frame"]),
+        publish_tf=_flag("publish_tf", raw["publish_tf"]),
         track_width_m=_positive_number("track_width_m", raw["track_width_m"]),
         max_wheel_speed_mps=_positive_number("max_wheel_speed_mps", raw["max_wheel_speed_mps"]),
         cmd_timeout_s=_positive_number("cmd_timeout_s", raw["cmd_timeout_s"]),
@@ -186,6 +199,19 @@ def _param_response(value: Any) -> tuple[tuple, tuple, tuple] | None:
     return None
 
 
+def odom_transform(odom: OdometryMsg) -> TransformStamped:
+    """The TF of an /odom message: its frame -> its child frame, its pose, its stamp."""
+    out = TransformStamped()
+    out.header = odom.header
+    out.child_frame_id = odom.child_frame_id
+    position = odom.pose.pose.position
+    out.transform.translation.x = position.x
+    out.transform.translation.y = position.y
+    out.transform.translation.z = position.z
+    out.transform.rotation = odom.pose.pose.orientation
+    return out
+
+
 class NavbotBridge:
     """Owns the serial port, the host session and the ROS endpoints."""
 
@@ -210,6 +236,7 @@ class NavbotBridge:
             config.track_width_m, config.max_wheel_speed_mps, ODOM_MAX_DT_S
         )
         self._odom_pub = rospy.Publisher(ODOM_TOPIC, OdometryMsg, queue_size=PUBLISHER_QUEUE_SIZE)
+        self._tf = tf2_ros.TransformBroadcaster() if config.publish_tf else None
         self._cmd_sub = rospy.Subscriber(CMD_VEL_TOPIC, Twist, self._on_cmd_vel, queue_size=1)
         self._estop_sub = rospy.Subscriber(ESTOP_TOPIC, Bool, self._on_estop, queue_size=4)
         # The newest camera frame stamp the controller has answered (~frame_stamp_topic):
@@ -366,6 +393,8 @@ class NavbotBridge:
         odom.twist.twist.linear.x = pose.v_mps
         odom.twist.twist.angular.z = pose.w_rps
         self._odom_pub.publish(odom)
+        if self._tf is not None:
+            self._tf.sendTransform(odom_transform(odom))
         return True
 
     def _on_device_log(self, level: int, text: str) -> None:

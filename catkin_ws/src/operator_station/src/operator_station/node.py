@@ -12,7 +12,6 @@ detector draws nothing for nobody.
 
 from __future__ import annotations
 
-import json
 import secrets
 import threading
 import time
@@ -26,6 +25,7 @@ from navbot.ratelog import RateLimitedLog
 from navbot.rosparams import private_params
 from person_following.control.arbitration import OPERATOR_CMD_TOPIC, OPERATOR_MODE_TOPIC
 from person_following.io.frames import FrameError, decode_raw
+from person_following.msg import People, TargetState
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool, Empty, Int32, String
 from tornado.httpserver import HTTPServer
@@ -121,26 +121,25 @@ def read_config() -> OperatorConfig:
 
 
 def _subscribe_telemetry(cfg: OperatorConfig, tel: Telemetry) -> None:
-    def on_state(msg: String) -> None:
-        try:
-            tel.target_state(json.loads(msg.data))
-        except (json.JSONDecodeError, TypeError, ValueError, AttributeError):
-            FAULTS("bad_target_state", "operator_station: unreadable ~target_state")
+    def on_state(msg: TargetState) -> None:
+        tel.target_state({"id": msg.target_id, "state": msg.state})
 
-    def on_people(msg: String) -> None:
-        try:
-            people = json.loads(msg.data).get("people", [])
-        except (json.JSONDecodeError, AttributeError):
-            FAULTS("bad_people", "operator_station: unreadable ~people")
-            return
-        tel.set_people(people if isinstance(people, list) else [])
+    def on_people(msg: People) -> None:
+        # The page's click-to-follow needs each track's box; the browser gets JSON.
+        tel.set_people(
+            [
+                {"track_id": p.track_id, "box": [float(v) for v in p.box_tlwh]}
+                for p in msg.people
+                if p.track_id >= 0
+            ]
+        )
 
     def on_frame(msg: TwistStamped) -> None:
         tel.frame(time.monotonic(), (rospy.Time.now() - msg.header.stamp).to_sec())
 
     f = cfg.follower
-    rospy.Subscriber(f + "/target_state", String, on_state, queue_size=4)
-    rospy.Subscriber(f + "/people", String, on_people, queue_size=1)
+    rospy.Subscriber(f + "/target_state", TargetState, on_state, queue_size=4)
+    rospy.Subscriber(f + "/people", People, on_people, queue_size=1)
     rospy.Subscriber(f + "/cmd_stamped", TwistStamped, on_frame, queue_size=10)
     rospy.Subscriber(
         f + "/target",

@@ -18,20 +18,24 @@ in place (navbot.masterwatch). Repeated fault lines are rate-limited per reason.
 The operator station's ``/estop`` (std_msgs/Bool lock), ``/operator/mode`` (String) and
 ``/operator/cmd_vel`` (Twist) are inputs of an arbiter (arbitration.py: e-stop > manual
 > following) between the follower and /cmd_vel, so this node stays its only publisher.
-``~target_state`` (std_msgs/String, JSON {"id", "state", "stamp_ns"}) is
-published for every processed frame; ``~people`` (JSON) lists the tracks in
-view with their ids, for an operator to pick one to ``~select``.
+``~target_state`` (person_following/TargetState) is published for every processed frame;
+``~people`` (person_following/People) lists everyone in view with their track ids, for an
+operator to pick one to ``~select``, and ``~markers`` (visualization_msgs/MarkerArray) draws
+them. Their positions, and ``~target``, are in ``~base_frame``: each person's point in the
+camera's optical frame moved there by tf2 through the static transforms this node
+broadcasts from the ``~camera_*`` parameters (messages.py, io/mount.py).
 """
 
 from __future__ import annotations
 
-import json
 import math
 import threading
 import time
 from collections import deque
 
 import rospy
+import tf2_geometry_msgs
+import tf2_ros
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from navbot import masterwatch
@@ -42,6 +46,7 @@ from navbot.ratelog import RateLimitedLog, reason_of
 from navbot.rosparams import private_params
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Bool, Empty, Int32, String
+from visualization_msgs.msg import MarkerArray
 
 from person_following.control.arbitration import (
     OPERATOR_CMD_TOPIC,
@@ -54,14 +59,16 @@ from person_following.control.command import STOP, Command
 from person_following.control.follow import RobotTravel
 from person_following.io.camera_node import JpegPublisher
 from person_following.io.frames import FrameError, decode_compressed, decode_raw
+from person_following.io.mount import camera_transforms
 from person_following.io.source import CameraSource, SourceError
 from person_following.io.staleness import FrameDelay
+from person_following.msg import People, TargetState
 from person_following.ranging.posewidth import width_source
 
-from . import params
+from . import messages, params
 from .annotate import annotate
 from .detection import DetectorError, make_detector
-from .pipeline import FrameResult
+from .pipeline import FrameResult, Person
 
 NODE_NAME = "people_and_distance"
 CAMERA_JPEG_QUALITY = 90  # republished camera frames: near-lossless, ~50 KB at 640x480
@@ -101,7 +108,9 @@ def twist(cmd: Command) -> Twist:
 class PeopleAndDistance:
     def __init__(self, p: dict) -> None:
         self.p = p
-        self.calibration = params.calibration(p)
+        self.camera_info = params.camera_info(p)
+        self.calibration = params.calibration(p, self.camera_info)
+        self._broadcast_camera_pose()
         self.detector = make_detector(params.detector_config(p))
         self.pipeline = params.pipeline(p, self.detector, self.calibration)
         self.regions = self.pipeline.regions.cfg  # drawn on ~annotated
@@ -109,8 +118,9 @@ class PeopleAndDistance:
         self.arbiter = Arbiter(p["manual_timeout_s"])
         self._subscribe_operator()
         self.target_pub = rospy.Publisher("~target", PointStamped, queue_size=1)
-        self.state_pub = rospy.Publisher("~target_state", String, queue_size=10)
-        self.people_pub = rospy.Publisher("~people", String, queue_size=1)
+        self.state_pub = rospy.Publisher("~target_state", TargetState, queue_size=10)
+        self.people_pub = rospy.Publisher("~people", People, queue_size=1)
+        self.markers_pub = rospy.Publisher("~markers", MarkerArray, queue_size=1)
         self._requests: deque[tuple[str, int]] = deque(maxlen=MAX_PENDING_REQUESTS)
         self._requests_lock = threading.Lock()
         self._last_state = ("", -1)
@@ -150,7 +160,9 @@ class PeopleAndDistance:
             self._camera.start()
             # The frames read from the camera go out on image_topic too (while someone
             # listens), so `rosbag record` of a robot run replays through this node as is.
-            self.camera_pub = JpegPublisher(p["image_topic"], CAMERA_JPEG_QUALITY)
+            self.camera_pub = JpegPublisher(
+                p["image_topic"], CAMERA_JPEG_QUALITY, p["camera_optical_frame"], self.camera_info
+            )
             source = f"camera {p['camera']!r} (republished on {p['image_topic']})"
         else:
             topic = p["image_topic"]
@@ -164,17 +176,44 @@ class PeopleAndDistance:
             )
             source = f"topic {topic} ({'CompressedImage' if compressed else 'Image'})"
         rospy.loginfo(
-            "people_and_distance: %s, %s, %s controller, f=%.1f px, person width %.3f m "
+            "people_and_distance: %s, %s, %s controller, f=%.1f px (%s), person width %.3f m "
             "(width from %s), regions %.0f/%.0f px",
             source,
             self.detector.backend,
             p["controller"],
             self.calibration.focal_length_px,
+            "~focal_length_px"
+            if p["focal_length_px"]
+            else f"camera_info {p['camera_info_url']}"
+            if self.camera_info is not None
+            else "the calibration's Eq. 4",
             self.calibration.person_width_m,
             width_source(self.pipeline.target_width),
             self.regions.left_bound_px,
             self.regions.right_bound_px,
         )
+
+    def _broadcast_camera_pose(self) -> None:
+        """The camera's static transforms on /tf_static, and in this node's own tf2 buffer,
+        which moves the people from the optical frame to ~base_frame."""
+        stamp = rospy.Time.now()
+        transforms = camera_transforms(params.camera_mount(self.p))
+        for t in transforms:
+            t.header.stamp = stamp
+        self._static_tf = tf2_ros.StaticTransformBroadcaster()
+        self._static_tf.sendTransform(transforms)
+        buffer = tf2_ros.Buffer()
+        for t in transforms:
+            buffer.set_transform_static(t, NODE_NAME)
+        self._to_base = buffer.lookup_transform(
+            self.p["base_frame"], self.p["camera_optical_frame"], rospy.Time(0)
+        )
+
+    def in_base(self, person: Person) -> PointStamped:
+        """Her point (messages.optical_point) in ~base_frame, by tf2."""
+        point = PointStamped(point=messages.optical_point(person))
+        point.header.frame_id = self.p["camera_optical_frame"]
+        return tf2_geometry_msgs.do_transform_point(point, self._to_base)
 
     # --- the loop -----------------------------------------------------------------
     def spin(self) -> None:
@@ -245,13 +284,7 @@ class PeopleAndDistance:
         if self._camera is not None and self.camera_pub.has_subscribers():
             self.camera_pub.publish(frame, stamp)
         self.publish_target_state(result, stamp)
-        if result.target is not None:
-            point = PointStamped()
-            point.header.stamp = stamp
-            point.header.frame_id = "base_link"
-            point.point.x = result.target.distance_m
-            point.point.y = result.target.lateral_m
-            self.target_pub.publish(point)
+        self.publish_people(result, stamp)
         if self.p["annotate"] and self.annotated_pub.get_num_connections() > 0:
             self.publish_annotated(frame, result, stamp)
         self.log_change(result)
@@ -314,20 +347,45 @@ class PeopleAndDistance:
         if stamp is not None:
             msg = TwistStamped(twist=twist(cmd))
             msg.header.stamp = stamp
-            msg.header.frame_id = "base_link"
+            msg.header.frame_id = self.p["base_frame"]
             self.cmd_stamped_pub.publish(msg)
         self.cmd_pub.publish(twist(self.arbiter.select(cmd, time.monotonic()).command))
 
-    def publish_target_state(self, result: FrameResult, stamp: rospy.Time) -> None:
-        stamp_ns = stamp.to_nsec()
-        state = {"id": result.target_id, "state": result.target_state, "stamp_ns": stamp_ns}
-        state["safety"] = result.command.safety  # "" | slow | stop: someone in the path
-        self.state_pub.publish(String(data=json.dumps(state)))
-        if self.people_pub.get_num_connections() > 0:
-            people = [p.as_json() for p in result.people]
-            self.people_pub.publish(
-                String(data=json.dumps({"stamp_ns": stamp_ns, "people": people}))
+    def publish_people(self, result: FrameResult, stamp: rospy.Time) -> None:
+        """~target, ~people and ~markers, in ~base_frame (each only while someone listens,
+        but ~target, which the operator station's distance readout follows)."""
+        base = self.p["base_frame"]
+        want_people = self.people_pub.get_num_connections() > 0
+        want_markers = self.markers_pub.get_num_connections() > 0
+        if result.target is None and not (want_people or want_markers):
+            return
+        people = []
+        for person in result.people:
+            point = self.in_base(person)
+            is_target = person is result.target
+            if is_target:
+                point.header.stamp = stamp
+                self.target_pub.publish(point)
+            people.append(messages.person_msg(person, point.point, is_target))
+        if want_people:
+            msg = People(people=people)
+            msg.header.stamp, msg.header.frame_id = stamp, base
+            self.people_pub.publish(msg)
+        if want_markers:
+            markers = messages.person_markers(
+                people,
+                self.calibration.person_width_m,
+                self.p["safety_person_height_m"],
+                self.p["marker_lifetime_s"],
             )
+            for m in markers:
+                m.header.stamp, m.header.frame_id = stamp, base
+            self.markers_pub.publish(MarkerArray(markers=markers))
+
+    def publish_target_state(self, result: FrameResult, stamp: rospy.Time) -> None:
+        state = messages.target_state(result)
+        state.header.stamp, state.header.frame_id = stamp, self.p["base_frame"]
+        self.state_pub.publish(state)
         if (result.target_state, result.target_id) != self._last_state:
             rospy.loginfo(
                 "people_and_distance: target %d %s", result.target_id, result.target_state
@@ -357,7 +415,7 @@ class PeopleAndDistance:
             data=img.tobytes(),
         )
         msg.header.stamp = stamp
-        msg.header.frame_id = "camera"
+        msg.header.frame_id = self.p["camera_optical_frame"]
         self.annotated_pub.publish(msg)
 
     def log_change(self, result: FrameResult) -> None:
@@ -397,7 +455,7 @@ def main() -> int:
     try:
         p = read_params()
         node = PeopleAndDistance(p)
-    except (params.ParamError, DetectorError, SourceError) as exc:
+    except (params.ParamError, DetectorError, SourceError, tf2_ros.TransformException) as exc:
         rospy.logfatal("people_and_distance: %s", exc)
         # A stopped robot is the safe answer to a bad set-up.
         rospy.Publisher("/cmd_vel", Twist, queue_size=1, latch=True).publish(twist(STOP))

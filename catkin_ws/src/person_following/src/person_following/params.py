@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from sensor_msgs.msg import CameraInfo
 
 from person_following.control.command import ControlError
 from person_following.control.follow import DistanceFilterConfig
@@ -18,6 +19,8 @@ from person_following.control.proportional import ProportionalConfig, Proportion
 from person_following.control.regions import RegionConfig, RegionController
 from person_following.control.safety import SafetyConfig
 from person_following.control.search import SearchConfig
+from person_following.io import camera_info as camera_info_file
+from person_following.io.mount import CameraMount
 from person_following.ranging.distance import Calibration, CalibrationError
 from person_following.ranging.posewidth import PoseWidthError, SilhouetteWidth, TargetWidth
 from person_following.tracking.target import TargetConfig
@@ -51,6 +54,10 @@ MAX_THREADS = 64
 """More inference threads than this is a typo, not a machine."""
 MAX_STALE_TIMEOUT_S = 10.0
 """A longer frame timeout would keep a stale command alive: refused."""
+MAX_CAMERA_FORWARD_M = 2.0
+"""A lens farther than this from the wheel axle is a typo, not a robot."""
+MAX_CAMERA_PITCH_DEG = 60.0
+"""A camera tipped more than this sees the floor or the ceiling, not people."""
 
 
 def _named(exc: Exception) -> ParamError:
@@ -142,10 +149,41 @@ def default_calibration(detector: str) -> Path:
     return CONFIG_DIR / f"calibration_{detector}.yaml"
 
 
-def calibration(p: dict[str, Any]) -> Calibration:
+def camera_info(p: dict[str, Any]) -> CameraInfo | None:
+    """The CameraInfo of ~camera_info_url, None without one; ParamError naming the file."""
+    if not p["camera_info_url"]:
+        return None
+    try:
+        return camera_info_file.load(p["camera_info_url"])
+    except camera_info_file.CameraInfoError as exc:
+        raise ParamError(str(exc)) from None
+
+
+def camera_mount(p: dict[str, Any]) -> CameraMount:
+    return CameraMount(
+        base_frame=p["base_frame"],
+        camera_frame=p["camera_frame"],
+        optical_frame=p["camera_optical_frame"],
+        height_m=p["camera_height_m"],
+        forward_m=p["camera_forward_m"],
+        pitch_deg=p["camera_pitch_deg"],
+    )
+
+
+def calibration(p: dict[str, Any], info: CameraInfo | None = None) -> Calibration:
+    """The calibration file's Eq. 4 calibration; with ``info`` (~camera_info_url), its
+    focal length and image size in place of the file's; ~focal_length_px and
+    ~person_width_m over both."""
     path = Path(p["calibration"]) if p["calibration"] else default_calibration(p["detector"])
     try:
         cal = Calibration.load(path)
+        if info is not None:
+            cal = replace(
+                cal,
+                focal_length_px=camera_info_file.focal_length_px(info),
+                image_width_px=info.width,
+                image_height_px=info.height,
+            )
         if p["focal_length_px"] or p["person_width_m"]:
             cal = replace(
                 cal,
@@ -374,6 +412,24 @@ def validate(p: dict[str, Any]) -> None:
     if not 0.0 < p["lock_min_distance_m"] <= p["lock_max_distance_m"]:
         raise ParamError(
             "parameters ~lock_min_distance_m/~lock_max_distance_m: need 0 < min <= max"
+        )
+    for name in ("base_frame", "camera_frame", "camera_optical_frame"):
+        if not p[name].strip():
+            raise ParamError(f"parameter ~{name} must be a frame name, got {p[name]!r}")
+    if abs(p["camera_forward_m"]) > MAX_CAMERA_FORWARD_M:
+        raise ParamError(
+            f"parameter ~camera_forward_m must be within +-{MAX_CAMERA_FORWARD_M:g} m, "
+            f"got {p['camera_forward_m']}"
+        )
+    if abs(p["camera_pitch_deg"]) > MAX_CAMERA_PITCH_DEG:
+        raise ParamError(
+            f"parameter ~camera_pitch_deg must be within +-{MAX_CAMERA_PITCH_DEG:g} degrees, "
+            f"got {p['camera_pitch_deg']}"
+        )
+    if not 0 < p["marker_lifetime_s"] <= MAX_STALE_TIMEOUT_S:
+        raise ParamError(
+            f"parameter ~marker_lifetime_s must be in (0, {MAX_STALE_TIMEOUT_S:g}], "
+            f"got {p['marker_lifetime_s']}"
         )
     if p["camera_width_px"] <= 0 or p["camera_height_px"] <= 0:
         raise ParamError("parameters ~camera_width_px/~camera_height_px must be > 0")

@@ -42,6 +42,10 @@ from person_following.tracking.tracker import Track, Tracker, TrackerConfig
 
 from .detection import Detection, Detector
 
+RANGE_CUE_BOX = "box"
+"""Person.range_cue of a distance from the detector's box width (everyone but the target,
+and the target without a silhouette or keypoint width)."""
+
 
 @dataclass(frozen=True)
 class Person:
@@ -52,6 +56,7 @@ class Person:
     lateral_m: float  # left of the optical axis positive
     region: str
     track_id: int = -1
+    range_cue: str = RANGE_CUE_BOX  # what Eq. 5's width came from: box | silhouette | keypoints
 
     def as_json(self, command: Command | None = None) -> dict:
         out = {
@@ -59,6 +64,7 @@ class Person:
             "score": round(self.detection.score, 3),
             "distance_m": round(self.distance_m, 3),
             "region": self.region,
+            "range_cue": self.range_cue,
         }
         if self.track_id >= 0:
             out["track_id"] = self.track_id
@@ -156,7 +162,12 @@ class Pipeline:
         return self._person(detection, self._raw_m(detection), image_width_px)
 
     def _person(
-        self, detection: Detection, distance_m: float, image_width_px: int, track_id: int = -1
+        self,
+        detection: Detection,
+        distance_m: float,
+        image_width_px: int,
+        track_id: int = -1,
+        range_cue: str = RANGE_CUE_BOX,
     ) -> Person:
         return Person(
             detection=detection,
@@ -166,6 +177,7 @@ class Pipeline:
             ),
             region=self.regions.region(detection.center_x),
             track_id=track_id,
+            range_cue=range_cue,
         )
 
     def choose(self, people: list[Person]) -> Person | None:
@@ -304,7 +316,8 @@ class Pipeline:
                     else None
                 )
                 d = self.distance.update(box, height_px, stamp_s, robot_speed_mps, width_px, pose_w)
-                target = self._person(t.detection, d, width_px, t.track_id)
+                cue = self.target_width.cue if pose_w is not None else RANGE_CUE_BOX
+                target = self._person(t.detection, d, width_px, t.track_id, cue)
                 people.append(target)
             else:
                 people.append(

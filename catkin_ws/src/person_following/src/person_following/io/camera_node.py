@@ -17,8 +17,9 @@ import rospy
 from navbot import masterwatch
 from navbot.ratelog import RateLimitedLog
 from navbot.rosparams import private_params
-from sensor_msgs.msg import CompressedImage
+from sensor_msgs.msg import CameraInfo, CompressedImage
 
+from person_following.io import camera_info
 from person_following.io.frames import FrameError, encode_jpeg
 from person_following.io.source import (
     CameraSource,
@@ -32,14 +33,27 @@ NODE_NAME = "camera"
 
 
 class JpegPublisher:
-    """Publishes BGR frames as JPEG CompressedImage on ``topic``."""
+    """Publishes BGR frames as JPEG CompressedImage on ``topic``, and ``info`` (if any) as
+    CameraInfo beside each (camera_info.topic_beside), with the frame's stamp and frame_id."""
 
-    def __init__(self, topic: str, quality: int, frame_id: str = "camera") -> None:
+    def __init__(
+        self,
+        topic: str,
+        quality: int,
+        frame_id: str = "camera_optical_frame",
+        info: CameraInfo | None = None,
+    ) -> None:
         self.quality = quality
         self.frame_id = frame_id
         # queue_size 1: a slow subscriber (or a link that is down) gets the newest frame
         # when it is back, not a backlog of old ones.
         self.pub = rospy.Publisher(topic, CompressedImage, queue_size=1)
+        self.info = info
+        self.info_pub = (
+            rospy.Publisher(camera_info.topic_beside(topic), CameraInfo, queue_size=1)
+            if info is not None
+            else None
+        )
         self.bytes_sent = 0
         self.faults = RateLimitedLog(rospy.logwarn)
 
@@ -58,6 +72,9 @@ class JpegPublisher:
         msg.header.frame_id = self.frame_id
         self.pub.publish(msg)
         self.bytes_sent += len(data)
+        if self.info_pub is not None:
+            self.info.header = msg.header
+            self.info_pub.publish(self.info)
 
 
 def read_config():  # noqa: ANN201 - source.CameraConfig
@@ -69,11 +86,18 @@ def main() -> int:
     rospy.init_node(NODE_NAME)
     try:
         cfg = read_config()
-    except SourceError as exc:
+        info = camera_info.load(cfg.camera_info_url) if cfg.camera_info_url else None
+        if info is not None and (info.width, info.height) != (cfg.width_px, cfg.height_px):
+            raise SourceError(
+                f"parameter ~camera_info_url: {cfg.camera_info_url} is for "
+                f"{info.width}x{info.height} images, ~width_px/~height_px are "
+                f"{cfg.width_px}x{cfg.height_px}"
+            )
+    except (SourceError, camera_info.CameraInfoError) as exc:
         rospy.logfatal("camera: %s", exc)
         return 2
     rospy.loginfo("camera: parameters %s", cfg)
-    out = JpegPublisher(cfg.topic, cfg.jpeg_quality, cfg.frame_id)
+    out = JpegPublisher(cfg.topic, cfg.jpeg_quality, cfg.frame_id, info)
 
     def on_frame(frame: np.ndarray) -> None:
         stamp = rospy.Time.now()  # when it was read, on this host's clock

@@ -58,6 +58,7 @@ class CameraConfig:
     jpeg_quality: int
     topic: str
     frame_id: str
+    camera_info_url: str  # "" = no CameraInfo
 
 
 def camera_defaults(path: Path = CAMERA_DEFAULTS_FILE) -> dict[str, Any]:
@@ -107,6 +108,7 @@ def camera_config(given: dict[str, Any]) -> CameraConfig:
         jpeg_quality=_int("jpeg_quality", p["jpeg_quality"], 1, 100),
         topic=p["topic"],
         frame_id=p["frame_id"],
+        camera_info_url=str(p["camera_info_url"]).strip(),
     )
 
 

@@ -275,6 +275,8 @@ class TargetWidth:
     failure: that frame is one without keypoints, and ``state.last_reason`` says why.
     """
 
+    cue = "keypoints"  # the Person.range_cue of a distance from this width
+
     def __init__(
         self,
         landmarker: PoseLandmarker,
@@ -319,6 +321,8 @@ class SilhouetteWidth:
     Where the network fails or finds no silhouette, the box width; ``last_reason`` says
     why. reset() on a new target.
     """
+
+    cue = "silhouette"  # the Person.range_cue of a distance from this width
 
     def __init__(
         self,

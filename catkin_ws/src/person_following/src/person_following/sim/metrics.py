@@ -272,8 +272,36 @@ def compute(
 # --- offline: from a recorded bag ----------------------------------------------------------
 
 
+def stamp_ns(stamp: object) -> int:
+    """A header stamp in ns, from rospy's (secs, nsecs) or the rosbags reader's (sec, nanosec)."""
+    if hasattr(stamp, "secs"):
+        return int(stamp.secs) * 10**9 + int(stamp.nsecs)
+    return int(stamp.sec) * 10**9 + int(stamp.nanosec)
+
+
+def state_dict(msg: object) -> dict:
+    """A person_following/TargetState (live or from a bag) as node_frame reads it."""
+    return {
+        "stamp_ns": stamp_ns(msg.header.stamp),
+        "id": int(msg.target_id),
+        "state": str(msg.state),
+        "safety": str(msg.safety),
+    }
+
+
+def people_dict(msg: object) -> dict:
+    """A person_following/People (live or from a bag) as node_frame reads it."""
+    return {
+        "stamp_ns": stamp_ns(msg.header.stamp),
+        "people": [
+            {"track_id": int(p.track_id), "box": [float(v) for v in p.box_tlwh]} for p in msg.people
+        ],
+    }
+
+
 def node_frame(state: dict, people: dict | None) -> NodeFrame:
-    """A NodeFrame from the node's ~target_state JSON and its ~people JSON (same stamp)."""
+    """A NodeFrame from the node's ~target_state and ~people (same stamp), as dicts
+    (state_dict, people_dict)."""
     box = None
     if people is not None and state.get("state") == FOLLOWING:
         for p in people.get("people", []):
@@ -348,16 +376,18 @@ def load_bag(
                 elif topic == f"{sim_ns}/people":
                     ns = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
                     poses[ns] = [(p.position.x, p.position.y) for p in msg.poses]
+                elif topic == f"{node_name}/target_state":
+                    data = state_dict(msg)
+                    states[data["stamp_ns"]] = data
+                elif topic == f"{node_name}/people":
+                    data = people_dict(msg)
+                    node_people[data["stamp_ns"]] = data
                 else:
                     data = json.loads(msg.data)
                     if topic.endswith("/people_info"):
                         infos[data["stamp_ns"]] = data
-                    elif topic == f"{sim_ns}/info":
-                        run = data
-                    elif topic.endswith("/target_state"):
-                        states[data["stamp_ns"]] = data
                     else:
-                        node_people[data["stamp_ns"]] = data
+                        run = data
     except (OSError, KeyError, ValueError) as exc:
         raise MetricsError(f"cannot read {path}: {exc}") from None
     truth = [

@@ -26,6 +26,7 @@ import math
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 
 import cv2
 import rospy
@@ -35,13 +36,23 @@ from navbot.rosparams import private_params
 from sensor_msgs.msg import CompressedImage
 from std_msgs.msg import String
 
+from person_following.msg import People, TargetState
 from person_following.sim.scene import Camera, Cutout, Person, SceneError, SceneRenderer, load_cast
 
 from .. import params as follower_params
 from . import config as sim_config
 from . import scenarios
 from .backdrop import Panorama
-from .metrics import MetricsError, NodeFrame, PersonSample, TruthFrame, compute, node_frame
+from .metrics import (
+    MetricsError,
+    NodeFrame,
+    PersonSample,
+    TruthFrame,
+    compute,
+    node_frame,
+    people_dict,
+    state_dict,
+)
 from .plot import plot_run
 from .world import Anchors, WheelRobot, WorldError, drawable, in_view, people_at
 
@@ -118,11 +129,17 @@ class FollowSim:
         self.metrics_pub = rospy.Publisher("/sim/metrics", String, queue_size=1, latch=True)
         rospy.Subscriber(cfg.wheel_topic, Vector3Stamped, self._on_wheels, queue_size=20)
         rospy.Subscriber(
-            cfg.follow_node + "/target_state", String, self._keep(self._states), queue_size=50
+            cfg.follow_node + "/target_state",
+            TargetState,
+            self._keep(self._states, state_dict),
+            queue_size=50,
         )
         # Subscribing also makes the follower publish ~people (it does only when listened to).
         rospy.Subscriber(
-            cfg.follow_node + "/people", String, self._keep(self._node_people), queue_size=50
+            cfg.follow_node + "/people",
+            People,
+            self._keep(self._node_people, people_dict),
+            queue_size=50,
         )
 
     # --- callbacks: store only ---------------------------------------------------------
@@ -132,13 +149,10 @@ class FollowSim:
         with self._lock:
             self.robot.on_wheels(rospy.get_time(), msg.vector.x, msg.vector.y)
 
-    def _keep(self, store: OrderedDict):  # noqa: ANN202
-        def callback(msg: String) -> None:
-            try:
-                data = json.loads(msg.data)
-                stamp_ns = int(data["stamp_ns"])
-            except (ValueError, KeyError, TypeError):
-                return
+    def _keep(self, store: OrderedDict, as_dict: Callable[[object], dict]):  # noqa: ANN202
+        def callback(msg: object) -> None:
+            data = as_dict(msg)
+            stamp_ns = data["stamp_ns"]
             with self._lock:
                 store[stamp_ns] = data
                 while len(store) > self._limit:
