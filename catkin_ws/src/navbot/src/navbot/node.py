@@ -16,6 +16,8 @@
   sample with an impossible speed (corruption that passed the checksum) is dropped.
   With ``~publish_tf`` (default on) the same pose goes out on TF as ``~odom_frame`` ->
   ``~base_frame``, with the /odom message's stamp (as diff_drive_controller does).
+* ``/diagnostics`` (diagnostic_updater, 1 Hz): the serial link and the command path (holds,
+  the command timeout's trips, refused commands); levels in navbot.health.
 * The serial port is reopened every ``reconnect_period_s`` while it is missing or failing.
   On shutdown a zero Twist and then the tx-stop frame are sent.
 """
@@ -25,10 +27,12 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
+import diagnostic_updater
 import genpy
 import rospy
 import serial
@@ -39,7 +43,7 @@ from nav_msgs.msg import Odometry as OdometryMsg
 from roslib.message import get_message_class
 from std_msgs.msg import Bool
 
-from navbot import checks, masterwatch, odometry
+from navbot import checks, health, masterwatch, odometry
 from navbot.command import CommandGate, send_period_s
 from navbot.host import MAX_ENDPOINTS, Endpoint, RosserialHost
 from navbot.protocol import (
@@ -76,6 +80,8 @@ MASTER_HOLD = "master"
 ODOM_MAX_DT_S = 0.5
 """Longest gap between speed samples that is still integrated (longer: a reconnect)."""
 PUBLISHER_QUEUE_SIZE = 10
+DIAGNOSTICS_TICK_S = 0.25
+"""How often the diagnostic updater is offered a report (it publishes at its own period)."""
 SHUTDOWN_GRACE_S = 2 * SERIAL_WRITE_TIMEOUT_S + 1.0
 """Longest wait at shutdown for the serial loop (two bounded writes plus a read)."""
 
@@ -212,6 +218,31 @@ def odom_transform(odom: OdometryMsg) -> TransformStamped:
     return out
 
 
+def add_diagnostic(
+    updater: diagnostic_updater.Updater, name: str, check: Callable[[], health.Status]
+) -> None:
+    """Report ``check()`` (a navbot.health.Status) as the updater's task ``name``."""
+
+    def task(stat: diagnostic_updater.DiagnosticStatusWrapper):  # noqa: ANN202
+        status = check()
+        stat.summary(status.level, status.message)
+        for key, value in status.values.items():
+            stat.add(key, value)
+        return stat
+
+    updater.add(name, task)
+
+
+def start_diagnostics(hardware_id: str, checks_by_name: dict[str, Callable[[], health.Status]]):  # noqa: ANN201
+    """A diagnostic_updater offered a report every DIAGNOSTICS_TICK_S (its own timer)."""
+    updater = diagnostic_updater.Updater()
+    updater.setHardwareID(hardware_id)
+    for name, check in checks_by_name.items():
+        add_diagnostic(updater, name, check)
+    rospy.Timer(rospy.Duration(DIAGNOSTICS_TICK_S), lambda _event: updater.update())
+    return updater
+
+
 class NavbotBridge:
     """Owns the serial port, the host session and the ROS endpoints."""
 
@@ -230,6 +261,11 @@ class NavbotBridge:
         self._device_lines = LogLimiter()
         self._cmd_vel_announced = False
         self._stop = threading.Event()
+        self._host: RosserialHost | None = None  # the session's, for /diagnostics
+        self._away_since_s = time.monotonic()
+        self.sessions = 0
+        self.nan_cmds = 0
+        self._since = health.Since()
         self._publishers: dict[str, rospy.Publisher] = {}
         self._relays: dict[str, rospy.Subscriber] = {}
         self._odometry = odometry.WheelOdometry(
@@ -256,6 +292,7 @@ class NavbotBridge:
         if not is_finite_twist(msg):
             with self._lock:
                 self._gate.refuse()
+            self.nan_cmds += 1
             self.faults("nan_cmd_vel", "navbot: /cmd_vel with NaN or inf refused; sending zero")
             return
         command = clamp_twist(msg, self.config.max_linear_mps, self.config.max_angular_rps)
@@ -480,6 +517,8 @@ class NavbotBridge:
             self._pending.clear()  # commands from before the link are stale
             self._gate.reset()
         host.start()
+        self._host = host
+        self.sessions += 1
         next_report_s = time.monotonic() + ERROR_REPORT_PERIOD_S
         announced = False
         while not self.stopping():
@@ -501,6 +540,29 @@ class NavbotBridge:
         # Shutdown: stop the motors first, then tell the device the host is leaving.
         host.publish(CMD_VEL_TOPIC, Twist())
         host.close()
+
+    # --- /diagnostics (read from the updater's timer thread) ---
+
+    def link_status(self) -> health.Status:
+        host = self._host
+        linked = host is not None and host.ready
+        # Away since the last session ended (or the start), also while a new one handshakes.
+        return health.link_status(
+            self.config.port,
+            linked,
+            time.monotonic() - self._away_since_s,
+            host.frames_in if host is not None else 0,
+            host.parser.errors.total() if host is not None else 0,
+            self.sessions,
+        )
+
+    def command_status(self) -> health.Status:
+        with self._lock:
+            holds = self._gate.holds
+            expired = self._gate.expired
+        return health.command_status(
+            holds, expired, self._since("expired", expired), self.nan_cmds, self.stale_cmds
+        )
 
     def _sleep(self, duration_s: float) -> None:
         self._stop.wait(duration_s)
@@ -552,6 +614,8 @@ class NavbotBridge:
                 outage_logged = False
             finally:
                 port.close()
+                self._host = None
+                self._away_since_s = time.monotonic()
             if not self.stopping():
                 self._sleep(cfg.reconnect_period_s)
 
@@ -586,6 +650,10 @@ def main() -> int:
         masterwatch.carry(masterwatch.ESTOP_CARRY, "1" if bridge.held(ESTOP_HOLD) else "")
         on_shutdown()
 
+    start_diagnostics(
+        f"navbot on {config.port}",
+        {"serial link": bridge.link_status, "commands": bridge.command_status},
+    )
     # The serial loop runs on its own thread so that the SIGINT handler (rospy's shutdown,
     # on the main thread) never interrupts it inside a publish() that holds a topic lock.
     worker.start()

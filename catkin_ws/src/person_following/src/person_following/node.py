@@ -24,6 +24,8 @@ operator to pick one to ``~select``, and ``~markers`` (visualization_msgs/Marker
 them. Their positions, and ``~target``, are in ``~base_frame``: each person's point in the
 camera's optical frame moved there by tf2 through the static transforms this node
 broadcasts from the ``~camera_*`` parameters (messages.py, io/mount.py).
+``/diagnostics`` (diagnostic_updater): the frames (rate, detector latency, refused as bad
+or late) and the e-stop; the levels are navbot.health's.
 """
 
 from __future__ import annotations
@@ -38,8 +40,8 @@ import tf2_geometry_msgs
 import tf2_ros
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from navbot import masterwatch
-from navbot.node import ESTOP_TOPIC
+from navbot import health, masterwatch
+from navbot.node import ESTOP_TOPIC, start_diagnostics
 from navbot.node import load_defaults as navbot_defaults
 from navbot.odometry import plausible_speed, speed_bound_mps
 from navbot.ratelog import RateLimitedLog, reason_of
@@ -149,6 +151,8 @@ class PeopleAndDistance:
         # delay, never against this host's clock (see staleness.py, README "Two machines").
         self._delay = FrameDelay() if p["max_frame_delay_s"] > 0 else None
         self.late_frames = 0
+        self.rate = health.RateWindow()
+        self._since = health.Since()
         if p["camera"]:
             self._camera = CameraSource(
                 p["camera"],
@@ -192,6 +196,25 @@ class PeopleAndDistance:
             self.regions.left_bound_px,
             self.regions.right_bound_px,
         )
+
+    # --- /diagnostics (read from the updater's timer thread) ---------------------------
+    def frames_status(self) -> health.Status:
+        refused = {
+            "bad": self._since("bad", self.bad_frames),
+            "late": self._since("late", self.late_frames),
+        }
+        totals = {
+            "frames": self.frames,
+            "dropped (a newer one came)": self.mailbox.dropped,
+            "bad": self.bad_frames,
+            "late": self.late_frames,
+        }
+        return health.frames_status(
+            self.rate, time.monotonic(), self.p["stale_timeout_s"], refused, totals
+        )
+
+    def estop_status(self) -> health.Status:
+        return health.estop_status(self.arbiter.estop, self.master_lost.is_set(), self.arbiter.mode)
 
     def _broadcast_camera_pose(self) -> None:
         """The camera's static transforms on /tf_static, and in this node's own tf2 buffer,
@@ -280,6 +303,7 @@ class PeopleAndDistance:
             self.publish_stop(f"bad frame ({exc})", stamp)
             return
         self.frames += 1
+        self.rate.add(time.monotonic(), result.stage_ms.get("detect", math.nan))
         self.publish_command(result.command, stamp)
         if self._camera is not None and self.camera_pub.has_subscribers():
             self.camera_pub.publish(frame, stamp)
@@ -473,6 +497,13 @@ def main() -> int:
         masterwatch.carry(masterwatch.ESTOP_CARRY, "1" if node.arbiter.estop else "")
         node.shutdown()
 
+    start_diagnostics(
+        NODE_NAME,
+        {
+            "frames": node.frames_status,
+            "e-stop": node.estop_status,
+        },
+    )
     rospy.on_shutdown(node.shutdown)
     masterwatch.supervise(
         rospy.get_name(),
