@@ -26,6 +26,17 @@ FIGURE5_EDGES = {
     ("/navbot", "/speed"),
     ("/navbot", "/odom"),
 }
+# The ROS interfaces around it: TF (navbot's odom -> base_link, the follower's static camera
+# pose), the typed people and target state, the markers, and both nodes' /diagnostics.
+INTERFACE_EDGES = {
+    ("/navbot", "/tf"),
+    ("/navbot", "/diagnostics"),
+    ("/people_and_distance", "/tf_static"),
+    ("/people_and_distance", "/diagnostics"),
+    ("/people_and_distance", "/people_and_distance/people"),
+    ("/people_and_distance", "/people_and_distance/target_state"),
+    ("/people_and_distance", "/people_and_distance/markers"),
+}
 
 
 def test_node_graph_is_figure_5(ros):
@@ -40,7 +51,7 @@ def test_node_graph_is_figure_5(ros):
 
     def figure5() -> graph.Graph | None:
         g = graph.system_state(hide=("/pytest",))
-        return g if FIGURE5_EDGES <= g.edges() else None
+        return g if FIGURE5_EDGES | INTERFACE_EDGES <= g.edges() else None
 
     g = wait_for(figure5, 30, period_s=0.5)
     # Nothing else commands the wheels: /cmd_vel has exactly one publisher and one reader.

@@ -11,4 +11,4 @@ catkin_install_python(PROGRAMS
   nodes/people_and_distance nodes/calibrate nodes/estimate nodes/graph nodes/bench
   nodes/follow_sim nodes/camera
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
-install(DIRECTORY config DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(DIRECTORY config rviz DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
