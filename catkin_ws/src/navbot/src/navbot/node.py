@@ -14,6 +14,10 @@
 * ``/odom`` (nav_msgs/Odometry) is integrated from the device's ``speed`` publication
   (geometry_msgs/Vector3Stamped: x left, y right wheel m/s, stamped by the device); a
   sample with an impossible speed (corruption that passed the checksum) is dropped.
+  With ``~publish_tf`` (default on) the same pose goes out on TF as ``~odom_frame`` ->
+  ``~base_frame``, with the /odom message's stamp (as diff_drive_controller does).
+* ``/diagnostics`` (diagnostic_updater, 1 Hz): the serial link and the command path (holds,
+  the command timeout's trips, refused commands); levels in navbot.health.
 * The serial port is reopened every ``reconnect_period_s`` while it is missing or failing.
   On shutdown a zero Twist and then the tx-stop frame are sent.
 """
@@ -23,20 +27,23 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
+import diagnostic_updater
 import genpy
 import rospy
 import serial
+import tf2_ros
 import yaml
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry as OdometryMsg
 from roslib.message import get_message_class
 from std_msgs.msg import Bool
 
-from navbot import checks, masterwatch, odometry
+from navbot import checks, health, masterwatch, odometry
 from navbot.command import CommandGate, send_period_s
 from navbot.host import MAX_ENDPOINTS, Endpoint, RosserialHost
 from navbot.protocol import (
@@ -73,6 +80,8 @@ MASTER_HOLD = "master"
 ODOM_MAX_DT_S = 0.5
 """Longest gap between speed samples that is still integrated (longer: a reconnect)."""
 PUBLISHER_QUEUE_SIZE = 10
+DIAGNOSTICS_TICK_S = 0.25
+"""How often the diagnostic updater is offered a report (it publishes at its own period)."""
 SHUTDOWN_GRACE_S = 2 * SERIAL_WRITE_TIMEOUT_S + 1.0
 """Longest wait at shutdown for the serial loop (two bounded writes plus a read)."""
 
@@ -95,6 +104,7 @@ class NodeConfig:
     reconnect_period_s: float
     odom_frame: str
     base_frame: str
+    publish_tf: bool
     track_width_m: float
     max_wheel_speed_mps: float
     cmd_timeout_s: float
@@ -118,6 +128,14 @@ def _name(name: str, value: Any) -> str:
     return value
 
 
+def _flag(name: str, value: Any) -> bool:
+    if isinstance(value, str) and value.lower() in ("true", "false"):
+        return value.lower() == "true"
+    if not isinstance(value, bool):
+        raise ConfigError(f"~{name} must be true or false, got {value!r}")
+    return value
+
+
 def _optional_name(name: str, value: Any) -> str:
     if not isinstance(value, str):
         raise ConfigError(f'~{name} must be a string ("" = off), got {value!r}')
@@ -138,6 +156,7 @@ def validate(raw: dict[str, Any]) -> NodeConfig:
         reconnect_period_s=_positive_number("reconnect_period_s", raw["reconnect_period_s"]),
         odom_frame=_name("odom_frame", raw["odom_frame"]),
         base_frame=_name("base_frame", raw["base_frame"]),
+        publish_tf=_flag("publish_tf", raw["publish_tf"]),
         track_width_m=_positive_number("track_width_m", raw["track_width_m"]),
         max_wheel_speed_mps=_positive_number("max_wheel_speed_mps", raw["max_wheel_speed_mps"]),
         cmd_timeout_s=_positive_number("cmd_timeout_s", raw["cmd_timeout_s"]),
@@ -186,6 +205,44 @@ def _param_response(value: Any) -> tuple[tuple, tuple, tuple] | None:
     return None
 
 
+def odom_transform(odom: OdometryMsg) -> TransformStamped:
+    """The TF of an /odom message: its frame -> its child frame, its pose, its stamp."""
+    out = TransformStamped()
+    out.header = odom.header
+    out.child_frame_id = odom.child_frame_id
+    position = odom.pose.pose.position
+    out.transform.translation.x = position.x
+    out.transform.translation.y = position.y
+    out.transform.translation.z = position.z
+    out.transform.rotation = odom.pose.pose.orientation
+    return out
+
+
+def add_diagnostic(
+    updater: diagnostic_updater.Updater, name: str, check: Callable[[], health.Status]
+) -> None:
+    """Report ``check()`` (a navbot.health.Status) as the updater's task ``name``."""
+
+    def task(stat: diagnostic_updater.DiagnosticStatusWrapper):  # noqa: ANN202
+        status = check()
+        stat.summary(status.level, status.message)
+        for key, value in status.values.items():
+            stat.add(key, value)
+        return stat
+
+    updater.add(name, task)
+
+
+def start_diagnostics(hardware_id: str, checks_by_name: dict[str, Callable[[], health.Status]]):  # noqa: ANN201
+    """A diagnostic_updater offered a report every DIAGNOSTICS_TICK_S (its own timer)."""
+    updater = diagnostic_updater.Updater()
+    updater.setHardwareID(hardware_id)
+    for name, check in checks_by_name.items():
+        add_diagnostic(updater, name, check)
+    rospy.Timer(rospy.Duration(DIAGNOSTICS_TICK_S), lambda _event: updater.update())
+    return updater
+
+
 class NavbotBridge:
     """Owns the serial port, the host session and the ROS endpoints."""
 
@@ -204,12 +261,18 @@ class NavbotBridge:
         self._device_lines = LogLimiter()
         self._cmd_vel_announced = False
         self._stop = threading.Event()
+        self._host: RosserialHost | None = None  # the session's, for /diagnostics
+        self._away_since_s = time.monotonic()
+        self.sessions = 0
+        self.nan_cmds = 0
+        self._since = health.Since()
         self._publishers: dict[str, rospy.Publisher] = {}
         self._relays: dict[str, rospy.Subscriber] = {}
         self._odometry = odometry.WheelOdometry(
             config.track_width_m, config.max_wheel_speed_mps, ODOM_MAX_DT_S
         )
         self._odom_pub = rospy.Publisher(ODOM_TOPIC, OdometryMsg, queue_size=PUBLISHER_QUEUE_SIZE)
+        self._tf = tf2_ros.TransformBroadcaster() if config.publish_tf else None
         self._cmd_sub = rospy.Subscriber(CMD_VEL_TOPIC, Twist, self._on_cmd_vel, queue_size=1)
         self._estop_sub = rospy.Subscriber(ESTOP_TOPIC, Bool, self._on_estop, queue_size=4)
         # The newest camera frame stamp the controller has answered (~frame_stamp_topic):
@@ -229,6 +292,7 @@ class NavbotBridge:
         if not is_finite_twist(msg):
             with self._lock:
                 self._gate.refuse()
+            self.nan_cmds += 1
             self.faults("nan_cmd_vel", "navbot: /cmd_vel with NaN or inf refused; sending zero")
             return
         command = clamp_twist(msg, self.config.max_linear_mps, self.config.max_angular_rps)
@@ -366,6 +430,8 @@ class NavbotBridge:
         odom.twist.twist.linear.x = pose.v_mps
         odom.twist.twist.angular.z = pose.w_rps
         self._odom_pub.publish(odom)
+        if self._tf is not None:
+            self._tf.sendTransform(odom_transform(odom))
         return True
 
     def _on_device_log(self, level: int, text: str) -> None:
@@ -451,6 +517,8 @@ class NavbotBridge:
             self._pending.clear()  # commands from before the link are stale
             self._gate.reset()
         host.start()
+        self._host = host
+        self.sessions += 1
         next_report_s = time.monotonic() + ERROR_REPORT_PERIOD_S
         announced = False
         while not self.stopping():
@@ -472,6 +540,29 @@ class NavbotBridge:
         # Shutdown: stop the motors first, then tell the device the host is leaving.
         host.publish(CMD_VEL_TOPIC, Twist())
         host.close()
+
+    # --- /diagnostics (read from the updater's timer thread) ---
+
+    def link_status(self) -> health.Status:
+        host = self._host
+        linked = host is not None and host.ready
+        # Away since the last session ended (or the start), also while a new one handshakes.
+        return health.link_status(
+            self.config.port,
+            linked,
+            time.monotonic() - self._away_since_s,
+            host.frames_in if host is not None else 0,
+            host.parser.errors.total() if host is not None else 0,
+            self.sessions,
+        )
+
+    def command_status(self) -> health.Status:
+        with self._lock:
+            holds = self._gate.holds
+            expired = self._gate.expired
+        return health.command_status(
+            holds, expired, self._since("expired", expired), self.nan_cmds, self.stale_cmds
+        )
 
     def _sleep(self, duration_s: float) -> None:
         self._stop.wait(duration_s)
@@ -523,6 +614,8 @@ class NavbotBridge:
                 outage_logged = False
             finally:
                 port.close()
+                self._host = None
+                self._away_since_s = time.monotonic()
             if not self.stopping():
                 self._sleep(cfg.reconnect_period_s)
 
@@ -557,6 +650,10 @@ def main() -> int:
         masterwatch.carry(masterwatch.ESTOP_CARRY, "1" if bridge.held(ESTOP_HOLD) else "")
         on_shutdown()
 
+    start_diagnostics(
+        f"navbot on {config.port}",
+        {"serial link": bridge.link_status, "commands": bridge.command_status},
+    )
     # The serial loop runs on its own thread so that the SIGINT handler (rospy's shutdown,
     # on the main thread) never interrupts it inside a publish() that holds a topic lock.
     worker.start()
