@@ -29,7 +29,10 @@ def annotate(
         colour = _TARGET if person is result.target else _OTHER
         cv2.rectangle(out, (x, y), (x + w, y + bh), colour, 2)
         ident = f"#{person.track_id} " if person.track_id >= 0 else ""
-        label = f"{ident}person {person.detection.score:.2f} {person.distance_m:.2f} m"
+        label = (
+            f"{ident}person {person.detection.score:.2f} {person.distance_m:.2f} m "
+            f"({person.range_cue})"
+        )
         if person is result.target:
             label = f"TARGET {label}"
         cv2.putText(out, label, (x, max(y - 6, 12)), _FONT, 0.5, colour, 1, cv2.LINE_AA)

@@ -18,7 +18,7 @@ in place (navbot.masterwatch). Repeated fault lines are rate-limited per reason.
 The operator station's ``/estop`` (std_msgs/Bool lock), ``/operator/mode`` (String) and
 ``/operator/cmd_vel`` (Twist) are inputs of an arbiter (arbitration.py: e-stop > manual
 > following) between the follower and /cmd_vel, so this node stays its only publisher.
-``~target_state`` (std_msgs/String, JSON {"id", "state", "stamp_ns"}) is
+``~target_state`` (std_msgs/String, JSON {"id", "state", "stamp_ns", "safety", "range_cue"}) is
 published for every processed frame; ``~people`` (JSON) lists the tracks in
 view with their ids, for an operator to pick one to ``~select``.
 """
@@ -322,6 +322,8 @@ class PeopleAndDistance:
         stamp_ns = stamp.to_nsec()
         state = {"id": result.target_id, "state": result.target_state, "stamp_ns": stamp_ns}
         state["safety"] = result.command.safety  # "" | slow | stop: someone in the path
+        # Which cue ranged the target this frame (pipeline.Person.range_cue); "" if unseen.
+        state["range_cue"] = result.target.range_cue if result.target is not None else ""
         self.state_pub.publish(String(data=json.dumps(state)))
         if self.people_pub.get_num_connections() > 0:
             people = [p.as_json() for p in result.people]

@@ -29,6 +29,7 @@ from person_following.control.safety import (
 )
 from person_following.control.search import SearchConfig, search_command
 from person_following.ranging.distance import Calibration, lateral_offset_m
+from person_following.ranging.learned import CALIBRATION_WIDTH, Range, Ranger
 from person_following.ranging.posewidth import SilhouetteWidth, TargetWidth
 from person_following.tracking.target import (
     IDLE,
@@ -52,6 +53,9 @@ class Person:
     lateral_m: float  # left of the optical axis positive
     region: str
     track_id: int = -1
+    # Which cue ranged it: ground (its feet row), learned_width (its own width, learned
+    # from the feet row) or calibration_width (the calibrated person's, Eq. 5).
+    range_cue: str = CALIBRATION_WIDTH
 
     def as_json(self, command: Command | None = None) -> dict:
         out = {
@@ -59,6 +63,7 @@ class Person:
             "score": round(self.detection.score, 3),
             "distance_m": round(self.distance_m, 3),
             "region": self.region,
+            "range_cue": self.range_cue,
         }
         if self.track_id >= 0:
             out["track_id"] = self.track_id
@@ -118,6 +123,7 @@ class Pipeline:
         self.detector = detector
         self.target_width = target_width
         self.calibration = calibration
+        self.ranger = Ranger(calibration)
         self.controller = controller
         # The paper's regions decide "middle" for auto-lock and annotation, whatever drives.
         self.regions = regions or (
@@ -156,7 +162,12 @@ class Pipeline:
         return self._person(detection, self._raw_m(detection), image_width_px)
 
     def _person(
-        self, detection: Detection, distance_m: float, image_width_px: int, track_id: int = -1
+        self,
+        detection: Detection,
+        distance_m: float,
+        image_width_px: int,
+        track_id: int = -1,
+        range_cue: str = CALIBRATION_WIDTH,
     ) -> Person:
         return Person(
             detection=detection,
@@ -166,6 +177,7 @@ class Pipeline:
             ),
             region=self.regions.region(detection.center_x),
             track_id=track_id,
+            range_cue=range_cue,
         )
 
     def choose(self, people: list[Person]) -> Person | None:
@@ -293,23 +305,31 @@ class Pipeline:
             if self.target_width is not None:
                 self.target_width.reset()
             self._filtered_id = status.target_id
-        for t in tracks:
-            if not t.visible:
-                continue
+        visible = [t for t in tracks if t.visible]
+        boxes = [t.detection.box_tlwh for t in visible]
+        for t in visible:
+            box = t.detection.box_tlwh
+            others = [b for b in boxes if b is not box]
             if status.track is t:
-                box = t.detection.box_tlwh
                 pose_w = (
                     self.target_width.width_px(frame_bgr, box)
                     if self.target_width is not None
                     else None
                 )
-                d = self.distance.update(box, height_px, stamp_s, robot_speed_mps, width_px, pose_w)
-                target = self._person(t.detection, d, width_px, t.track_id)
+                # Her silhouette's width is another measure than her box's: learned apart.
+                key = t.track_id if pose_w is None else (t.track_id, "pose")
+
+                def range_fn(width: float, key=key, box=box, others=others) -> Range:  # noqa: ANN001
+                    return self.ranger.range(key, box, (width_px, height_px), width, others)
+
+                d = self.distance.update(
+                    box, height_px, stamp_s, robot_speed_mps, width_px, pose_w, range_fn
+                )
+                target = self._person(t.detection, d, width_px, t.track_id, self.distance.cue)
                 people.append(target)
             else:
-                people.append(
-                    self._person(t.detection, self._raw_m(t.detection), width_px, t.track_id)
-                )
+                r = self.ranger.range(t.track_id, box, (width_px, height_px), None, others)
+                people.append(self._person(t.detection, r.distance_m, width_px, t.track_id, r.cue))
         people.sort(key=lambda p: p is not target)  # the followed person first
         return people, target
 
@@ -323,13 +343,15 @@ class Pipeline:
         shape: tuple,
     ) -> Command:
         """``command`` cut so that it drives at nobody in view (control.safe_command). The
-        target is ranged by her own filter; the others by Eq. 5 as narrower people."""
+        target is ranged by her own filter; the others by their feet row or their own learned
+        width, and, until either is known, by Eq. 5 as narrower people."""
         size = (shape[1], shape[0])
         f = self.calibration.focal_length_px
         near = []
         at_side = set()
         for p in people:
-            eq5_m = p.distance_m if p is target else p.distance_m * self.safety.others_width_ratio
+            own = p is target or p.range_cue != CALIBRATION_WIDTH
+            eq5_m = p.distance_m if own else p.distance_m * self.safety.others_width_ratio
             d = obstacle_distance_m(p.detection.box_tlwh, eq5_m, size, f, self.safety)
             # The lateral offset scales with the distance (offset px x d / f).
             lateral = p.lateral_m * d / p.distance_m if p.distance_m > 0 else p.lateral_m

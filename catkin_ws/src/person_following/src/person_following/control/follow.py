@@ -30,12 +30,14 @@ from __future__ import annotations
 import bisect
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from person_following.boxes import BOTTOM_CUT_PX, cut_by_side
 from person_following.ranging.distance import Calibration
+from person_following.ranging.learned import CALIBRATION_WIDTH, Range
 from person_following.tracking.tracker import TrackingError
 
 # At a low frame rate (a busy machine) the window may hold too few samples for a slope;
@@ -203,6 +205,7 @@ class DistanceFilter:
         self._head_rows: deque[float] = deque(maxlen=self.cfg.aspect_window)  # rise px x m
         self.distance_m = math.nan
         self.width_used_px = math.nan
+        self.cue = CALIBRATION_WIDTH  # which cue ranged the last frame (learned.RANGE_CUES)
         self._stamp_s = math.nan
 
     def effective_width_px(
@@ -256,6 +259,7 @@ class DistanceFilter:
         robot_speed_mps: float = 0.0,
         image_width_px: int = 0,
         pose_width_px: float | None = None,
+        range_fn: Callable[[float], Range] | None = None,
     ) -> float:
         """Filtered distance (m) of the target whose box is ``box_tlwh`` (px) at ``stamp_s`` (s).
 
@@ -264,15 +268,20 @@ class DistanceFilter:
         image_width_px: for telling a box cut at the left or right (0 = never cut).
         pose_width_px: the width her keypoints give (posewidth.TargetWidth) in place of the
             box's, for Eq. 5 only; the box's edges still tell whether it is cut.
+        range_fn: the range of the width used (px) by the ground plane and her learned width
+            (learned.Ranger.range); None = Eq. 5 with the calibration's width.
         """
         x, y, w, h = box_tlwh
         if pose_width_px is not None and math.isfinite(pose_width_px) and pose_width_px > 0:
             w = pose_width_px
         width = max(self.effective_width_px((x, y, w, h), image_height_px), 1.0)
         self.width_used_px = width
-        raw = self.side_cut_bound_m(
-            box_tlwh, self.calibration.distance_m(width), (image_width_px, image_height_px)
-        )
+        if range_fn is None:
+            by_width_m, self.cue = self.calibration.distance_m(width), CALIBRATION_WIDTH
+        else:
+            ranged = range_fn(width)
+            by_width_m, self.cue = ranged.distance_m, ranged.cue
+        raw = self.side_cut_bound_m(box_tlwh, by_width_m, (image_width_px, image_height_px))
         # The unfiltered distance: the regression is its own filter, and a low-pass in
         # front of it would only add lag.
         self.speed.update(stamp_s, raw, robot_speed_mps)

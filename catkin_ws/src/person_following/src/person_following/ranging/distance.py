@@ -22,8 +22,31 @@ PAPER_REFERENCE_DISTANCE_M = 1.143
 PAPER_PERSON_WIDTH_M = 0.406
 
 
+# A camera pitched more than this is not looking at people (it sees the floor or the sky).
+MAX_PITCH_DEG = 45.0
+
+
 class CalibrationError(ValueError):
     """A calibration input or file is unusable."""
+
+
+def check_camera(camera_height_m: float, camera_pitch_deg: float) -> None:
+    """CalibrationError naming the value unless 0 < height and |pitch| <= MAX_PITCH_DEG."""
+    if not (isinstance(camera_height_m, (int, float)) and math.isfinite(camera_height_m)):
+        raise CalibrationError(f"camera_height_m must be a finite number, got {camera_height_m!r}")
+    if camera_height_m <= 0:
+        raise CalibrationError(
+            f"camera_height_m must be > 0 (lens above floor), got {camera_height_m}"
+        )
+    if not (
+        isinstance(camera_pitch_deg, (int, float))
+        and math.isfinite(camera_pitch_deg)
+        and abs(camera_pitch_deg) <= MAX_PITCH_DEG
+    ):
+        raise CalibrationError(
+            f"camera_pitch_deg must be within +-{MAX_PITCH_DEG:g} deg (down positive), "
+            f"got {camera_pitch_deg!r}"
+        )
 
 
 def _positive(name: str, value: float) -> float:
@@ -73,6 +96,8 @@ class Calibration:
     image_width_px: int = 640
     image_height_px: int = 480
     silhouette_per_box: float = 0.0
+    camera_height_m: float | None = None
+    camera_pitch_deg: float = 0.0
 
     def __post_init__(self) -> None:
         _positive("focal_length_px", self.focal_length_px)
@@ -80,6 +105,20 @@ class Calibration:
         _positive("reference_distance_m", self.reference_distance_m)
         if self.silhouette_per_box != 0.0:
             _positive("silhouette_per_box", self.silhouette_per_box)
+        if self.camera_height_m is not None:
+            check_camera(self.camera_height_m, self.camera_pitch_deg)
+        elif self.camera_pitch_deg != 0.0:
+            check_camera(1.0, self.camera_pitch_deg)  # names a bad pitch even without a height
+
+    @property
+    def ground_plane(self) -> bool:
+        """Whether the camera's height (and pitch) are known: the feet row gives a range."""
+        return self.camera_height_m is not None
+
+    @property
+    def principal_row_px(self) -> float:
+        """The optical axis' row (px): the image's middle row."""
+        return self.image_height_px / 2.0
 
     def distance_m(self, box_width_px: float) -> float:
         return distance_m(box_width_px, self.focal_length_px, self.person_width_m)
@@ -99,6 +138,9 @@ class Calibration:
         }
         if self.silhouette_per_box:
             data["silhouette_per_box"] = round(self.silhouette_per_box, 4)
+        if self.camera_height_m is not None:
+            data["camera_height_m"] = round(float(self.camera_height_m), 4)
+            data["camera_pitch_deg"] = round(float(self.camera_pitch_deg), 3)
         if box_widths_px:
             data["reference_box_widths_px"] = [round(float(w), 1) for w in box_widths_px]
         if silhouette_widths_px:
@@ -108,7 +150,9 @@ class Calibration:
         header = (
             "# Written by `rosrun person_following calibrate`: f = a*d/h (paper Eq. 4)\n"
             "# with a = median reference box width (px), d = reference distance,\n"
-            "# h = the person's real width. Read by people_and_distance _calibration:=\n"
+            "# h = the person's real width. camera_height_m / camera_pitch_deg (down\n"
+            "# positive), if present, range people by their feet row (ranging/ground.py).\n"
+            "# Read by people_and_distance _calibration:=\n"
         )
         Path(path).write_text(header + yaml.safe_dump(data, sort_keys=False))
 
@@ -127,6 +171,8 @@ class Calibration:
             "image_width_px",
             "image_height_px",
             "silhouette_per_box",
+            "camera_height_m",
+            "camera_pitch_deg",
         )
         try:
             return cls(**{k: data[k] for k in keys if k in data})

@@ -28,6 +28,7 @@ from person_following.ranging.distance import (
     CalibrationError,
     focal_length_px,
 )
+from person_following.ranging.ground import feet_row_px, solve_height_m, solve_pitch_deg
 
 
 class CliError(RuntimeError):
@@ -101,15 +102,38 @@ def calibrate(argv: list[str] | None = None) -> int:
         help="also measure the person's silhouette width (pose network mask) against the "
         "box, for people_and_distance _silhouette_width:=true",
     )
+    ground = ap.add_argument_group(
+        "ground plane (range by the feet row; without these, by the width alone, as before)"
+    )
+    ground.add_argument(
+        "--camera-height", type=float, default=None, help="lens above the floor, m (record it)"
+    )
+    ground.add_argument(
+        "--camera-pitch", type=float, default=None, help="camera pitch, deg, down positive"
+    )
+    ground.add_argument(
+        "--ground",
+        action="store_true",
+        help="measure from the reference images' feet rows (feet in view at --distance): the "
+        "pitch if --camera-height is given, else the height at --camera-pitch (default level)",
+    )
+    ground.add_argument(
+        "--floor-mark-row", type=float, default=None, help="image row (px) of a floor mark ..."
+    )
+    ground.add_argument(
+        "--floor-mark-distance", type=float, default=None, help="... this far ahead, m"
+    )
     _add_model_args(ap)
     args = ap.parse_args(argv)
+    if (args.floor_mark_row is None) != (args.floor_mark_distance is None):
+        raise CliError("--floor-mark-row and --floor-mark-distance go together")
     detector = _detector(args)
     landmarker = None
     if args.silhouette:
         from person_following.detection.keypoints import PoseLandmarker
 
         landmarker = PoseLandmarker()
-    widths, silhouettes, size = [], [], None
+    widths, silhouettes, feet_rows, size = [], [], [], None
     for path in args.images:
         frame = _read(path)
         found = detector.detect(frame)
@@ -119,6 +143,16 @@ def calibrate(argv: list[str] | None = None) -> int:
         widths.append(best.box_tlwh[2])
         size = frame.shape[1], frame.shape[0]
         line = f"{path}: box width {best.box_tlwh[2]} px (score {best.score:.2f})"
+        if args.ground:
+            others = [d.box_tlwh for d in found if d is not best]
+            row = feet_row_px(best.box_tlwh, frame.shape[0], others)
+            if row is None:
+                raise CliError(
+                    f"{path}: the person's feet are not in view (box cut by the image's bottom "
+                    "or hidden): --ground needs the whole person, or use --floor-mark-row"
+                )
+            feet_rows.append(row)
+            line += f", feet row {row:.0f} px"
         if landmarker is not None:
             silhouette = landmarker.keypoints(frame, best.box_tlwh).silhouette_width_px
             if not silhouette > 0:
@@ -129,13 +163,42 @@ def calibrate(argv: list[str] | None = None) -> int:
     median_px = statistics.median(widths)
     f_px = focal_length_px(median_px, args.distance, args.width)
     ratio = statistics.median(silhouettes) / median_px if silhouettes else 0.0
+    height_m, pitch_deg = _camera_pose(args, f_px, size[1] / 2.0, feet_rows)
+    cal = Calibration(f_px, args.width, args.distance, size[0], size[1], ratio, height_m, pitch_deg)
     if args.output:
-        Calibration(f_px, args.width, args.distance, size[0], size[1], ratio).save(
-            Path(args.output), widths, silhouettes
-        )
+        cal.save(Path(args.output), widths, silhouettes)
         print(f"wrote {args.output}")
-    print(f"focal_length_px {f_px:.1f}" + (f", silhouette_per_box {ratio:.4f}" if ratio else ""))
+    line = f"focal_length_px {f_px:.1f}" + (f", silhouette_per_box {ratio:.4f}" if ratio else "")
+    if height_m is not None:
+        line += f", camera_height_m {height_m:.3f}, camera_pitch_deg {pitch_deg:.2f}"
+    print(line)
     return 0
+
+
+def _camera_pose(
+    args: argparse.Namespace, f_px: float, principal_row_px: float, feet_rows: list[float]
+) -> tuple[float | None, float]:
+    """(camera_height_m or None, camera_pitch_deg) as given or measured (ground.py's
+    equation solved for the unknown one: the pitch if the height is given)."""
+    if args.floor_mark_row is not None:
+        rows, distance = [args.floor_mark_row], args.floor_mark_distance
+    elif args.ground:
+        rows, distance = feet_rows, args.distance
+    else:
+        if args.camera_height is None and args.camera_pitch is not None:
+            raise CliError("--camera-pitch needs --camera-height (or --ground to measure it)")
+        return args.camera_height, args.camera_pitch or 0.0
+    if not (distance > 0):
+        raise CliError(f"the floor distance must be > 0 m, got {distance}")
+    row = statistics.median(rows)
+    if args.camera_height is not None:
+        if not args.camera_height > 0:
+            raise CalibrationError(f"camera_height_m must be > 0, got {args.camera_height}")
+        return args.camera_height, solve_pitch_deg(
+            row, distance, f_px, principal_row_px, args.camera_height
+        )
+    pitch = args.camera_pitch or 0.0
+    return solve_height_m(row, distance, f_px, principal_row_px, pitch), pitch
 
 
 def estimate(argv: list[str] | None = None) -> int:

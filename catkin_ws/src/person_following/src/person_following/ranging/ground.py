@@ -1,0 +1,116 @@
+"""The ground-plane range: a person's distance from the row of their feet alone.
+
+A camera ``camera_height_m`` above a flat floor, pitched down by ``camera_pitch_deg``,
+sees a floor point at forward distance d on the image row v where
+
+    d = h / tan(pitch + atan((v - c_y) / f))     (level camera: d = f * h / (v - c_y))
+
+whatever the person's width or pose (MPF ranges by the ankles the same way). The row is
+the bottom of the person's box, but only where that bottom is the feet (``feet_row_px``):
+a box cut by the image's bottom ends at the image, not at the feet, and a box whose bottom
+another (nearer) person's box covers ends where the occluder's body starts.
+
+The calibrate CLI solves the same equation the other way (``solve_pitch_deg``,
+``solve_height_m``) from a person at a known distance whose feet are in view, or a floor mark.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from person_following.boxes import BOTTOM_CUT_PX
+from person_following.ranging.distance import CalibrationError
+
+# A feet row this few px below the horizon gives no range: at the horizon d goes to
+# infinity and one px of box error is metres (450 px lens 1.4 m up: 10 px = 63 m).
+MIN_FEET_DROP_PX = 20.0
+# A nearer person's box that covers this much of the feet row's span hides the feet.
+HIDDEN_FEET_OVERLAP = 0.25
+
+
+def _below_axis_rad(row_px: float, principal_row_px: float, focal_length_px: float) -> float:
+    return math.atan2(row_px - principal_row_px, focal_length_px)
+
+
+def ground_distance_m(
+    feet_row_px: float,
+    focal_length_px: float,
+    principal_row_px: float,
+    camera_height_m: float,
+    camera_pitch_deg: float = 0.0,
+) -> float:
+    """Forward distance (m) of the floor point seen on image row ``feet_row_px``; NaN when
+    that row is less than MIN_FEET_DROP_PX below the horizon (no usable range)."""
+    below_rad = math.radians(camera_pitch_deg) + _below_axis_rad(
+        feet_row_px, principal_row_px, focal_length_px
+    )
+    if below_rad <= math.atan2(MIN_FEET_DROP_PX, focal_length_px):
+        return math.nan
+    return camera_height_m / math.tan(below_rad)
+
+
+def ground_sigma_m(
+    distance_m: float, focal_length_px: float, camera_height_m: float, row_sigma_px: float
+) -> float:
+    """One-sigma range error (m) of ``ground_distance_m`` for a feet row off by
+    ``row_sigma_px``: dd/dv = d^2 / (f h) (level camera; a small pitch changes it little)."""
+    return distance_m * distance_m / (focal_length_px * camera_height_m) * row_sigma_px
+
+
+def solve_pitch_deg(
+    feet_row_px: float,
+    distance_m: float,
+    focal_length_px: float,
+    principal_row_px: float,
+    camera_height_m: float,
+) -> float:
+    """The pitch (deg, down positive) that puts a floor point ``distance_m`` away on
+    ``feet_row_px``, for a lens ``camera_height_m`` up."""
+    rad = math.atan2(camera_height_m, distance_m) - _below_axis_rad(
+        feet_row_px, principal_row_px, focal_length_px
+    )
+    return math.degrees(rad)
+
+
+def solve_height_m(
+    feet_row_px: float,
+    distance_m: float,
+    focal_length_px: float,
+    principal_row_px: float,
+    camera_pitch_deg: float = 0.0,
+) -> float:
+    """The lens height (m) that puts a floor point ``distance_m`` away on ``feet_row_px``
+    at ``camera_pitch_deg``; CalibrationError if that row is at or above the horizon."""
+    below_rad = math.radians(camera_pitch_deg) + _below_axis_rad(
+        feet_row_px, principal_row_px, focal_length_px
+    )
+    if below_rad <= 0:
+        raise CalibrationError(
+            f"the feet row {feet_row_px:.0f} px is at or above the horizon: no camera height "
+            "from it (feet in view? camera_pitch_deg right?)"
+        )
+    return distance_m * math.tan(below_rad)
+
+
+def feet_row_px(
+    box_tlwh: Sequence[float],
+    image_height_px: int,
+    others_tlwh: Sequence[Sequence[float]] = (),
+    bottom_margin_px: float = BOTTOM_CUT_PX,
+) -> float | None:
+    """The row (px) of the person's feet, or None when the box's bottom is not their feet:
+    - cut by the image: the bottom within ``bottom_margin_px`` of the image's last row;
+    - hidden: another box ends lower (a nearer person, on a flat floor) and covers the
+      bottom row over at least HIDDEN_FEET_OVERLAP of this box's width."""
+    x, y, w, h = (float(v) for v in box_tlwh)
+    bottom = y + h
+    if w <= 0 or h <= 0 or bottom >= image_height_px - bottom_margin_px:
+        return None
+    for ox, oy, ow, oh in others_tlwh:
+        if oy + oh <= bottom or not oy <= bottom:
+            continue  # ends higher (farther away), or starts below her feet
+        overlap = min(x + w, ox + ow) - max(x, ox)
+        if overlap >= HIDDEN_FEET_OVERLAP * w:
+            return None
+    return bottom

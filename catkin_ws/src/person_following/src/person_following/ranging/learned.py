@@ -1,0 +1,206 @@
+"""Each person's own width, learned where their ground-plane range is trusted, and the
+range of a box from the two cues (the feet row and a width) fused so that it errs near.
+
+Eq. 5 assumes everyone is as wide as the person the camera was calibrated on; anyone
+wider reads nearer, anyone narrower farther (the unsafe side). While a track's feet are in
+view its ground-plane range (ground.py) is independent of its width, so each such frame
+gives its width: box px x range / f. The median of the last ``window`` of them, with an
+outlier gate once ``min_views`` are in (a box that swallowed a raised arm, a feet row the
+detector drew short), is that track's width from then on, also when the feet leave the view.
+
+Fusion: inverse-variance mean of the ground range and the width range. Where the two
+disagree by more than ``agree_sigmas`` of their combined sigma, one of them is wrong and
+which is not known: the nearer one is taken (a follower that stops short is safe).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections import OrderedDict, deque
+from collections.abc import Hashable, Sequence
+from dataclasses import dataclass
+
+from person_following.boxes import cut_by_side
+from person_following.ranging.distance import Calibration, CalibrationError, distance_m
+from person_following.ranging.ground import feet_row_px, ground_distance_m, ground_sigma_m
+
+GROUND = "ground"
+LEARNED_WIDTH = "learned_width"
+CALIBRATION_WIDTH = "calibration_width"
+RANGE_CUES = (GROUND, LEARNED_WIDTH, CALIBRATION_WIDTH)
+
+
+@dataclass(frozen=True)
+class RangingConfig:
+    """window, min_views: widths kept per track (median; bounded) and needed before use.
+    outlier_gate: once learned, a width this far (relative) from the median is not learned.
+    max_tracks: tracks whose widths are kept (the least recently seen is forgotten).
+    feet_row_sigma_px: one-sigma error of a box's bottom row as the feet row.
+    learned_width_sigma, calibration_width_sigma: relative one-sigma error of a width range
+        by the track's own learned width / by the calibrated person's (someone else's).
+    agree_sigmas: the two cues disagreeing by more than this many sigmas: the nearer one.
+    max_ground_m: farther ground ranges are not used (a px of box there is decimetres).
+    edge_margin_px: a box this near the image's left, right or top side is cut there (its
+        width is not the person's, so nothing is learned from it).
+    """
+
+    window: int = 30
+    min_views: int = 5
+    outlier_gate: float = 0.15
+    max_tracks: int = 32
+    feet_row_sigma_px: float = 3.0
+    learned_width_sigma: float = 0.05
+    calibration_width_sigma: float = 0.15
+    agree_sigmas: float = 2.0
+    max_ground_m: float = 8.0
+    edge_margin_px: float = 4.0
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.min_views <= self.window <= 1000:
+            raise CalibrationError("ranging: need 1 <= min_views <= window <= 1000")
+        if not 1 <= self.max_tracks <= 10000:
+            raise CalibrationError(
+                f"ranging: max_tracks must be in [1, 10000], got {self.max_tracks}"
+            )
+        for name in (
+            "outlier_gate",
+            "feet_row_sigma_px",
+            "learned_width_sigma",
+            "calibration_width_sigma",
+            "agree_sigmas",
+            "max_ground_m",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise CalibrationError(f"ranging: {name} must be > 0, got {value!r}")
+
+
+class WidthLearner:
+    """Widths (m) per key (a track id, or a track id and what measured the width):
+    median of the last ``window``, None until ``min_views``; bounded in keys and views."""
+
+    def __init__(self, cfg: RangingConfig | None = None) -> None:
+        self.cfg = cfg or RangingConfig()
+        self._views: OrderedDict[Hashable, deque[float]] = OrderedDict()
+
+    def learn(self, key: Hashable, width_m: float) -> bool:
+        """Add one view; False (not learned) for a bad value or one the outlier gate refuses."""
+        if not (math.isfinite(width_m) and width_m > 0):
+            return False
+        views = self._views.get(key)
+        if views is None:
+            views = self._views[key] = deque(maxlen=self.cfg.window)
+            while len(self._views) > self.cfg.max_tracks:
+                self._views.popitem(last=False)
+        self._views.move_to_end(key)
+        if len(views) >= self.cfg.min_views:
+            median = statistics.median(views)
+            if abs(width_m - median) > self.cfg.outlier_gate * median:
+                return False
+        views.append(width_m)
+        return True
+
+    def width_m(self, key: Hashable) -> float | None:
+        """The learned width (m), or None before ``min_views`` views."""
+        views = self._views.get(key)
+        if views is None or len(views) < self.cfg.min_views:
+            return None
+        return statistics.median(views)
+
+    def forget(self, key: Hashable) -> None:
+        self._views.pop(key, None)
+
+    def __len__(self) -> int:
+        return len(self._views)
+
+
+@dataclass(frozen=True)
+class Range:
+    """A range (m), its one-sigma error (m), and which cue gave it (RANGE_CUES)."""
+
+    distance_m: float
+    sigma_m: float
+    cue: str
+
+
+def fuse(a: Range, b: Range, agree_sigmas: float) -> Range:
+    """Inverse-variance mean of two ranges, or the nearer one where they disagree; the cue
+    is the one that weighs more."""
+    combined = math.hypot(a.sigma_m, b.sigma_m)
+    if abs(a.distance_m - b.distance_m) > agree_sigmas * combined:
+        return min(a, b, key=lambda r: r.distance_m)  # one is wrong: err near
+    wa, wb = 1.0 / max(a.sigma_m, 1e-9) ** 2, 1.0 / max(b.sigma_m, 1e-9) ** 2
+    d = (wa * a.distance_m + wb * b.distance_m) / (wa + wb)
+    return Range(d, 1.0 / math.sqrt(wa + wb), a.cue if wa >= wb else b.cue)
+
+
+class Ranger:
+    """Ranges boxes by the ground plane (when the calibration has the camera's height) and
+    by each track's learned width (the calibration's before it is learned)."""
+
+    def __init__(self, calibration: Calibration, cfg: RangingConfig | None = None) -> None:
+        self.calibration = calibration
+        self.cfg = cfg or RangingConfig()
+        self.widths = WidthLearner(self.cfg)
+
+    def width_range(self, key: Hashable, width_px: float) -> Range:
+        """Eq. 5 with ``key``'s learned width, or the calibration's (cue says which)."""
+        cal = self.calibration
+        learned = self.widths.width_m(key) if key is not None else None
+        width_m = learned if learned is not None else cal.person_width_m
+        d = distance_m(max(width_px, 1.0), cal.focal_length_px, width_m)
+        if learned is None:
+            return Range(d, d * self.cfg.calibration_width_sigma, CALIBRATION_WIDTH)
+        return Range(d, d * self.cfg.learned_width_sigma, LEARNED_WIDTH)
+
+    def ground_range(
+        self,
+        box_tlwh: Sequence[float],
+        image_height_px: int,
+        others_tlwh: Sequence[Sequence[float]] = (),
+    ) -> Range | None:
+        """The feet row's range, or None (no camera height, feet not in view or hidden,
+        feet too near the horizon or beyond max_ground_m)."""
+        cal = self.calibration
+        if not cal.ground_plane:
+            return None
+        row = feet_row_px(box_tlwh, image_height_px, others_tlwh)
+        if row is None:
+            return None
+        d = ground_distance_m(
+            row,
+            cal.focal_length_px,
+            image_height_px / 2.0,
+            cal.camera_height_m,
+            cal.camera_pitch_deg,
+        )
+        if not (math.isfinite(d) and 0 < d <= self.cfg.max_ground_m):
+            return None
+        sigma = ground_sigma_m(
+            d, cal.focal_length_px, cal.camera_height_m, self.cfg.feet_row_sigma_px
+        )
+        return Range(d, sigma, GROUND)
+
+    def range(
+        self,
+        key: Hashable,
+        box_tlwh: Sequence[float],
+        image_size_px: tuple[int, int],
+        width_px: float | None = None,
+        others_tlwh: Sequence[Sequence[float]] = (),
+    ) -> Range:
+        """The range of the person ``key`` (a track) whose box is ``box_tlwh`` in an image of
+        ``image_size_px`` (width, height), ranged by ``width_px`` (default: the box's);
+        ``others_tlwh``: the other people's boxes (a nearer one may hide the feet).
+        Learns the width where the feet give a range; never raises for a hidden foot."""
+        width_px = float(box_tlwh[2]) if width_px is None else float(width_px)
+        by_width = self.width_range(key, width_px)
+        ground = self.ground_range(box_tlwh, image_size_px[1], others_tlwh)
+        if ground is None:
+            return by_width
+        margin = self.cfg.edge_margin_px
+        whole = box_tlwh[1] > margin and not cut_by_side(box_tlwh, image_size_px[0], margin)
+        if key is not None and whole:
+            self.widths.learn(key, width_px * ground.distance_m / self.calibration.focal_length_px)
+        return fuse(ground, by_width, self.cfg.agree_sigmas)
