@@ -47,12 +47,20 @@ def scene():
     return SceneRenderer(bg, CAMERA, seed=1), cast
 
 
-def run(scene, people_per_frame, controller=None, tracking=None, select_at=None, safety=None):
+def run(
+    scene,
+    people_per_frame,
+    controller=None,
+    tracking=None,
+    select_at=None,
+    safety=None,
+    calibration=CAL,
+):
     renderer, cast = scene
     det = TruthDetector()
     pipe = Pipeline(
         det,
-        CAL,
+        calibration,
         controller or ProportionalController(),
         tracking or TrackingConfig(),
         regions=RegionController(),
@@ -221,6 +229,27 @@ def test_someone_else_is_ranged_as_a_narrower_person_the_safe_side(scene, ratio,
     assert all(c.safety == "stop" and c.linear_mps == 0.0 for c in blocked) == stops
     assert all(c.safety == "slow" and c.linear_mps > 0.2 for c in blocked) == (not stops)
     assert results[-1][0].target is not None and results[-1][0].target.distance_m > 2.5
+
+
+def test_others_are_ranged_by_their_own_width_once_their_feet_were_seen(scene):
+    """With the camera's height known (ground plane), man_grey walking in from 4.5 m is
+    ranged by his feet, then, near, by the width learned from them (no narrower-person
+    ratio: his own width); appearing at 2 m, feet never seen, he is still ranged by the
+    calibration's width, which the safety check takes as a narrower person's."""
+    ground_cal = Calibration(focal_length_px=450.0, person_width_m=0.5, camera_height_m=1.4)
+    target = ("woman_blue", -0.3, 3.0, 1)
+    walk_in = [[target, ("man_grey", 0.6, 4.5 - 3.25 * k / 30, 3)] for k in range(31)]
+    frames = [[target]] * 20 + walk_in + [[target, ("man_grey", 0.6, 1.25, 3)]] * 5
+    _, results = run(scene, frames, calibration=ground_cal)
+    him = [next(p for p in r.people if p is not r.target) for r, _ in results[21:]]
+    assert {p.range_cue for p in him[:10]} == {"ground"}
+    assert him[-1].range_cue == "learned_width"
+    assert him[-1].distance_m == pytest.approx(1.25, rel=0.05)
+    _, appeared = run(
+        scene, [[target]] * 20 + [[target, ("man_grey", 0.6, 2.0, 3)]] * 12, calibration=ground_cal
+    )
+    stranger = next(p for p in appeared[-1][0].people if p is not appeared[-1][0].target)
+    assert stranger.range_cue == "calibration_width"
 
 
 def test_the_target_half_out_of_view_is_not_read_farther_in_a_real_bag():

@@ -38,7 +38,8 @@ class RangingConfig:
     max_tracks: tracks whose widths are kept (the least recently seen is forgotten).
     feet_row_sigma_px: one-sigma error of a box's bottom row as the feet row.
     learned_width_sigma, calibration_width_sigma: relative one-sigma error of a width range
-        by the track's own learned width / by the calibrated person's (someone else's).
+        by the track's own learned width / by the calibrated person's (someone else's:
+        adults differ by +-25 % in width).
     agree_sigmas: the two cues disagreeing by more than this many sigmas: the nearer one.
     max_ground_m: farther ground ranges are not used (a px of box there is decimetres).
     edge_margin_px: a box this near the image's left, right or top side is cut there (its
@@ -51,7 +52,7 @@ class RangingConfig:
     max_tracks: int = 32
     feet_row_sigma_px: float = 3.0
     learned_width_sigma: float = 0.05
-    calibration_width_sigma: float = 0.15
+    calibration_width_sigma: float = 0.25
     agree_sigmas: float = 2.0
     max_ground_m: float = 8.0
     edge_margin_px: float = 4.0

@@ -1,0 +1,107 @@
+"""Each track's own width (ranging/learned.py): learned where the feet row ranges it, used
+when the feet leave the view, and the two cues fused so that they err near."""
+
+import math
+
+import pytest
+from person_following.ranging.distance import Calibration, CalibrationError
+from person_following.ranging.learned import (
+    CALIBRATION_WIDTH,
+    GROUND,
+    LEARNED_WIDTH,
+    Range,
+    Ranger,
+    RangingConfig,
+    WidthLearner,
+    fuse,
+)
+
+F_PX, H_M, IMAGE = 450.0, 1.4, (640, 480)
+CAL = Calibration(focal_length_px=F_PX, person_width_m=0.5, camera_height_m=H_M)
+
+
+def box_at(d_m: float, width_m: float, height_m: float = 1.7) -> tuple[float, ...]:
+    """A person's tlwh box on the bags' level camera (f 450 px, lens 1.4 m up)."""
+    w, h = F_PX * width_m / d_m, F_PX * height_m / d_m
+    bottom = 240.0 + F_PX * H_M / d_m
+    return (320.0 - w / 2, bottom - h, w, h)
+
+
+def test_the_median_is_learned_and_an_outlier_does_not_move_it():
+    learner = WidthLearner(RangingConfig(window=10, min_views=5, outlier_gate=0.15))
+    for w in (0.60, 0.61, 0.59, 0.60, 0.62):
+        assert learner.learn(7, w)
+    before = learner.width_m(7)
+    assert before == pytest.approx(0.60)
+    assert not learner.learn(7, 0.95)  # an arm held out widened the box
+    assert not learner.learn(7, 0.30)  # a feet row drawn short
+    assert learner.width_m(7) == before
+
+
+def test_nothing_is_used_before_min_views_and_bad_values_are_not_learned():
+    learner = WidthLearner(RangingConfig(min_views=3))
+    assert learner.width_m(1) is None
+    for bad in (math.nan, math.inf, 0.0, -0.5):
+        assert not learner.learn(1, bad)
+    learner.learn(1, 0.5)
+    learner.learn(1, 0.5)
+    assert learner.width_m(1) is None
+
+
+def test_the_state_is_bounded_in_tracks_and_views():
+    learner = WidthLearner(RangingConfig(window=4, min_views=1, max_tracks=3))
+    for track in range(10):
+        for _ in range(20):
+            learner.learn(track, 0.5)
+    assert len(learner) == 3
+    assert learner.width_m(0) is None and learner.width_m(9) == 0.5
+    assert len(learner._views[9]) == 4
+
+
+def test_a_wider_person_is_ranged_by_her_own_width_once_her_feet_were_seen():
+    ranger = Ranger(CAL)
+    width_m = 0.65  # 30 % wider than the calibrated 0.5 m
+    for d in (6.0, 5.5, 5.0, 4.5, 4.0, 3.5, 3.0):
+        r = ranger.range(3, box_at(d, width_m), IMAGE)
+        assert r.cue == GROUND and r.distance_m == pytest.approx(d, rel=0.01)
+    near = box_at(1.6, width_m)
+    assert near[1] + near[3] > IMAGE[1]  # her feet are below the image
+    r = ranger.range(3, near, IMAGE)
+    assert r.cue == LEARNED_WIDTH and r.distance_m == pytest.approx(1.6, rel=0.01)
+    # Someone never seen with their feet in view: the calibration's width, as before.
+    stranger = ranger.range(4, near, IMAGE)
+    assert stranger.cue == CALIBRATION_WIDTH
+    assert stranger.distance_m == pytest.approx(1.6 * 0.5 / width_m, rel=0.01)
+
+
+def test_hidden_feet_fall_back_to_the_width_and_never_raise():
+    ranger = Ranger(CAL)
+    far = box_at(4.0, 0.5)
+    in_front = box_at(1.8, 0.5)
+    r = ranger.range(1, far, IMAGE, others_tlwh=[in_front])
+    assert r.cue == CALIBRATION_WIDTH and r.distance_m == pytest.approx(4.0, rel=0.01)
+    assert len(ranger.widths) == 0  # nothing learned from a hidden foot
+    for odd in [(0, 0, 0, 0), (10, 470, 30, 5), (0, -50, 640, 600)]:
+        assert ranger.range(2, odd, IMAGE).distance_m > 0
+
+
+def test_without_a_camera_height_the_width_alone_as_today():
+    ranger = Ranger(Calibration(focal_length_px=F_PX, person_width_m=0.5))
+    r = ranger.range(1, box_at(4.0, 0.65), IMAGE)
+    assert r.cue == CALIBRATION_WIDTH and r.distance_m == pytest.approx(4.0 * 0.5 / 0.65)
+    assert len(ranger.widths) == 0
+
+
+def test_fusion_weighs_by_sigma_and_errs_near_when_the_cues_disagree():
+    ground, width = Range(4.0, 0.1, GROUND), Range(4.2, 0.3, CALIBRATION_WIDTH)
+    fused = fuse(ground, width, 2.0)
+    assert 4.0 < fused.distance_m < 4.05 and fused.cue == GROUND
+    assert fused.sigma_m < 0.1
+    far_ground = Range(5.0, 0.1, GROUND)  # a feet row drawn short reads far
+    assert fuse(far_ground, Range(4.0, 0.2, LEARNED_WIDTH), 2.0).distance_m == 4.0
+
+
+@pytest.mark.parametrize("field", ["window", "max_tracks", "outlier_gate", "agree_sigmas"])
+def test_bad_config_is_named(field):
+    with pytest.raises(CalibrationError, match=field.split("_")[0]):
+        RangingConfig(**{field: 0})
