@@ -271,3 +271,18 @@ def test_a_box_stopping_just_short_of_the_bottom_is_not_a_whole_body():
     w = 450.0 * 0.5 / 1.1
     short = (320 - w / 2, 30.0, w, 445.0)  # ends at row 475 of 480, legs cut
     assert f.update(short, H, 1.1) == pytest.approx(1.1)
+
+
+def test_a_walking_target_is_not_lagged_by_the_low_pass():
+    """Walking away at 1 m/s, a 0.3 s low-pass alone reads 0.3 m short; the raw distances'
+    slope x the time constant adds that back."""
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.3))
+    fps = 15.0
+    for k in range(31):
+        true_m = 2.0 + k / fps
+        d = f.update(box_at(true_m), H, k / fps)
+    assert d == pytest.approx(true_m, rel=0.02)
+    # Standing again: the slope falls to 0, so does the correction.
+    for k in range(31, 61):
+        d = f.update(box_at(true_m), H, k / fps)
+    assert d == pytest.approx(true_m, rel=0.01)

@@ -15,7 +15,11 @@ she steps half out of view: on a level camera, the rows between her head and the
 (the image's middle row) times her distance is a constant of her and of the lens height,
 learned (median) from views not cut at any side. A side-cut box then reads the nearer of
 Eq. 5 and that head-row distance; before any such view it reads Eq. 5.
-The result is then low-pass filtered with a time constant, over frame stamps.
+The result is then low-pass filtered with a time constant, over frame stamps. A low-pass
+lags a walking person by her rate of range change x the time constant (0.3 s at 1 m/s:
+0.3 m, 10 % at 3 m, most of walk.bag's error at 2-3.5 m), so that lag is added back: the
+slope of the raw distances over ``speed_window_s`` (at most ``max_lag_rate_mps``) x the
+time constant.
 
 The target's own speed along the camera axis (what a follower must match) comes from the
 same samples: the robot's forward travel, integrated from its speed, is added to each
@@ -59,6 +63,7 @@ class DistanceFilterConfig:
     min_speed_samples: samples (spanning half the window) needed before a speed is given;
         older ones than the window are kept to make up this number (up to 3 windows old).
     max_speed_samples: samples kept at most (bounds the history at any frame rate).
+    max_lag_rate_mps: the low-pass lag is added back for range rates up to this (a walk).
     """
 
     time_constant_s: float = 0.3
@@ -71,6 +76,7 @@ class DistanceFilterConfig:
     speed_window_s: float = 0.8
     min_speed_samples: int = 3
     max_speed_samples: int = 64
+    max_lag_rate_mps: float = 1.5
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.time_constant_s) and self.time_constant_s >= 0):
@@ -83,6 +89,8 @@ class DistanceFilterConfig:
             raise TrackingError(f"speed_window_s must be in [0.05, 5], got {self.speed_window_s}")
         if not 2 <= self.min_speed_samples <= self.max_speed_samples <= 1000:
             raise TrackingError("need 2 <= min_speed_samples <= max_speed_samples <= 1000")
+        if not (math.isfinite(self.max_lag_rate_mps) and self.max_lag_rate_mps >= 0):
+            raise TrackingError(f"max_lag_rate_mps must be >= 0, got {self.max_lag_rate_mps}")
 
 
 class SpeedEstimator:
@@ -192,6 +200,10 @@ class DistanceFilter:
         self.speed = SpeedEstimator(
             self.cfg.speed_window_s, self.cfg.min_speed_samples, self.cfg.max_speed_samples
         )
+        # The raw distance's own rate (no robot travel): what the low-pass lags behind.
+        self.rate = SpeedEstimator(
+            self.cfg.speed_window_s, self.cfg.min_speed_samples, self.cfg.max_speed_samples
+        )
         self.reset()
 
     @property
@@ -201,6 +213,8 @@ class DistanceFilter:
 
     def reset(self) -> None:
         self.speed.reset()
+        self.rate.reset()
+        self._lowpass_m = math.nan
         self._aspects: deque[float] = deque(maxlen=self.cfg.aspect_window)
         self._head_rows: deque[float] = deque(maxlen=self.cfg.aspect_window)  # rise px x m
         self.distance_m = math.nan
@@ -285,13 +299,17 @@ class DistanceFilter:
         # The unfiltered distance: the regression is its own filter, and a low-pass in
         # front of it would only add lag.
         self.speed.update(stamp_s, raw, robot_speed_mps)
+        rate = self.rate.update(stamp_s, raw, 0.0)
         dt = stamp_s - self._stamp_s if math.isfinite(self._stamp_s) else math.nan
         self._stamp_s = stamp_s
-        if not math.isfinite(self.distance_m) or not math.isfinite(dt) or dt < 0:
-            self.distance_m = raw
-        elif self.cfg.time_constant_s > 0:
-            alpha = 1.0 - math.exp(-dt / self.cfg.time_constant_s)
-            self.distance_m += alpha * (raw - self.distance_m)
+        tau = self.cfg.time_constant_s
+        if not math.isfinite(self._lowpass_m) or not math.isfinite(dt) or dt < 0 or tau == 0:
+            self._lowpass_m = raw
         else:
-            self.distance_m = raw
+            self._lowpass_m += (1.0 - math.exp(-dt / tau)) * (raw - self._lowpass_m)
+        lag_m = 0.0
+        if math.isfinite(rate) and tau > 0:
+            limit = self.cfg.max_lag_rate_mps
+            lag_m = min(max(rate, -limit), limit) * tau
+        self.distance_m = max(self._lowpass_m + lag_m, 0.5 * self._lowpass_m)
         return self.distance_m

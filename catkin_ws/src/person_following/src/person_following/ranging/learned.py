@@ -50,7 +50,7 @@ class RangingConfig:
     min_views: int = 5
     outlier_gate: float = 0.15
     max_tracks: int = 32
-    feet_row_sigma_px: float = 3.0
+    feet_row_sigma_px: float = 6.0
     learned_width_sigma: float = 0.05
     calibration_width_sigma: float = 0.25
     agree_sigmas: float = 2.0
