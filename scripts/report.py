@@ -5,7 +5,11 @@
   estimated against actual distance, error and accuracy, 0.9 to 3.3 m, for the
   node's default detector and, beside it, the paper's YOLO (cv2.dnn), each with its
   own calibration. The estimate is the paper's: Eq. 5 on the widest box of each frame.
-- Figure 10 from bags/regions.bag: the command in each region (Table 1).
+- Figure 10 from bags/regions.bag: the command in each region (Table 1), beside the
+  command Table 1 gives for the true region and distance; the report fails (exit 1) where
+  the command the robot gives most in a row is not that one. Ranged as the node ranges with
+  the camera's height calibrated (the bags' rig: 1.4 m, level), and, for comparison, by
+  the width alone (the paper's Eq. 5), which is not checked.
 - Per-frame time of the node's pipeline (detect, track, control) on every bag.
 - Following the chosen person (person_following.tools.evaluate) on the multi-person bags.
 
@@ -20,6 +24,7 @@ import argparse
 import statistics
 import sys
 from collections import defaultdict
+from dataclasses import replace
 from pathlib import Path
 
 import matplotlib
@@ -27,10 +32,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 from person_following import params  # noqa: E402
+from person_following.control.regions import RegionController  # noqa: E402
 from person_following.detection import Detector, make_detector  # noqa: E402
 from person_following.detection.keypoints import PoseLandmarker  # noqa: E402
 from person_following.io.bagio import read_frames  # noqa: E402
+from person_following.ranging.distance import Calibration  # noqa: E402
 from person_following.ranging.posewidth import SilhouetteWidth  # noqa: E402
 from person_following.tools import evaluate
 
@@ -108,15 +116,55 @@ def _sweep_row(actual: float, row: dict, estimates: list[float]) -> dict:
     }
 
 
-def regions(p: dict, detector: Detector) -> dict[str, dict[str, int]]:
-    """Commands given per true region (the paper's Figure 10), paper policy."""
-    pipe = paper_pipeline(p, detector)
+def bag_camera_calibration(cal: Calibration) -> Calibration:
+    """``cal`` with the bags' camera height (bags/people/people.yaml), in the units of its
+    own focal length: on a level camera the feet row's range is f * h / (row - c_y), so
+    only f * h matters, and Eq. 4's f is the box's, not the lens' (what ``calibrate
+    --floor-mark-row ROW --floor-mark-distance D`` measures on the bags)."""
+    camera = yaml.safe_load((BAGS / "people" / "people.yaml").read_text())["camera"]
+    f_h = camera["focal_length_px"] * camera["height_m"]
+    return replace(cal, camera_height_m=f_h / cal.focal_length_px, camera_pitch_deg=0.0)
+
+
+def regions(
+    p: dict, detector: Detector, ground: bool = True
+) -> tuple[dict[str, dict[str, int]], dict[str, str]]:
+    """Commands given per true region (the paper's Figure 10), paper policy, and the one
+    Table 1 gives for the truth of each row (its box centre and distance). ``ground``: the
+    camera's height calibrated (bag_camera_calibration), else the width alone."""
+    q = paper_params(p)
+    cal = params.calibration(q)
+    pipe = params.pipeline(q, detector, bag_camera_calibration(cal) if ground else cal)
+    table1 = RegionController(params.region_config(q, cal.image_width_px))
     table: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    expected: dict[str, str] = {}
     for frame in read_frames(BAGS / "regions.bag"):
         people = [q for q in frame.truth["people"] if q["visible"] > 0]
         key = f"{people[0]['region']} at {people[0]['distance_m']:.1f} m" if people else "nobody"
+        if people:
+            x, _, w, _ = people[0]["box_tlwh"]
+            want = table1.command(x + w / 2.0, people[0]["distance_m"]).label
+        else:
+            want = "stop"
+        expected.setdefault(key, want)
         table[key][pipe.process(frame.frame_bgr, frame.stamp_ns / 1e9).command.label] += 1
-    return table
+    return table, expected
+
+
+def figure10_rows(
+    table: dict[str, dict[str, int]], expected: dict[str, str], labels: list[str]
+) -> tuple[list[list], list[str]]:
+    """Table rows (person, expected, counts..., ok) and the rows whose most frequent
+    command is not the expected one."""
+    rows, wrong = [], []
+    for key in sorted(table):
+        given = max(table[key], key=table[key].get)
+        ok = given == expected[key]
+        if not ok:
+            wrong.append(f"{key}: Table 1 says {expected[key]}, the robot gives {given}")
+        counts = [table[key].get(c, 0) for c in labels]
+        rows.append([key, expected[key], *counts, "yes" if ok else "**NO**"])
+    return rows, wrong
 
 
 def latency(p: dict, detector: Detector) -> dict[str, dict[str, float]]:
@@ -283,14 +331,26 @@ def main(argv: list[str] | None = None) -> int:
         return finish(out, sections, figures)
 
     print("[report] regions (Fig. 10) ...", file=sys.stderr, flush=True)
-    reg = regions(p, paper_detector)
     labels = ["left", "right", "forward", "backward", "stop"]
+    header = ["person", "Table 1 says", *labels, "as expected"]
+    rows, wrong = figure10_rows(*regions(p, paper_detector, ground=True), labels)
+    width_rows, width_wrong = figure10_rows(*regions(p, paper_detector, ground=False), labels)
     sections.append(
         "## Figure 10: the command per region (paper policy, Table 1)\n\n"
-        + md_table(
-            ["person", *labels], [[k, *(reg[k].get(c, 0) for c in labels)] for k in sorted(reg)]
-        )
+        "Ranged by the feet row where the feet are in view (the camera's height calibrated: "
+        "the bags' rig, 1.4 m, level) and the calibration's width:\n\n"
+        + md_table(header, rows)
+        + "\n\nBy the width alone (the paper's Eq. 5; not checked): "
+        + ("; ".join(width_wrong) or "every row as expected")
+        + ".\n\n"
+        + md_table(header, width_rows)
     )
+    if wrong:
+        for line in wrong:
+            print(f"[report] FIGURE 10 WRONG: {line}", file=sys.stderr, flush=True)
+        finish(out, sections, figures)
+        print("[report] failed: Figure 10 differs from Table 1 (above)", file=sys.stderr)
+        return 1
 
     print("[report] per-frame time on every bag ...", file=sys.stderr, flush=True)
     lat = latency(p, detector)

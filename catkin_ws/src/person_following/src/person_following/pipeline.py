@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -157,9 +158,24 @@ class Pipeline:
             self._filtered_id = -1
 
     # --- per frame -------------------------------------------------------------
-    def measure(self, detection: Detection, image_width_px: int) -> Person:
-        """Distance (Eq. 5), lateral offset and region of one detection."""
-        return self._person(detection, self._raw_m(detection), image_width_px)
+    def measure(
+        self,
+        detection: Detection,
+        image_width_px: int,
+        image_height_px: int | None = None,
+        others: Sequence[Detection] = (),
+    ) -> Person:
+        """Distance, lateral offset and region of one detection, no history: Eq. 5 with the
+        calibration's width, fused with its feet row's range where the calibration has the
+        camera's height and the feet are in view (not under one of ``others``' boxes)."""
+        height = image_height_px or self.calibration.image_height_px
+        r = self.ranger.range(
+            None,
+            detection.box_tlwh,
+            (image_width_px, height),
+            others_tlwh=[o.box_tlwh for o in others if o is not detection],
+        )
+        return self._person(detection, r.distance_m, image_width_px, range_cue=r.cue)
 
     def _person(
         self,
@@ -219,7 +235,7 @@ class Pipeline:
         # be seen whole scores low, and a low score never starts a track).
         tracked = {p.detection.box_tlwh for p in people}
         untracked = [
-            self.measure(d, frame_bgr.shape[1])
+            self.measure(d, frame_bgr.shape[1], frame_bgr.shape[0], detections)
             for d in detections
             if d.score >= self.tracking.tracker.low_score and d.box_tlwh not in tracked
         ]
@@ -257,7 +273,9 @@ class Pipeline:
         stamp_s: float,
         robot_speed_mps: float,
     ) -> FrameResult:
-        people = [self.measure(d, frame_bgr_shape[1]) for d in detections]
+        people = [
+            self.measure(d, frame_bgr_shape[1], frame_bgr_shape[0], detections) for d in detections
+        ]
         target = self.choose(people)
         if target is None:
             command, state = STOP, "no_person"
