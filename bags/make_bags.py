@@ -266,6 +266,59 @@ def lookalike(cast: Cast, rng: np.random.Generator) -> list[Frame]:
     return frames
 
 
+# Ranging someone not as wide as the calibrated person (issue "ranging"): a wider figure
+# drawn from woman_red's cut-out (not a real fourth person), and the real man_grey, 11 %
+# wider in silhouette than woman_blue, each the target, walking in from 6 m.
+WIDE_WIDTH_SCALE = 1.2
+WIDE_HEIGHT_M = 1.70
+WALK_IN_WIDE_KEYS = [(0.0, 0.0, 6.0), (0.5, 0.0, 6.0), (6.0, 0.05, 1.5), (7.0, 0.05, 1.5)]
+WALK_IN_MAN_KEYS = [
+    (0.0, 0.0, 6.0),
+    (0.5, 0.0, 6.0),
+    (5.5, 0.0, 1.5),
+    (6.0, 0.0, 1.5),
+    (9.0, 0.05, 4.0),
+]
+
+
+def wide_of(cutout: Cutout) -> Cutout:
+    """``cutout`` drawn WIDE_WIDTH_SCALE wider and WIDE_HEIGHT_M tall: a broader figure."""
+    h, w = cutout.bgra.shape[:2]
+    wide = cv2.resize(cutout.bgra, (round(w * WIDE_WIDTH_SCALE), h), interpolation=cv2.INTER_LINEAR)
+    return Cutout(f"{cutout.name}_wide", wide, WIDE_HEIGHT_M)
+
+
+def walk_in_wide(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    wide = wide_of(cast.cutouts["woman_red"])
+    return [
+        [
+            Person(
+                wide,
+                path(t, WALK_IN_WIDE_KEYS)[0] + sway(t),
+                path(t, WALK_IN_WIDE_KEYS)[1],
+                1,
+                True,
+            )
+        ]
+        for t in frames_at(7.0)
+    ]
+
+
+def walk_in_man(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    return [
+        [
+            cast.person(
+                "man_grey",
+                path(t, WALK_IN_MAN_KEYS)[0] + sway(t),
+                path(t, WALK_IN_MAN_KEYS)[1],
+                1,
+                True,
+            )
+        ]
+        for t in frames_at(9.0)
+    ]
+
+
 BAGS: dict[str, Callable[[Cast, np.random.Generator], list[Frame]]] = {
     "distance_sweep": distance_sweep,
     "regions": regions,
@@ -276,7 +329,10 @@ BAGS: dict[str, Callable[[Cast, np.random.Generator], list[Frame]]] = {
     "occlusion": occlusion,
     "reenter": reenter,
     "distractor_middle": distractor_middle,
-    "lookalike": lookalike,  # last: the bags before it keep their seeds
+    "lookalike": lookalike,
+    # Appended, so the bags before them keep their seeds.
+    "walk_in_wide": walk_in_wide,
+    "walk_in_man": walk_in_man,
 }
 
 

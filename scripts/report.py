@@ -24,7 +24,6 @@ import argparse
 import statistics
 import sys
 from collections import defaultdict
-from dataclasses import replace
 from pathlib import Path
 
 import matplotlib
@@ -32,15 +31,14 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import yaml  # noqa: E402
 from person_following import params  # noqa: E402
 from person_following.control.regions import RegionController  # noqa: E402
 from person_following.detection import Detector, make_detector  # noqa: E402
 from person_following.detection.keypoints import PoseLandmarker  # noqa: E402
 from person_following.io.bagio import read_frames  # noqa: E402
-from person_following.ranging.distance import Calibration  # noqa: E402
 from person_following.ranging.posewidth import SilhouetteWidth  # noqa: E402
 from person_following.tools import evaluate
+from person_following.tools.ranging import bag_camera_calibration
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"
@@ -114,16 +112,6 @@ def _sweep_row(actual: float, row: dict, estimates: list[float]) -> dict:
         "worst_error_m": max((abs(e - actual) for e in estimates), default=float("nan")),
         "accuracy_pct": 100.0 * (1 - abs(est - actual) / actual),
     }
-
-
-def bag_camera_calibration(cal: Calibration) -> Calibration:
-    """``cal`` with the bags' camera height (bags/people/people.yaml), in the units of its
-    own focal length: on a level camera the feet row's range is f * h / (row - c_y), so
-    only f * h matters, and Eq. 4's f is the box's, not the lens' (what ``calibrate
-    --floor-mark-row ROW --floor-mark-distance D`` measures on the bags)."""
-    camera = yaml.safe_load((BAGS / "people" / "people.yaml").read_text())["camera"]
-    f_h = camera["focal_length_px"] * camera["height_m"]
-    return replace(cal, camera_height_m=f_h / cal.focal_length_px, camera_pitch_deg=0.0)
 
 
 def regions(

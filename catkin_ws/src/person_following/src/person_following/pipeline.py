@@ -334,10 +334,11 @@ class Pipeline:
                     if self.target_width is not None
                     else None
                 )
-                # Her silhouette's width is another measure than her box's: learned apart.
-                key = t.track_id if pose_w is None else (t.track_id, "pose")
 
-                def range_fn(width: float, key=key, box=box, others=others) -> Range:  # noqa: ANN001
+                # Her silhouette's width is in the box widths Eq. 5 was calibrated on
+                # (silhouette_per_box), so it shares the width learned from her box before
+                # she was locked.
+                def range_fn(width: float, key=t.track_id, box=box, others=others) -> Range:  # noqa: ANN001
                     return self.ranger.range(key, box, (width_px, height_px), width, others)
 
                 d = self.distance.update(
