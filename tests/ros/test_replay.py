@@ -78,7 +78,7 @@ class Answers:
             s.unregister()
 
 
-def replay(ros, bag: str, *node_args: str) -> Answers:
+def replay(ros, bag: str, *node_args: str, rate: float = PLAY_RATE) -> Answers:
     answers = Answers()
     ros.rosrun(
         "people_and_distance",
@@ -90,7 +90,7 @@ def replay(ros, bag: str, *node_args: str) -> Answers:
     )
     wait_for(lambda: all(s.get_num_connections() > 0 for s in answers.subs), 30)
     subprocess.run(
-        ["rosbag", "play", "--quiet", "-r", str(PLAY_RATE), str(BAGS / bag)],
+        ["rosbag", "play", "--quiet", "-r", str(rate), str(BAGS / bag)],
         env=ros.env,
         check=True,
         timeout=300,

@@ -1,0 +1,54 @@
+"""A person wider than the calibration walks in from afar (bags/walk_in_wide.bag: 1.2x
+woman_red's width, 6 m to 1.5 m), replayed by `rosbag play` through the rosrun'd node with
+a calibration that carries the camera's height: her feet range her while in view, her
+width is learned from them, and near, feet out of view, that width ranges her."""
+
+from __future__ import annotations
+
+import json
+import statistics
+import threading
+
+import rospy
+from conftest import ROOT
+from person_following import params
+from person_following.tools.ranging import bag_camera_calibration
+from rostools import truth_by_stamp
+from std_msgs.msg import String
+from test_replay import replay
+
+BAGS = ROOT / "bags"
+# Measured offline on this bag (python -m person_following.tools.ranging): 1.5-2 m median
+# 2.5 %, p95 4.7 %; by the shipped calibration's width alone 19.6 % near.
+NEAR_MEDIAN_PCT = 3.0
+NEAR_P95_PCT = 5.0
+
+
+def test_a_wider_person_walking_in_is_ranged_near_by_her_learned_width(ros, tmp_path):
+    cal_path = tmp_path / "calibration_ground.yaml"
+    bag_camera_calibration(params.calibration(params.resolve({}))).save(cal_path)
+    truth = truth_by_stamp(BAGS / "walk_in_wide.bag")
+    cues: dict[int, str] = {}
+    lock = threading.Lock()
+
+    def on_state(msg: String) -> None:
+        state = json.loads(msg.data)
+        with lock:
+            cues[state["stamp_ns"]] = state.get("range_cue", "")
+
+    sub = rospy.Subscriber("/people_and_distance/target_state", String, on_state, queue_size=200)
+    # Slower than test_replay: every frame of her walk-in counts for the learned width.
+    answers = replay(ros, "walk_in_wide.bag", f"_calibration:={cal_path}", rate=0.15)
+    sub.unregister()
+    near = [
+        100.0 * abs(t.point.x / truth[s]["people"][0]["distance_m"] - 1.0)
+        for s, t in answers.targets.items()
+        if 1.5 <= truth[s]["people"][0]["distance_m"] < 2.0
+    ]
+    near_cues = {cues.get(s) for s in answers.targets if truth[s]["people"][0]["distance_m"] < 2.0}
+    print(f"near: {len(near)} frames, median {statistics.median(near):.1f} %, cues {near_cues}")
+    assert len(near) >= 20
+    assert "learned_width" in near_cues and "ground" in set(cues.values())
+    near.sort()
+    assert statistics.median(near) <= NEAR_MEDIAN_PCT
+    assert near[int(0.95 * (len(near) - 1))] <= NEAR_P95_PCT
