@@ -2,7 +2,7 @@
 SHELL := /bin/bash
 ENV   := source scripts/env.sh &&
 
-.PHONY: help setup demo test lint firmware bench report compare follow-sim selftest-sim faults bench-operator two-hosts-bench clean
+.PHONY: help setup demo test lint firmware bench report compare ranging follow-sim selftest-sim faults bench-operator two-hosts-bench clean
 help:        ## list the targets
 	@grep -E '^[a-z-]+:.*##' $(MAKEFILE_LIST) | sed 's/:.*##/\t/' | column -t -s $$'\t'
 
@@ -21,6 +21,9 @@ report: setup ## the paper's experiments from the bags: Table 2, Fig. 7-10, trac
 
 compare: setup ## every detector on the same frames (sweep, recall/FP, close-range, ms): results/compare/, docs/
 	@$(ENV) python -m person_following.tools.compare --docs docs
+
+ranging: setup ## the target's range error per person and distance: width alone against feet row + learned width (~4 min)
+	@$(ENV) python -m person_following.tools.ranging
 
 lint: setup  ## ruff only
 	@$(ENV) ruff check . && ruff format --check .

@@ -43,7 +43,10 @@ second_pass: zoom           # ssdlite only: a second look that only adds (or res
 
 # --- distance: d* = w*f/Bx (paper Eq. 5) ---
 calibration: ""             # calibration YAML written by `calibrate`; "" = the detector's own:
-                            # config/calibration.yaml (yolo), config/calibration_<detector>.yaml
+                            # config/calibration.yaml (yolo), config/calibration_<detector>.yaml.
+                            # One with camera_height_m/camera_pitch_deg (`calibrate --ground` or
+                            # --floor-mark-row) also ranges people by their feet row and learns
+                            # each one's width from it (docs/calibration-and-ranging.md)
 focal_length_px: 0.0        # > 0 overrides the calibration file's value
 person_width_m: 0.0         # > 0 overrides the calibration file's person width
 pose_width: false           # true = the target's width from her keypoints (MediaPipe pose, in her box):
