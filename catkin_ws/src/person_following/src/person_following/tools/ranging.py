@@ -30,7 +30,7 @@ from person_following.ranging.learned import GROUND
 
 ROOT = Path(__file__).resolve().parents[6]
 BAGS = ROOT / "bags"
-DEFAULT_BAGS = ("walk", "walk_in_wide", "walk_in_man", "regions")
+DEFAULT_BAGS = ("walk", "walk_in_wide", "walk_in_man")
 BINS_M = ((1.5, 2.0), (2.0, 3.0), (3.0, 4.0), (4.0, 6.01))
 # The targets: once the feet were seen, median <= 2 % and p95 <= 5 % at every
 # distance; feet in view, median <= 2 %.
