@@ -163,7 +163,7 @@ def test_the_follower_ranges_with_the_calibrated_focal_length(ros, calibrated):
         person = msg.people[0]
         eq5_m = width_m * fx / person.box_tlwh[2]
         print(f"f {fx:.1f} px: Eq. 5 {eq5_m:.3f} m, the node {person.distance_m:.3f} m")
-        assert person.range_cue == "box"
+        assert person.range_cue == "calibration_width"
         assert person.distance_m == pytest.approx(eq5_m, rel=0.03)
         assert f"f={fx:.1f} px (camera_info {calibrated})" in ros.log("people_and_distance")
     finally:

@@ -21,6 +21,7 @@ from conftest import RosEnv, wait_for
 from geometry_msgs.msg import Point, PointStamped
 from nav_msgs.msg import Odometry
 from person_following.msg import People, TargetState
+from person_following.ranging.learned import RANGE_CUES
 from roslib.message import get_message_class
 from rostools import CmdVel, MegaSim, Recorder
 from sensor_msgs.msg import Image
@@ -135,7 +136,7 @@ def test_camera_pose_people_and_markers_are_in_base_link(ros, tf_buffer):
         msg = wait_for(lambda: [m for m in people.since(0) if m.people], 20)[-1]
         assert msg.header.frame_id == "base_link"
         person = msg.people[0]
-        assert person.range_cue in ("box", "silhouette") and person.track_id >= 0
+        assert person.range_cue in RANGE_CUES and person.track_id >= 0
         # Her point, moved by the node's tf2: straight ahead at depth d, the ray
         # tips down by the pitch: x = forward + d cos p, z = height - d sin p.
         d, p = person.distance_m, math.radians(PITCH_DEG)

@@ -47,7 +47,7 @@ def person(lateral_m: float = 0.25, track_id: int = 3) -> Person:
 def test_a_person_to_the_left_is_at_minus_x_in_the_optical_frame() -> None:
     point = optical_point(person(0.25))
     assert (point.x, point.y, point.z) == (-0.25, 0.0, 2.0)
-    assert person().range_cue == "box"
+    assert person().range_cue == "calibration_width"
 
 
 def test_markers_start_with_deleteall_and_highlight_the_target() -> None:

@@ -235,7 +235,7 @@ def write_bag(path, truth, nodes, info) -> None:
             put(
                 "/people_and_distance/target_state",
                 T["person_following/msg/TargetState"](
-                    header=header(ns), target_id=3, state=n.state, safety=""
+                    header=header(ns), target_id=3, state=n.state, range_cue="", safety=""
                 ),
                 ns,
             )
@@ -246,7 +246,7 @@ def write_bag(path, truth, nodes, info) -> None:
                 distance_m=1.5,
                 lateral_m=0.0,
                 region="middle",
-                range_cue="box",
+                range_cue="calibration_width",
                 is_target=True,
                 position=T["geometry_msgs/msg/Point"](x=1.5, y=0.0, z=1.4),
             )

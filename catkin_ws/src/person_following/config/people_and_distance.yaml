@@ -43,7 +43,10 @@ second_pass: zoom           # ssdlite only: a second look that only adds (or res
 
 # --- distance: d* = w*f/Bx (paper Eq. 5) ---
 calibration: ""             # calibration YAML written by `calibrate`; "" = the detector's own:
-                            # config/calibration.yaml (yolo), config/calibration_<detector>.yaml
+                            # config/calibration.yaml (yolo), config/calibration_<detector>.yaml.
+                            # One with camera_height_m/camera_pitch_deg (`calibrate --ground` or
+                            # --floor-mark-row) also ranges people by their feet row and learns
+                            # each one's width from it (docs/calibration-and-ranging.md)
 focal_length_px: 0.0        # > 0 overrides the calibration file's value (and camera_info_url's)
 camera_info_url: ""         # the camera_info YAML cameracalibrator.py writes (file:///path or a path):
                             # its fx replaces the calibration file's focal length (the person width

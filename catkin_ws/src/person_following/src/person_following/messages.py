@@ -46,7 +46,10 @@ def person_msg(person: Person, position: Point, is_target: bool) -> PersonMsg:
 def target_state(result: FrameResult) -> TargetState:
     """The frame's TargetState (the node fills the header)."""
     return TargetState(
-        target_id=result.target_id, state=result.target_state, safety=result.command.safety
+        target_id=result.target_id,
+        state=result.target_state,
+        range_cue=result.target.range_cue if result.target is not None else "",
+        safety=result.command.safety,
     )
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,6 +30,7 @@ from person_following.control.safety import (
 )
 from person_following.control.search import SearchConfig, search_command
 from person_following.ranging.distance import Calibration, lateral_offset_m
+from person_following.ranging.learned import CALIBRATION_WIDTH, Range, Ranger
 from person_following.ranging.posewidth import SilhouetteWidth, TargetWidth
 from person_following.tracking.target import (
     IDLE,
@@ -56,7 +58,9 @@ class Person:
     lateral_m: float  # left of the optical axis positive
     region: str
     track_id: int = -1
-    range_cue: str = RANGE_CUE_BOX  # what Eq. 5's width came from: box | silhouette | keypoints
+    # Which cue ranged it: ground (its feet row), learned_width (its own width, learned
+    # from the feet row) or calibration_width (the calibrated person's, Eq. 5).
+    range_cue: str = CALIBRATION_WIDTH
 
     def as_json(self, command: Command | None = None) -> dict:
         out = {
@@ -124,6 +128,7 @@ class Pipeline:
         self.detector = detector
         self.target_width = target_width
         self.calibration = calibration
+        self.ranger = Ranger(calibration)
         self.controller = controller
         # The paper's regions decide "middle" for auto-lock and annotation, whatever drives.
         self.regions = regions or (
@@ -157,9 +162,24 @@ class Pipeline:
             self._filtered_id = -1
 
     # --- per frame -------------------------------------------------------------
-    def measure(self, detection: Detection, image_width_px: int) -> Person:
-        """Distance (Eq. 5), lateral offset and region of one detection."""
-        return self._person(detection, self._raw_m(detection), image_width_px)
+    def measure(
+        self,
+        detection: Detection,
+        image_width_px: int,
+        image_height_px: int | None = None,
+        others: Sequence[Detection] = (),
+    ) -> Person:
+        """Distance, lateral offset and region of one detection, no history: Eq. 5 with the
+        calibration's width, fused with its feet row's range where the calibration has the
+        camera's height and the feet are in view (not under one of ``others``' boxes)."""
+        height = image_height_px or self.calibration.image_height_px
+        r = self.ranger.range(
+            None,
+            detection.box_tlwh,
+            (image_width_px, height),
+            others_tlwh=[o.box_tlwh for o in others if o is not detection],
+        )
+        return self._person(detection, r.distance_m, image_width_px, range_cue=r.cue)
 
     def _person(
         self,
@@ -167,7 +187,7 @@ class Pipeline:
         distance_m: float,
         image_width_px: int,
         track_id: int = -1,
-        range_cue: str = RANGE_CUE_BOX,
+        range_cue: str = CALIBRATION_WIDTH,
     ) -> Person:
         return Person(
             detection=detection,
@@ -219,7 +239,7 @@ class Pipeline:
         # be seen whole scores low, and a low score never starts a track).
         tracked = {p.detection.box_tlwh for p in people}
         untracked = [
-            self.measure(d, frame_bgr.shape[1])
+            self.measure(d, frame_bgr.shape[1], frame_bgr.shape[0], detections)
             for d in detections
             if d.score >= self.tracking.tracker.low_score and d.box_tlwh not in tracked
         ]
@@ -257,7 +277,9 @@ class Pipeline:
         stamp_s: float,
         robot_speed_mps: float,
     ) -> FrameResult:
-        people = [self.measure(d, frame_bgr_shape[1]) for d in detections]
+        people = [
+            self.measure(d, frame_bgr_shape[1], frame_bgr_shape[0], detections) for d in detections
+        ]
         target = self.choose(people)
         if target is None:
             command, state = STOP, "no_person"
@@ -305,24 +327,32 @@ class Pipeline:
             if self.target_width is not None:
                 self.target_width.reset()
             self._filtered_id = status.target_id
-        for t in tracks:
-            if not t.visible:
-                continue
+        visible = [t for t in tracks if t.visible]
+        boxes = [t.detection.box_tlwh for t in visible]
+        for t in visible:
+            box = t.detection.box_tlwh
+            others = [b for b in boxes if b is not box]
             if status.track is t:
-                box = t.detection.box_tlwh
                 pose_w = (
                     self.target_width.width_px(frame_bgr, box)
                     if self.target_width is not None
                     else None
                 )
-                d = self.distance.update(box, height_px, stamp_s, robot_speed_mps, width_px, pose_w)
-                cue = self.target_width.cue if pose_w is not None else RANGE_CUE_BOX
-                target = self._person(t.detection, d, width_px, t.track_id, cue)
+
+                # Her silhouette's width is in the box widths Eq. 5 was calibrated on
+                # (silhouette_per_box), so it shares the width learned from her box before
+                # she was locked.
+                def range_fn(width: float, key=t.track_id, box=box, others=others) -> Range:  # noqa: ANN001
+                    return self.ranger.range(key, box, (width_px, height_px), width, others)
+
+                d = self.distance.update(
+                    box, height_px, stamp_s, robot_speed_mps, width_px, pose_w, range_fn
+                )
+                target = self._person(t.detection, d, width_px, t.track_id, self.distance.cue)
                 people.append(target)
             else:
-                people.append(
-                    self._person(t.detection, self._raw_m(t.detection), width_px, t.track_id)
-                )
+                r = self.ranger.range(t.track_id, box, (width_px, height_px), None, others)
+                people.append(self._person(t.detection, r.distance_m, width_px, t.track_id, r.cue))
         people.sort(key=lambda p: p is not target)  # the followed person first
         return people, target
 
@@ -336,13 +366,15 @@ class Pipeline:
         shape: tuple,
     ) -> Command:
         """``command`` cut so that it drives at nobody in view (control.safe_command). The
-        target is ranged by her own filter; the others by Eq. 5 as narrower people."""
+        target is ranged by her own filter; the others by their feet row or their own learned
+        width, and, until either is known, by Eq. 5 as narrower people."""
         size = (shape[1], shape[0])
         f = self.calibration.focal_length_px
         near = []
         at_side = set()
         for p in people:
-            eq5_m = p.distance_m if p is target else p.distance_m * self.safety.others_width_ratio
+            own = p is target or p.range_cue != CALIBRATION_WIDTH
+            eq5_m = p.distance_m if own else p.distance_m * self.safety.others_width_ratio
             d = obstacle_distance_m(p.detection.box_tlwh, eq5_m, size, f, self.safety)
             # The lateral offset scales with the distance (offset px x d / f).
             lateral = p.lateral_m * d / p.distance_m if p.distance_m > 0 else p.lateral_m

@@ -15,7 +15,11 @@ she steps half out of view: on a level camera, the rows between her head and the
 (the image's middle row) times her distance is a constant of her and of the lens height,
 learned (median) from views not cut at any side. A side-cut box then reads the nearer of
 Eq. 5 and that head-row distance; before any such view it reads Eq. 5.
-The result is then low-pass filtered with a time constant, over frame stamps.
+The result is then low-pass filtered with a time constant, over frame stamps. A low-pass
+lags a walking person by her rate of range change x the time constant (0.3 s at 1 m/s:
+0.3 m, 10 % at 3 m, most of walk.bag's error at 2-3.5 m), so that lag is added back: the
+slope of the raw distances over ``speed_window_s`` (at most ``max_lag_rate_mps``) x the
+time constant.
 
 The target's own speed along the camera axis (what a follower must match) comes from the
 same samples: the robot's forward travel, integrated from its speed, is added to each
@@ -30,12 +34,14 @@ from __future__ import annotations
 import bisect
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from person_following.boxes import BOTTOM_CUT_PX, cut_by_side
 from person_following.ranging.distance import Calibration
+from person_following.ranging.learned import CALIBRATION_WIDTH, Range
 from person_following.tracking.tracker import TrackingError
 
 # At a low frame rate (a busy machine) the window may hold too few samples for a slope;
@@ -57,6 +63,7 @@ class DistanceFilterConfig:
     min_speed_samples: samples (spanning half the window) needed before a speed is given;
         older ones than the window are kept to make up this number (up to 3 windows old).
     max_speed_samples: samples kept at most (bounds the history at any frame rate).
+    max_lag_rate_mps: the low-pass lag is added back for range rates up to this (a walk).
     """
 
     time_constant_s: float = 0.3
@@ -69,6 +76,7 @@ class DistanceFilterConfig:
     speed_window_s: float = 0.8
     min_speed_samples: int = 3
     max_speed_samples: int = 64
+    max_lag_rate_mps: float = 1.5
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.time_constant_s) and self.time_constant_s >= 0):
@@ -81,6 +89,8 @@ class DistanceFilterConfig:
             raise TrackingError(f"speed_window_s must be in [0.05, 5], got {self.speed_window_s}")
         if not 2 <= self.min_speed_samples <= self.max_speed_samples <= 1000:
             raise TrackingError("need 2 <= min_speed_samples <= max_speed_samples <= 1000")
+        if not (math.isfinite(self.max_lag_rate_mps) and self.max_lag_rate_mps >= 0):
+            raise TrackingError(f"max_lag_rate_mps must be >= 0, got {self.max_lag_rate_mps}")
 
 
 class SpeedEstimator:
@@ -190,6 +200,10 @@ class DistanceFilter:
         self.speed = SpeedEstimator(
             self.cfg.speed_window_s, self.cfg.min_speed_samples, self.cfg.max_speed_samples
         )
+        # The raw distance's own rate (no robot travel): what the low-pass lags behind.
+        self.rate = SpeedEstimator(
+            self.cfg.speed_window_s, self.cfg.min_speed_samples, self.cfg.max_speed_samples
+        )
         self.reset()
 
     @property
@@ -199,10 +213,13 @@ class DistanceFilter:
 
     def reset(self) -> None:
         self.speed.reset()
+        self.rate.reset()
+        self._lowpass_m = math.nan
         self._aspects: deque[float] = deque(maxlen=self.cfg.aspect_window)
         self._head_rows: deque[float] = deque(maxlen=self.cfg.aspect_window)  # rise px x m
         self.distance_m = math.nan
         self.width_used_px = math.nan
+        self.cue = CALIBRATION_WIDTH  # which cue ranged the last frame (learned.RANGE_CUES)
         self._stamp_s = math.nan
 
     def effective_width_px(
@@ -256,6 +273,7 @@ class DistanceFilter:
         robot_speed_mps: float = 0.0,
         image_width_px: int = 0,
         pose_width_px: float | None = None,
+        range_fn: Callable[[float], Range] | None = None,
     ) -> float:
         """Filtered distance (m) of the target whose box is ``box_tlwh`` (px) at ``stamp_s`` (s).
 
@@ -264,25 +282,34 @@ class DistanceFilter:
         image_width_px: for telling a box cut at the left or right (0 = never cut).
         pose_width_px: the width her keypoints give (posewidth.TargetWidth) in place of the
             box's, for Eq. 5 only; the box's edges still tell whether it is cut.
+        range_fn: the range of the width used (px) by the ground plane and her learned width
+            (learned.Ranger.range); None = Eq. 5 with the calibration's width.
         """
         x, y, w, h = box_tlwh
         if pose_width_px is not None and math.isfinite(pose_width_px) and pose_width_px > 0:
             w = pose_width_px
         width = max(self.effective_width_px((x, y, w, h), image_height_px), 1.0)
         self.width_used_px = width
-        raw = self.side_cut_bound_m(
-            box_tlwh, self.calibration.distance_m(width), (image_width_px, image_height_px)
-        )
+        if range_fn is None:
+            by_width_m, self.cue = self.calibration.distance_m(width), CALIBRATION_WIDTH
+        else:
+            ranged = range_fn(width)
+            by_width_m, self.cue = ranged.distance_m, ranged.cue
+        raw = self.side_cut_bound_m(box_tlwh, by_width_m, (image_width_px, image_height_px))
         # The unfiltered distance: the regression is its own filter, and a low-pass in
         # front of it would only add lag.
         self.speed.update(stamp_s, raw, robot_speed_mps)
+        rate = self.rate.update(stamp_s, raw, 0.0)
         dt = stamp_s - self._stamp_s if math.isfinite(self._stamp_s) else math.nan
         self._stamp_s = stamp_s
-        if not math.isfinite(self.distance_m) or not math.isfinite(dt) or dt < 0:
-            self.distance_m = raw
-        elif self.cfg.time_constant_s > 0:
-            alpha = 1.0 - math.exp(-dt / self.cfg.time_constant_s)
-            self.distance_m += alpha * (raw - self.distance_m)
+        tau = self.cfg.time_constant_s
+        if not math.isfinite(self._lowpass_m) or not math.isfinite(dt) or dt < 0 or tau == 0:
+            self._lowpass_m = raw
         else:
-            self.distance_m = raw
+            self._lowpass_m += (1.0 - math.exp(-dt / tau)) * (raw - self._lowpass_m)
+        lag_m = 0.0
+        if math.isfinite(rate) and tau > 0:
+            limit = self.cfg.max_lag_rate_mps
+            lag_m = min(max(rate, -limit), limit) * tau
+        self.distance_m = max(self._lowpass_m + lag_m, 0.5 * self._lowpass_m)
         return self.distance_m
