@@ -49,7 +49,7 @@ PYTHONPATH=catkin_ws/src/person_following/src .venv/bin/python -m person_followi
 # 3. catkin workspace, built with the venv's python (Debian's + our pins), never pyenv's:
 #    the relays rosrun finds in devel/lib carry this interpreter in their shebang.
 export PATH="$ROOT/.venv/bin:/usr/bin:$PATH"
-if [ ! -f catkin_ws/devel/setup.bash ] || [ -n "$(find catkin_ws/src -newer catkin_ws/devel/setup.bash \( -name CMakeLists.txt -o -name package.xml -o -name setup.py \) -print -quit)" ]; then
+if [ ! -f catkin_ws/devel/setup.bash ] || [ -n "$(find catkin_ws/src -newer catkin_ws/devel/setup.bash \( -name CMakeLists.txt -o -name package.xml -o -name setup.py -o -name '*.msg' \) -print -quit)" ]; then
   say "catkin_make"
   (cd catkin_ws && catkin_make -DPYTHON_EXECUTABLE="$ROOT/.venv/bin/python3" > build.log 2>&1) \
     || { tail -30 catkin_ws/build.log; exit 1; }

@@ -80,7 +80,7 @@ MASTER_HOLD = "master"
 ODOM_MAX_DT_S = 0.5
 """Longest gap between speed samples that is still integrated (longer: a reconnect)."""
 PUBLISHER_QUEUE_SIZE = 10
-DIAGNOSTICS_TICK_S = 0.25
+DIAGNOSTICS_PERIOD_S = 1.0
 """How often the diagnostic updater is offered a report (it publishes at its own period)."""
 SHUTDOWN_GRACE_S = 2 * SERIAL_WRITE_TIMEOUT_S + 1.0
 """Longest wait at shutdown for the serial loop (two bounded writes plus a read)."""
@@ -234,12 +234,16 @@ def add_diagnostic(
 
 
 def start_diagnostics(hardware_id: str, checks_by_name: dict[str, Callable[[], health.Status]]):  # noqa: ANN201
-    """A diagnostic_updater offered a report every DIAGNOSTICS_TICK_S (its own timer)."""
+    """A diagnostic_updater that reports every DIAGNOSTICS_PERIOD_S (its own timer).
+
+    The timer calls force_update(), not update(): update() reads ``~diagnostic_period`` from
+    the parameter server, which raises in the timer's thread while the master is gone (a
+    roscore restart), and the node must ride that out without a traceback."""
     updater = diagnostic_updater.Updater()
     updater.setHardwareID(hardware_id)
     for name, check in checks_by_name.items():
         add_diagnostic(updater, name, check)
-    rospy.Timer(rospy.Duration(DIAGNOSTICS_TICK_S), lambda _event: updater.update())
+    rospy.Timer(rospy.Duration(DIAGNOSTICS_PERIOD_S), lambda _event: updater.force_update())
     return updater
 
 
