@@ -25,6 +25,7 @@ from person_following.ranging.learned import RANGE_CUES
 from roslib.message import get_message_class
 from rostools import CmdVel, MegaSim, Recorder
 from sensor_msgs.msg import Image
+from tf2_msgs.msg import TFMessage
 from test_people_and_distance import LOCK_ARGS, frame_with_person_at, image_msg
 from visualization_msgs.msg import MarkerArray
 
@@ -34,18 +35,31 @@ HEIGHT_M, FORWARD_M, PITCH_DEG = 1.25, 0.12, 10.0
 NODE = "/people_and_distance"
 
 
-FLAKY = pytest.mark.skip(
-    reason="flaky in a full run (passed in one fresh-clone CI run, failed in the next): "
-    "TF seen from the previous test's nodes is suspected; to fix under issue ros-interfaces"
-)
-
-
-@pytest.fixture
-def tf_buffer():
+@pytest.fixture(scope="module")
+def tf_buffer_module():
+    """One TF listener for the module. rospy loses a subscription made right after this
+    process unregistered one of the same topic (the master can hear the late
+    unregisterSubscriber after the new registerSubscriber, and then tells no later
+    publisher about us), so the test process keeps its subscriptions for the module."""
     buffer = tf2_ros.Buffer(rospy.Duration(30.0))
     listener = tf2_ros.TransformListener(buffer)
     yield buffer
     listener.unregister()
+
+
+@pytest.fixture
+def tf_buffer(tf_buffer_module):
+    tf_buffer_module.clear()  # nothing of the previous test's nodes
+    return tf_buffer_module
+
+
+@pytest.fixture(scope="module")
+def odom_and_tf():
+    """/odom and /tf as they arrive, for the module (see tf_buffer_module)."""
+    odom, tf = Recorder("/odom", Odometry), Recorder("/tf", TFMessage)
+    yield odom, tf
+    odom.close()
+    tf.close()
 
 
 def start_follower(ros: RosEnv, *args: str) -> rospy.Publisher:
@@ -63,15 +77,17 @@ def start_follower(ros: RosEnv, *args: str) -> rospy.Publisher:
     return raw
 
 
-@FLAKY
-def test_odom_to_base_link_moves_with_the_wheels_and_carries_odom_stamps(ros, tf_buffer):
+def test_odom_to_base_link_moves_with_the_wheels_and_carries_odom_stamps(
+    ros, tf_buffer, odom_and_tf
+):
+    odom, tf = odom_and_tf
     link = ros.tmp / "ttyMEGA"
     MegaSim(ros, "mega_sim", link)
+    t0 = time.monotonic()
     ros.rosrun("navbot", "navbot", "navbot", f"_port:={link}")
-    odom = Recorder("/odom", Odometry)
     cmd = CmdVel()
     try:
-        wait_for(lambda: odom.since(0), 20)
+        wait_for(lambda: odom.since(t0), 30)
         wait_for(lambda: tf_buffer.can_transform("odom", "base_link", rospy.Time(0)), 10)
         x0 = tf_buffer.lookup_transform("odom", "base_link", rospy.Time(0)).transform.translation.x
         cmd.command = (0.3, 0.0)
@@ -81,28 +97,44 @@ def test_odom_to_base_link_moves_with_the_wheels_and_carries_odom_stamps(ros, tf
         moved = tf_buffer.lookup_transform("odom", "base_link", rospy.Time(0))
         print(f"base_link moved {moved.transform.translation.x - x0:.3f} m in odom")
         assert moved.transform.translation.x - x0 > 0.2, "TF did not follow the wheels"
-        # At the stamp of an /odom message TF holds exactly that message's pose.
-        sample = odom.since(0)[-5]
-        at = tf_buffer.lookup_transform("odom", "base_link", sample.header.stamp)
-        assert at.header.stamp == sample.header.stamp
-        assert at.transform.translation.x == pytest.approx(sample.pose.pose.position.x, abs=1e-9)
-        assert at.child_frame_id == "base_link" and at.header.frame_id == "odom"
+        # Each /odom message has its twin on /tf: the same stamp, frames and pose.
+        sent = {
+            t.header.stamp: t
+            for msg in tf.since(t0)
+            for t in msg.transforms
+            if t.child_frame_id == "base_link"
+        }
+        samples = [m for m in odom.since(t0) if m.pose.pose.position.x > x0 + 0.1]
+        assert len(samples) >= 10, f"{len(samples)} /odom messages while moving"
+        for sample in samples:
+            twin = sent.get(sample.header.stamp)
+            assert twin is not None, f"no TF at the /odom stamp {sample.header.stamp}"
+            assert (twin.header.frame_id, twin.child_frame_id) == (
+                sample.header.frame_id,
+                sample.child_frame_id,
+            ) == ("odom", "base_link")
+            assert twin.transform.translation.x == sample.pose.pose.position.x
+            assert twin.transform.rotation == sample.pose.pose.orientation
+        # and tf2 gives that pose back at that stamp.
+        at = tf_buffer.lookup_transform("odom", "base_link", samples[-1].header.stamp)
+        assert at.transform.translation.x == pytest.approx(
+            samples[-1].pose.pose.position.x, abs=1e-9
+        )
     finally:
         cmd.close()
-        odom.close()
 
 
-@FLAKY
-def test_no_tf_when_publish_tf_is_off(ros, tf_buffer):
+def test_no_tf_when_publish_tf_is_off(ros, tf_buffer, odom_and_tf):
+    odom, tf = odom_and_tf
     link = ros.tmp / "ttyMEGA"
     MegaSim(ros, "mega_sim", link)
+    t0 = time.monotonic()
     ros.rosrun("navbot", "navbot", "navbot", f"_port:={link}", "_publish_tf:=false")
-    odom = Recorder("/odom", Odometry)
-    try:
-        wait_for(lambda: len(odom.since(0)) > 20, 20)
-        assert not tf_buffer.can_transform("odom", "base_link", rospy.Time(0))
-    finally:
-        odom.close()
+    wait_for(lambda: len(odom.since(t0)) > 20, 40)
+    assert not tf_buffer.can_transform("odom", "base_link", rospy.Time(0))
+    assert not [
+        t for msg in tf.since(t0) for t in msg.transforms if t.child_frame_id == "base_link"
+    ]
 
 
 def test_camera_pose_people_and_markers_are_in_base_link(ros, tf_buffer):
