@@ -214,6 +214,9 @@ function hearRobot(stream) {
     robotGain = audioCtx.createGain();
     const analyser = audioCtx.createAnalyser();
     analyser.fftSize = 4096;
+    // No averaging across reads: the level read is the sound now (Chromium smooths per
+    // read, so with its default a silenced track took tens of reads to read 0).
+    analyser.smoothingTimeConstant = 0;
     robotGain.connect(analyser);
     analyser.connect(audioCtx.destination);
     window.operator.analyser = analyser;

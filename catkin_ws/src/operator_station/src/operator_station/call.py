@@ -53,6 +53,7 @@ WORKER_NICE = 10  # the encoders' priority below the node's (nice 0)
 ECHO = "echo"
 # Per-socket ceiling on offers: a page that floods offers is refused, not served.
 MIN_OFFER_INTERVAL_S = 1.0
+LATE_COLLECT_S = (1.0, 3.0)  # after a hangup: once the jobs in flight are done
 
 
 def _yield_cpu() -> None:
@@ -347,8 +348,13 @@ class Calls:
         finally:
             self._closing -= 1
         # A closed connection's encoders and decoders sit in reference cycles, each with
-        # its codec's native threads: collected now, not at some later collection.
+        # its codec's native threads: collected now, not at some later collection. A frame
+        # still being encoded in the executor holds its encoder until that job ends, so
+        # collect again once any such job is done.
         gc.collect()
+        loop = asyncio.get_running_loop()
+        for delay_s in LATE_COLLECT_S:
+            loop.call_later(delay_s, gc.collect)
 
     async def page_left(self, key: object) -> None:
         self._last_offer_s.pop(key, None)
