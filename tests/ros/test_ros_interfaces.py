@@ -25,8 +25,8 @@ from person_following.ranging.learned import RANGE_CUES
 from roslib.message import get_message_class
 from rostools import CmdVel, MegaSim, Recorder
 from sensor_msgs.msg import Image
-from tf2_msgs.msg import TFMessage
 from test_people_and_distance import LOCK_ARGS, frame_with_person_at, image_msg
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 pytestmark = pytest.mark.ros
@@ -109,10 +109,14 @@ def test_odom_to_base_link_moves_with_the_wheels_and_carries_odom_stamps(
         for sample in samples:
             twin = sent.get(sample.header.stamp)
             assert twin is not None, f"no TF at the /odom stamp {sample.header.stamp}"
-            assert (twin.header.frame_id, twin.child_frame_id) == (
-                sample.header.frame_id,
-                sample.child_frame_id,
-            ) == ("odom", "base_link")
+            assert (
+                (twin.header.frame_id, twin.child_frame_id)
+                == (
+                    sample.header.frame_id,
+                    sample.child_frame_id,
+                )
+                == ("odom", "base_link")
+            )
             assert twin.transform.translation.x == sample.pose.pose.position.x
             assert twin.transform.rotation == sample.pose.pose.orientation
         # and tf2 gives that pose back at that stamp.
