@@ -171,7 +171,7 @@ def write_bag(path, truth, nodes, info) -> None:
 
     store = get_typestore(Stores.ROS1_NOETIC)
     msg_dir = Path(__file__).resolve().parents[2] / "catkin_ws/src/person_following/msg"
-    for name in ("Person", "People", "TargetState"):
+    for name in ("Person", "People", "TargetState", "SimPerson", "SimPeople", "SimRun"):
         text = (msg_dir / f"{name}.msg").read_text()
         store.register(get_types_from_msg(text, f"person_following/msg/{name}"))
     T = store.types
@@ -181,8 +181,8 @@ def write_bag(path, truth, nodes, info) -> None:
             for name, msgtype in (
                 ("/sim/robot_pose", "geometry_msgs/msg/PoseStamped"),
                 ("/sim/people", "geometry_msgs/msg/PoseArray"),
-                ("/sim/people_info", "std_msgs/msg/String"),
-                ("/sim/info", "std_msgs/msg/String"),
+                ("/sim/people_info", "person_following/msg/SimPeople"),
+                ("/sim/info", "person_following/msg/SimRun"),
                 ("/people_and_distance/target_state", "person_following/msg/TargetState"),
                 ("/people_and_distance/people", "person_following/msg/People"),
             )
@@ -200,8 +200,22 @@ def write_bag(path, truth, nodes, info) -> None:
             q = Q(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
             return T["geometry_msgs/msg/Pose"](position=P(x=x, y=y, z=0.0), orientation=q)
 
-        String = T["std_msgs/msg/String"]
-        put("/sim/info", String(data=json.dumps(info)), 1)
+        cam = info["camera"]
+        run = T["person_following/msg/SimRun"](
+            scenario=info.get("scenario", ""),
+            description="",
+            controller=info.get("controller", ""),
+            follow_distance_m=info["follow_distance_m"],
+            focal_length_px=cam["focal_length_px"],
+            width_px=cam["width_px"],
+            height_px=cam["height_px"],
+            camera_height_m=cam["height_m"],
+            camera_rate_hz=15.0,
+            duration_s=0.0,
+            track_width_m=0.4,
+            target_id=0,
+        )
+        put("/sim/info", run, 1)
         for f in truth:
             ns = round(f.t_s * 1e9)
             r = f.robot
@@ -220,16 +234,21 @@ def write_bag(path, truth, nodes, info) -> None:
                 ns,
             )
             people = [
-                {
-                    "id": p.id,
-                    "name": p.name,
-                    "target": p.target,
-                    "box_tlwh": list(p.box_tlwh),
-                    "visible": p.visible,
-                }
+                T["person_following/msg/SimPerson"](
+                    id=p.id,
+                    name=p.name,
+                    target=p.target,
+                    has_box=True,
+                    box_tlwh=np.array(p.box_tlwh, np.float32),
+                    visible=p.visible,
+                    in_view=True,
+                )
                 for p in f.people
             ]
-            put("/sim/people_info", String(data=json.dumps({"stamp_ns": ns, "people": people})), ns)
+            info_msg = T["person_following/msg/SimPeople"](
+                header=header(ns), t_s=f.t_s, people=people
+            )
+            put("/sim/people_info", info_msg, ns)
         for n in nodes:
             ns = round(n.t_s * 1e9)
             put(
@@ -277,7 +296,9 @@ def test_metrics_from_a_recorded_bag_equal_the_live_ones(tmp_path, capsys) -> No
     bag = tmp_path / "run.bag"
     write_bag(bag, truth, nodes, info)
     t2, n2, run_info = load_bag(bag)
-    assert run_info == info and len(t2) == len(truth) and len(n2) == len(nodes)
+    assert (
+        {k: run_info[k] for k in info} == info and len(t2) == len(truth) and len(n2) == len(nodes)
+    )
     offline = compute(t2, n2, SET_M, CAMERA, "synthetic", "region").to_dict()
     assert offline == live
     assert live["wrong_person_frames"] == 1 and live["occlusions"] == 1

@@ -4,7 +4,7 @@ project(person_following)
 # takes their -dev packages (libstd-msgs-dev, libgeometry-msgs-dev), see apt-packages.txt.
 find_package(catkin REQUIRED COMPONENTS rospy message_generation std_msgs geometry_msgs)
 catkin_python_setup()
-add_message_files(FILES Person.msg People.msg TargetState.msg)
+add_message_files(FILES Person.msg People.msg TargetState.msg SimPerson.msg SimPeople.msg SimRun.msg)
 generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 catkin_package(CATKIN_DEPENDS message_runtime std_msgs geometry_msgs)
 catkin_install_python(PROGRAMS

@@ -21,8 +21,9 @@ Definitions (times are frame stamps, seconds; sums are time-weighted over frames
 - reacquire_s: for every occlusion (the target < HIDDEN_VISIBLE visible for at least
   MIN_HIDDEN_S, then >= SHOWN_VISIBLE again), the time from her showing again to the first
   processed frame in which the node follows her; None if it never did.
-- safety_slow_frames / safety_stop_frames: processed frames in which the node slowed /
-  stopped because someone was in its path (its ~target_state "safety").
+- safety_slow_frames / safety_stop_frames / safety_back_frames: processed frames in which
+  the node slowed / stopped because someone was in its path, or backed away from someone
+  inside personal space (its ~target_state "safety").
 - wrong_person_frames: processed frames in which the node follows a box that best matches
   (IoU) someone other than the target; unmatched_frames: it follows a box that matches
   nobody (IoU < MATCH_IOU with every true box).
@@ -35,6 +36,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 from person_following.sim.scene import Camera
 
@@ -120,6 +122,7 @@ class Metrics:
     follow_distance_m: float = 0.0
     safety_slow_frames: int = 0
     safety_stop_frames: int = 0
+    safety_back_frames: int = 0
 
     @property
     def reacquire_max_s(self) -> float | None:
@@ -234,6 +237,7 @@ def compute(
     for n in node:
         m.safety_slow_frames += n.safety == "slow"
         m.safety_stop_frames += n.safety == "stop"
+        m.safety_back_frames += n.safety == "back"
         if n.state != FOLLOWING or n.box_tlwh is None:
             continue
         f = _nearest(truth, n.t_s, 0.5 * step)
@@ -317,23 +321,44 @@ def node_frame(state: dict, people: dict | None) -> NodeFrame:
     )
 
 
-def truth_frame(stamp_ns: int, robot: Pose2D, xy: Sequence[tuple[float, float]], info: dict):
-    """A TruthFrame from the robot pose, the people's (x, y) and the /sim/people_info JSON."""
+def truth_frame(stamp_ns: int, robot: Pose2D, xy: Sequence[tuple[float, float]], info: Any):
+    """A TruthFrame from the robot pose, the people's (x, y) and a /sim/people_info
+    message (person_following/SimPeople, as rospy or rosbags gives it)."""
     people = []
-    for (x, y), p in zip(xy, info["people"], strict=True):
-        box = p.get("box_tlwh")
+    for (x, y), p in zip(xy, info.people, strict=True):
         people.append(
             PersonSample(
-                int(p["id"]),
-                str(p["name"]),
-                bool(p["target"]),
+                int(p.id),
+                str(p.name),
+                bool(p.target),
                 x,
                 y,
-                tuple(float(v) for v in box) if box else None,
-                float(p.get("visible", 0.0)),
+                tuple(float(v) for v in p.box_tlwh) if p.has_box else None,
+                float(p.visible),
             )
         )
     return TruthFrame(stamp_ns * 1e-9, robot, tuple(people))
+
+
+def run_dict(msg: Any) -> dict:
+    """A /sim/info message (person_following/SimRun) as the run description ``compute``
+    and the report take."""
+    return {
+        "scenario": msg.scenario,
+        "description": msg.description,
+        "controller": msg.controller,
+        "follow_distance_m": float(msg.follow_distance_m),
+        "camera": {
+            "focal_length_px": float(msg.focal_length_px),
+            "width_px": int(msg.width_px),
+            "height_px": int(msg.height_px),
+            "height_m": float(msg.camera_height_m),
+        },
+        "camera_rate_hz": float(msg.camera_rate_hz),
+        "duration_s": float(msg.duration_s),
+        "track_width_m": float(msg.track_width_m),
+        "target_id": int(msg.target_id),
+    }
 
 
 def yaw_of(qz: float, qw: float) -> float:
@@ -351,7 +376,7 @@ def load_bag(
 
     robots: dict[int, Pose2D] = {}
     poses: dict[int, list[tuple[float, float]]] = {}
-    infos: dict[int, dict] = {}
+    infos: dict[int, Any] = {}
     states: dict[int, dict] = {}
     node_people: dict[int, dict] = {}
     run: dict = {}
@@ -382,12 +407,10 @@ def load_bag(
                 elif topic == f"{node_name}/people":
                     data = people_dict(msg)
                     node_people[data["stamp_ns"]] = data
+                elif topic.endswith("/people_info"):
+                    infos[msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec] = msg
                 else:
-                    data = json.loads(msg.data)
-                    if topic.endswith("/people_info"):
-                        infos[data["stamp_ns"]] = data
-                    else:
-                        run = data
+                    run = run_dict(msg)
     except (OSError, KeyError, ValueError) as exc:
         raise MetricsError(f"cannot read {path}: {exc}") from None
     truth = [

@@ -13,10 +13,11 @@ the opening scene's images go out; then the scenario clock starts, and every fra
 run also publishes its truth, stamped with the frame's render time (= header.stamp):
 /sim/robot_pose (geometry_msgs/PoseStamped, frame "world"), /sim/people
 (geometry_msgs/PoseArray, every person, in /sim/people_info's order) and /sim/people_info
-(std_msgs/String JSON {"stamp_ns", "t_s", "people": [{"id", "name", "target", "box_tlwh",
-"visible", "in_view"}]}). /sim/info (latched JSON: scenario, controller, camera, follow
-distance) describes the run; /sim/metrics (latched JSON) is the result, also printed as
-one JSON line on stdout and written with the plot into ~output_dir.
+(person_following/SimPeople: each one's id, name, target flag, true box, visible share).
+/sim/info (person_following/SimRun, latched: scenario, controller, camera, follow
+distance) describes the run, so a recording of these topics is scored again by
+``python -m person_following.sim.metrics``. The result is printed as one JSON line on
+stdout and written with the plot into ~output_dir.
 """
 
 from __future__ import annotations
@@ -34,9 +35,8 @@ import yaml
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, Vector3Stamped
 from navbot.rosparams import private_params
 from sensor_msgs.msg import CompressedImage
-from std_msgs.msg import String
 
-from person_following.msg import People, TargetState
+from person_following.msg import People, SimPeople, SimPerson, SimRun, TargetState
 from person_following.sim.scene import Camera, Cutout, Person, SceneError, SceneRenderer, load_cast
 
 from .. import params as follower_params
@@ -124,9 +124,8 @@ class FollowSim:
         self.image_pub = rospy.Publisher(cfg.image_topic, CompressedImage, queue_size=1)
         self.robot_pub = rospy.Publisher("/sim/robot_pose", PoseStamped, queue_size=10)
         self.people_pub = rospy.Publisher("/sim/people", PoseArray, queue_size=10)
-        self.info_pub = rospy.Publisher("/sim/people_info", String, queue_size=10)
-        self.run_pub = rospy.Publisher("/sim/info", String, queue_size=1, latch=True)
-        self.metrics_pub = rospy.Publisher("/sim/metrics", String, queue_size=1, latch=True)
+        self.info_pub = rospy.Publisher("/sim/people_info", SimPeople, queue_size=10)
+        self.run_pub = rospy.Publisher("/sim/info", SimRun, queue_size=1, latch=True)
         rospy.Subscriber(cfg.wheel_topic, Vector3Stamped, self._on_wheels, queue_size=20)
         rospy.Subscriber(
             cfg.follow_node + "/target_state",
@@ -239,22 +238,21 @@ class FollowSim:
             p.orientation.z, p.orientation.w = _quaternion_z(heading)
             pa.poses.append(p)
         self.people_pub.publish(pa)
-        info = {
-            "stamp_ns": stamp.to_nsec(),
-            "t_s": round(t_s, 4),
-            "people": [
-                {
-                    "id": p.id,
-                    "name": p.name,
-                    "target": p.target,
-                    "box_tlwh": list(p.box_tlwh) if p.box_tlwh else None,
-                    "visible": round(p.visible, 4),
-                    "in_view": in_view(s.rel, self.camera),
-                }
-                for p, s in zip(samples, states, strict=True)
-            ],
-        }
-        self.info_pub.publish(String(data=json.dumps(info, separators=(",", ":"))))
+        info = SimPeople(t_s=t_s)
+        info.header.stamp, info.header.frame_id = stamp, WORLD_FRAME
+        for p, s in zip(samples, states, strict=True):
+            info.people.append(
+                SimPerson(
+                    id=p.id,
+                    name=p.name,
+                    target=p.target,
+                    has_box=p.box_tlwh is not None,
+                    box_tlwh=list(p.box_tlwh) if p.box_tlwh else [0.0] * 4,
+                    visible=p.visible,
+                    in_view=in_view(s.rel, self.camera),
+                )
+            )
+        self.info_pub.publish(info)
 
     # --- the run ---------------------------------------------------------------------------
     def wait_for_chain(self) -> str | None:
@@ -303,7 +301,23 @@ class FollowSim:
     def run(self) -> dict:
         """The scenario in real time; returns the metrics dict."""
         info = self.run_info()
-        self.run_pub.publish(String(data=json.dumps(info)))
+        cam = info["camera"]
+        self.run_pub.publish(
+            SimRun(
+                scenario=info["scenario"],
+                description=info["description"],
+                controller=info["controller"],
+                follow_distance_m=info["follow_distance_m"],
+                focal_length_px=cam["focal_length_px"],
+                width_px=cam["width_px"],
+                height_px=cam["height_px"],
+                camera_height_m=cam["height_m"],
+                camera_rate_hz=info["camera_rate_hz"],
+                duration_s=info["duration_s"],
+                track_width_m=info["track_width_m"],
+                target_id=info["target_id"],
+            )
+        )
         period = 1.0 / self.cfg.camera_rate_hz
         t0 = rospy.get_time()
         k = 0
@@ -346,7 +360,6 @@ class FollowSim:
         if self.cfg.plot:
             out["plot"] = str(plot_run(self.truth, m, self.camera, folder / f"{tag}.png", nodes))
         (folder / f"{tag}.json").write_text(json.dumps(out, indent=1) + "\n")
-        self.metrics_pub.publish(String(data=json.dumps(out)))
         return out
 
 
