@@ -14,8 +14,6 @@ import json
 import os
 import signal
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -30,18 +28,6 @@ STOPPED_AFTER_LOSS_S = 1.0
 """The master watch polls every 0.5 s; navbot then sends zero within a loop pass."""
 BACK_WITHIN_S = 10.0
 OUTAGE_S = 3.0
-
-
-@contextmanager
-def environ_kept() -> Iterator[None]:
-    """RosEnv points this process's environment at its master; undo that, so the pytest
-    process's own rospy (the session master's) is never redirected."""
-    saved = dict(os.environ)
-    try:
-        yield
-    finally:
-        os.environ.clear()
-        os.environ.update(saved)
 
 
 def driven(status: dict) -> bool:
@@ -93,8 +79,7 @@ def start_master(env: RosEnv, name: str) -> float:
 def test_the_chain_holds_stopped_without_a_master_and_comes_back_by_itself(
     tmp_path: Path,
 ) -> None:
-    with environ_kept():
-        env = RosEnv(tmp_path)
+    env = RosEnv(tmp_path, export=False)  # the session's master stays this process's
     try:
         link = tmp_path / "ttyMEGA"
         sim = MegaSim(env, "mega_sim", link)
@@ -194,8 +179,7 @@ def station_says(port: int, *messages: dict) -> dict | None:
 
 
 def test_an_engaged_estop_holds_through_a_roscore_restart(tmp_path: Path) -> None:
-    with environ_kept():
-        env = RosEnv(tmp_path)
+    env = RosEnv(tmp_path, export=False)  # the session's master stays this process's
     try:
         link = tmp_path / "ttyMEGA"
         sim = MegaSim(env, "mega_sim", link)

@@ -248,7 +248,7 @@ class Soak:
                 self.say(v.line())
 
     def start(self) -> None:
-        self.env = RosEnv(self.tmp)
+        self.env = RosEnv(self.tmp, export=False)  # inside a test session too
         self.sim = MegaSim(
             self.env,
             "mega_sim",

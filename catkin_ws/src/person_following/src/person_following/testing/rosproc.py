@@ -28,10 +28,16 @@ def free_port() -> int:
 
 
 class RosEnv:
-    """A running master plus the processes started against it (logs under ``tmp``)."""
+    """A running master plus the processes started against it (logs under ``tmp``).
 
-    def __init__(self, tmp: Path) -> None:
+    export: also point this process's environment at it (ROS_MASTER_URI and the rest), as
+    a process that then calls rospy.init_node needs. A second RosEnv beside one that this
+    process has joined (the soak's, inside a test session) must not: the session's own
+    calls would then go to the other master, and fail once it is restarted or gone."""
+
+    def __init__(self, tmp: Path, export: bool = True) -> None:
         tmp.mkdir(parents=True, exist_ok=True)
+        self.export = export
         self.port = free_port()
         self.tmp = tmp
         self.env = dict(os.environ)
@@ -50,15 +56,17 @@ class RosEnv:
     def _wait_master(self, timeout_s: float = 20.0) -> None:
         import rosgraph
 
-        os.environ.update(
-            {k: self.env[k] for k in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOME", "ROS_LOG_DIR")}
-        )
+        if self.export:
+            os.environ.update(
+                {k: self.env[k] for k in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOME", "ROS_LOG_DIR")}
+            )
+        uri = self.env["ROS_MASTER_URI"]
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            if rosgraph.is_master_online(self.env["ROS_MASTER_URI"]):
+            if rosgraph.is_master_online(uri):
                 # /rosout comes up just after the master; wait for it too.
                 try:
-                    nodes = rosgraph.Master("/probe").getSystemState()
+                    nodes = rosgraph.Master("/probe", master_uri=uri).getSystemState()
                     if any("/rosout" in n for _, ns in nodes[1] for n in ns):
                         return
                 except OSError:
@@ -101,11 +109,12 @@ class RosEnv:
         self.procs = [(n, p) for n, p in self.procs if p is self.master]
         import rosgraph
 
-        params = rosgraph.Master("/pytest").getParamNames()
+        master = rosgraph.Master("/pytest", master_uri=self.env["ROS_MASTER_URI"])
+        params = master.getParamNames()
         for key in params:
             if not key.startswith(("/run_id", "/rosdistro", "/rosversion", "/roslaunch")):
                 try:
-                    rosgraph.Master("/pytest").deleteParam(key)
+                    master.deleteParam(key)
                 except rosgraph.masterapi.Error:
                     pass
 
