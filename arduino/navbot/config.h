@@ -46,7 +46,10 @@
 /* ---- Timing (all compared wrap-safe: (uint32_t)(now - last) >= period) --- */
 #define CONTROL_PERIOD_MS 10UL       /* PID loop, as the paper */
 #define PUBLISH_PERIOD_MS 50UL       /* "speed" at 20 Hz */
-#define CMD_TIMEOUT_MS 500UL         /* no valid cmd_vel for this long -> stop */
+/* No valid cmd_vel for this long -> stop. navbot sends a fresh command at the follower's
+ * rate, and zero every 0.1 s once none is fresh (its own 0.25 s expiry), so a live host
+ * never leaves the line quiet this long; a cut one stops the wheels within 0.3 s. */
+#define CMD_TIMEOUT_MS 300UL
 #define TIME_SYNC_PERIOD_MS 5000UL   /* ask the host for its time this often */
 /* No time reply for this long means the host is gone: stop and wait for a new
  * handshake. 2.5 sync periods tolerates one lost reply. */

@@ -163,7 +163,7 @@ class Sim:
         """Send cmd_vel every CMD_PERIOD_S of sim time for ``sim_seconds``; return the end time.
 
         Paced by the simulation's clock, not the wall clock: --fast runs several times real
-        time, and a wall-clock rate would turn into gaps near the 500 ms watchdog.
+        time, and a wall-clock rate would turn into gaps near the firmware's watchdog.
         """
         frame = encode_frame(TOPIC_CMD_VEL, twist(linear_x, angular_z))
         until = self.now_s() + sim_seconds
@@ -309,7 +309,7 @@ def test_twist_reaches_commanded_speed_then_watchdog_stops(sim: Sim) -> None:
     stop_after_s = stopped["t_s"] - last_cmd_s
     print(f"PWM 0 on both wheels {stop_after_s * 1000:.0f} ms after the last cmd_vel byte")
     assert stop_after_s <= STOP_SPEC_S
-    # ...and not early: the watchdog is 500 ms, commands came every ~50 ms.
+    # ...and not early: the watchdog is CMD_TIMEOUT_MS, commands came every ~50 ms.
     assert stop_after_s >= float(config_value("CMD_TIMEOUT_MS")) / 1000 - 0.05
     sim.wait_sim(0.5)
     assert all(
@@ -373,7 +373,7 @@ def test_nan_twist_and_tx_stop_stop_at_once(sim: Sim) -> None:
     assert sim.status[-1]["left"]["pwm"] > 0
     sim.send(encode_frame(TOPIC_CMD_VEL, twist(float("nan"), 0.0)))
     sim.wait(lambda: sim.status[-1]["left"]["pwm"] == 0 and sim.status[-1]["right"]["pwm"] == 0)
-    assert sim.now_s() - sim.status[-1]["last_rx_t_s"] < 0.1  # not the 500 ms watchdog
+    assert sim.now_s() - sim.status[-1]["last_rx_t_s"] < 0.1  # not the watchdog
 
     sim.drive(0.3, 0.0, sim_seconds=0.3)
     assert sim.status[-1]["right"]["pwm"] > 0
@@ -438,7 +438,7 @@ def test_far_beyond_limit_twists_are_corruption_never_motion(sim: Sim) -> None:
     assert len(window) > 100
     assert all(s["left"]["pwm"] == 0 and s["right"]["pwm"] == 0 for s in window)
 
-    # 2. Driving, then only corrupt ones: stopped at once, not after the watchdog's 500 ms.
+    # 2. Driving, then only corrupt ones: stopped at once, not after the watchdog's CMD_TIMEOUT_MS.
     sim.drive(0.3, 0.0, sim_seconds=0.5)
     assert sim.status[-1]["left"]["pwm"] > 0
     start = sim.now_s()

@@ -164,7 +164,7 @@ def test_drive_stop_and_nan(rig) -> None:
         f"(first status line showing it; {watchdog_sim_s * 1000:.0f} ms sim time after the "
         f"board's last received byte), wheels at rest in {rest_s * 1000:.0f} ms"
     )
-    # 500 ms firmware watchdog + relay + one 50 ms status period of sampling.
+    # The firmware watchdog (CMD_TIMEOUT_MS) + relay + one 50 ms status period of sampling.
     assert undriven_s <= STOP_WITHIN_S + STATUS_PERIOD_S
     assert watchdog_sim_s <= STOP_WITHIN_S
     # Coasting down from ~0.35 m/s afterwards is the motor's own time constant.
@@ -180,7 +180,7 @@ def test_drive_stop_and_nan(rig) -> None:
     nan_s = time.monotonic()
     nan_stop_s = wait_undriven(sim, nan_s)
     print(f"NaN twist: motors undriven after {nan_stop_s * 1000:.0f} ms")
-    # Well before the 500 ms watchdog: the node relayed a zero Twist instead.
+    # Well before the firmware's watchdog: the node relayed a zero Twist instead.
     assert nan_stop_s < 0.35
     time.sleep(1.0)  # NaN keeps coming at 10 Hz: the wheels stay stopped
     later = sim.since(time.monotonic() - 0.8)
@@ -199,7 +199,7 @@ def test_drive_stop_and_nan(rig) -> None:
     assert navbot.wait(10.0) == 0
     shutdown_stop_s = wait_undriven(sim, sigint_s)
     print(f"navbot shutdown: motors undriven {shutdown_stop_s * 1000:.0f} ms after SIGINT")
-    assert shutdown_stop_s < 0.35  # the zero Twist, not the 500 ms watchdog
+    assert shutdown_stop_s < 0.35  # the zero Twist, not the firmware's watchdog
     time.sleep(0.2)
     # At least a zero Twist frame (8 + 48 bytes) and the 8-byte tx-stop reached the board.
     assert sim.latest()["rx_bytes"] - rx_before >= 64

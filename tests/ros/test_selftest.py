@@ -273,7 +273,7 @@ def test_ctrl_c_stops_the_motors(ros: RosEnv, tmp_path: Path) -> None:
     assert rc == 130
     stderr = test.proc.stderr.read() if test.proc.stderr else ""
     assert "interrupted (SIGINT): motors stopped" in stderr
-    # The zero Twist went out at once, not just the firmware's 500 ms watchdog.
+    # The zero Twist went out at once, not just the firmware's watchdog.
     t_stop = time.monotonic()
     time.sleep(0.3)
     after = [s for s in sim.since(t_stop)]

@@ -33,7 +33,7 @@ track_width_m: 0.215
 # twice this is corruption that passed the 8-bit checksum: dropped, counted, not in /odom.
 max_wheel_speed_mps: 0.8
 # No fresh valid /cmd_vel for this long -> navbot sends zero itself and holds zero until a
-# fresh command comes (it never repeats an old one), s. Below the firmware's own 500 ms
+# fresh command comes (it never repeats an old one), s. Below the firmware's own 300 ms
 # watchdog (CMD_TIMEOUT_MS), so a cut ROS link stops the wheels within about 0.3 s;
 # the controller must publish faster than this (people_and_distance: every frame).
 cmd_timeout_s: 0.25

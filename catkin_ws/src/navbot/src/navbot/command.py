@@ -31,7 +31,8 @@ the device's own traffic need the rest, and the device must parse in time)."""
 MIN_PERIOD_S = 0.02
 """50 Hz at most, whatever the baud: more is no better control, only more load."""
 DEFAULT_TIMEOUT_S = 0.25
-DEFAULT_ZERO_REPEAT_S = 0.25
+DEFAULT_ZERO_REPEAT_S = 0.1
+"""Well inside the firmware's CMD_TIMEOUT_MS (300 ms): a stopped, live host keeps it fed."""
 
 
 def send_period_s(frame_bytes: int, baud: int, min_period_s: float = MIN_PERIOD_S) -> float:

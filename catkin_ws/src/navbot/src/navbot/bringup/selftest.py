@@ -52,7 +52,7 @@ QUICK_RUN_S = 1.0
 FLOOR_SPEED_MPS = 0.1
 RUN_WALL_FACTOR = 3.0
 CMD_PERIOD_S = 0.05
-"""Command rate while driving (20 Hz): well inside the firmware's 500 ms watchdog."""
+"""Command rate while driving (20 Hz): well inside the firmware's 300 ms watchdog."""
 SERIAL_READ_TIMEOUT_S = 0.02
 SERIAL_WRITE_TIMEOUT_S = 1.0
 SETTLE_MAX_S = 2.0
@@ -279,7 +279,7 @@ class Session:
             raise SelftestError("the device refused cmd_vel (it lost its topics?)")
 
     def stop(self) -> None:
-        """Zero Twist; the firmware also stops on its own 500 ms after the last command."""
+        """Zero Twist; the firmware also stops on its own 300 ms after the last command."""
         self.command(0.0, 0.0)
 
     def _arrived_since(self, t0_mono: float) -> list[Sample]:
