@@ -71,7 +71,8 @@ def table(runs: list[dict]) -> str:
         "| scenario | controller | in view | RMSE (m) | mean d (m) | min d target (m) | "
         "min d anyone (m) | min d driving at someone (m) | re-acquire (s) | "
         "wrong-person frames | unmatched | "
-        "slowed / stopped for someone (frames) | frames rendered / processed | load | targets |\n"
+        "slowed / stopped / backed for someone (frames) | "
+        "frames rendered / processed | load | targets |\n"
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     rows = []
@@ -85,7 +86,8 @@ def table(runs: list[dict]) -> str:
             f"{_fmt(m['min_distance_target_m'])} | {_fmt(m['min_distance_any_m'])} | "
             f"{_fmt(m.get('min_distance_driving_at_m'))} | {reacq} | "
             f"{m['wrong_person_frames']} | {m['unmatched_frames']} | "
-            f"{m.get('safety_slow_frames', 0)} / {m.get('safety_stop_frames', 0)} | "
+            f"{m.get('safety_slow_frames', 0)} / {m.get('safety_stop_frames', 0)} / "
+            f"{m.get('safety_back_frames', 0)} | "
             f"{m['frames']} / {m['node_frames']} | {r.get('load', '-')} | {r['verdict']} |"
         )
     return head + "\n".join(rows) + "\n"

@@ -10,12 +10,14 @@ from person_following.control.motion import PeopleMotion
 from person_following.control.proportional import ProportionalController
 from person_following.control.regions import RegionController
 from person_following.control.safety import (
+    SAFETY_BACK,
     SAFETY_SLOW,
     SAFETY_STOP,
     Obstacle,
     SafetyConfig,
     obstacle_distance_m,
     safe_command,
+    too_near,
 )
 
 CFG = SafetyConfig()  # 0.8 m personal space, path 0.6 m wide, 1 s ahead
@@ -73,6 +75,30 @@ def test_backing_away_and_standing_are_never_cut():
     assert safe_command(turn, [Obstacle(0.5, 0.0)], CFG) is turn
 
 
+def test_giving_way_backs_it_away_whatever_the_controller_wants():
+    stand = Command(0.0, 0.0, "stop")
+    for want in (FORWARD, stand, Command(0.0, 0.5, "left"), Command(-0.05, 0.0, "backward")):
+        out = safe_command(want, [Obstacle(0.5, 0.05)], CFG, give_way=True)
+        assert (out.linear_mps, out.angular_rps) == (-CFG.give_way_mps, 0.0)
+        assert out.safety == SAFETY_BACK
+    # Backing faster already: kept. Without give_way (nobody too near, or no target): kept.
+    fast = Command(-0.3, 0.0, "backward")
+    assert safe_command(fast, [Obstacle(0.5, 0.0)], CFG, give_way=True) is fast
+    assert safe_command(stand, [Obstacle(0.5, 0.0)], CFG) is stand
+    off = SafetyConfig(give_way_mps=0.0)
+    out = safe_command(FORWARD, [Obstacle(0.5, 0.0)], off, give_way=True)
+    assert out.linear_mps == 0.0 and out.safety == SAFETY_STOP
+
+
+def test_too_near_is_inside_personal_space_in_the_path_only():
+    assert too_near([Obstacle(0.5, 0.05)], CFG)
+    at_line = CFG.personal_space_m - 0.02  # inside the band at the line: no dithering
+    assert not too_near([Obstacle(at_line, 0.0)], CFG)
+    assert not too_near([Obstacle(0.3, CFG.half_width_m + 0.1)], CFG)  # beside the path
+    assert not too_near([Obstacle(-0.3, 0.0)], CFG)  # behind (a remembered one)
+    assert not too_near([], CFG)
+
+
 def test_someone_within_turning_reach_stops_the_turn_too():
     out = safe_command(Command(0.3, 0.5, "forward-left"), [Obstacle(0.3, 0.0)], CFG)
     assert out.is_stop and out.safety == SAFETY_STOP
@@ -93,7 +119,12 @@ def test_bad_safety_values_are_refused(field):
 
 @pytest.mark.parametrize(
     ("name", "value"),
-    [("personal_space_m", -0.5), ("safety_lookahead_s", 0.0), ("safety_others_width_ratio", 1.5)],
+    [
+        ("personal_space_m", -0.5),
+        ("safety_lookahead_s", 0.0),
+        ("safety_others_width_ratio", 1.5),
+        ("give_way_mps", 0.9),
+    ],
 )
 def test_bad_safety_parameters_are_named(name, value):
     p = params.resolve({name: value})

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import yaml
 from person_following.sim import config, scenarios
-from person_following.sim.world import Anchors, Pose2D, people_at, relative
+from person_following.sim.world import Anchors, Pose2D, people_at
 
 STEP_S = 0.05
 CI_MAX_S = 30.0  # a CI scenario runs in real time; the issue bounds each at 30 s
@@ -65,14 +65,23 @@ def test_walks_have_their_shapes() -> None:
     assert starts == 3
 
 
-def test_the_occluder_stands_square_between_a_good_follower_and_the_target() -> None:
+@pytest.mark.parametrize("behind_m", [1.5, 1.0])  # the proportional robot, the region one
+def test_the_occluder_stands_square_between_robot_and_target_at_personal_space(behind_m) -> None:
+    """woman_red's line is placed from the robot's x when she sets off (anchor_s): square
+    in front of it at 0.8 m, and in front of the target, however near it follows."""
     s = scenarios.get("occlusion")
     occluder = next(a for a in s.actors if a.name == "woman_red")
-    robot = Pose2D(s.target.walk.position(12.0)[0] - scenarios.START_DISTANCE_M, 0.0, 0.0)
-    for t in (12.2, 13.0, 13.8):
-        o = relative(robot, *occluder.walk.position(t))
-        g = relative(robot, *s.target.walk.position(t))
-        assert o.lateral_m == pytest.approx(0.0) and 0.5 < o.forward_m < g.forward_m
+    assert occluder.anchor_s is not None
+    anchors = Anchors()
+    for k in range(round(14.0 / STEP_S)):
+        t = k * STEP_S
+        robot = Pose2D(s.target.walk.position(t)[0] - behind_m, 0.0, 0.0)
+        states = {p.actor.name: p for p in people_at(s.actors, robot, t, anchors)}
+        o, g = states["woman_red"].rel, states["woman_blue"].rel
+        if 12.2 <= t <= 13.8:
+            assert o.lateral_m == pytest.approx(0.0)
+            assert o.forward_m == pytest.approx(0.8, abs=0.01) and o.forward_m < g.forward_m
+        assert o.range_m >= 0.8 - 1e-9
 
 
 def test_the_crossing_distractor_crosses_between_robot_and_target_ahead_of_the_robot() -> None:

@@ -216,6 +216,23 @@ def test_someone_stepping_in_front_stops_either_controller_and_it_resumes(scene,
     assert after[-1][0].command.linear_mps > 0.2 and not after[-1][0].command.safety
 
 
+@pytest.mark.parametrize("controller", [ProportionalController(), RegionController()])
+def test_someone_inside_personal_space_makes_either_controller_back_away(scene, controller):
+    """man_grey stands 0.68 m in front of the robot, inside its path, while it follows (at
+    0.6 m this test's detector returns no box of him): it backs away (these frames do not
+    move it, so throughout), never driving at him; once he is gone it follows her again."""
+    target = ("woman_blue", -0.3, 3.0, 1)
+    frames = [[target]] * 30
+    frames += [[target, ("man_grey", 0.1, 0.68, 3)]] * 20
+    frames += [[target]] * 20
+    _, results = run(scene, frames, controller=controller)
+    blocked, after = results[32:50], results[55:]
+    give_way = SafetyConfig().give_way_mps
+    assert all(r.command.linear_mps == -give_way and r.command.safety == "back" for r, _ in blocked)
+    assert all(r.command.angular_rps == 0.0 for r, _ in blocked)
+    assert after[-1][0].command.linear_mps > 0.2 and not after[-1][0].command.safety
+
+
 @pytest.mark.parametrize(("ratio", "stops"), [(0.75, True), (1.0, False)])
 def test_someone_else_is_ranged_as_a_narrower_person_the_safe_side(scene, ratio, stops):
     """Eq. 5 has the target's calibrated width; anyone else may be narrower (a child) and

@@ -105,6 +105,8 @@ safety_lookahead_s: 1.0     # the path and every person's motion are predicted t
                             # commanded speed: the robot slows as someone nears the line, stops at it,
                             # turns in place if nobody is within turn_clearance_m, resumes when clear
 turn_clearance_m: 0.35
+give_way_mps: 0.15          # while following, someone in the path nearer than personal_space_m makes the
+                            # robot back straight away this fast until they are not (0 = stop only)
 camera_height_m: 1.4        # lens above the floor; with safety_person_height_m, a box cut by the image's
 safety_person_height_m: 1.55  # side (Eq. 5 reads it too far) also gets a distance from its top row; the
                             # nearer one counts (a taller person reads nearer: the safe side)

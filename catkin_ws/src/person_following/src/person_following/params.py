@@ -284,6 +284,7 @@ def safety_config(p: dict[str, Any]) -> SafetyConfig:
             person_height_m=p["safety_person_height_m"],
             reaction_s=p["safety_reaction_s"],
             others_width_ratio=p["safety_others_width_ratio"],
+            give_way_mps=p["give_way_mps"],
         )
     except ControlError as exc:
         raise _named(exc) from None

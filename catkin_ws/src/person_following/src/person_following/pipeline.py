@@ -23,18 +23,22 @@ from person_following.control.follow import DistanceFilter, DistanceFilterConfig
 from person_following.control.motion import PeopleMotion
 from person_following.control.regions import RegionController
 from person_following.control.safety import (
+    Obstacle,
     SafetyConfig,
     box_at_side,
     obstacle_distance_m,
     safe_command,
+    too_near,
 )
 from person_following.control.search import SearchConfig, search_command
 from person_following.ranging.distance import Calibration, lateral_offset_m
 from person_following.ranging.learned import CALIBRATION_WIDTH, Range, Ranger
 from person_following.ranging.posewidth import SilhouetteWidth, TargetWidth
 from person_following.tracking.target import (
+    AMBIGUOUS,
     IDLE,
     LOCKED,
+    OCCLUDED,
     SEARCHING,
     TargetConfig,
     TargetSelector,
@@ -250,6 +254,7 @@ class Pipeline:
             stamp_s,
             robot_speed_mps,
             frame_bgr.shape,
+            following=status.state in (LOCKED, OCCLUDED, AMBIGUOUS),
         )
         t3 = time.perf_counter()
         if target is not None:
@@ -286,7 +291,15 @@ class Pipeline:
         else:
             command = self.controller.command(target.detection.center_x, target.distance_m)
             state = "following"
-        command = self._safe(command, people, target, stamp_s, robot_speed_mps, frame_bgr_shape)
+        command = self._safe(
+            command,
+            people,
+            target,
+            stamp_s,
+            robot_speed_mps,
+            frame_bgr_shape,
+            following=target is not None,
+        )
         t2 = time.perf_counter()
         # The followed person first, as `estimate` prints them.
         people.sort(key=lambda p: p is not target)
@@ -364,13 +377,18 @@ class Pipeline:
         stamp_s: float,
         robot_speed_mps: float,
         shape: tuple,
+        following: bool = False,
     ) -> Command:
         """``command`` cut so that it drives at nobody in view (control.safe_command). The
         target is ranged by her own filter; the others by their feet row or their own learned
-        width, and, until either is known, by Eq. 5 as narrower people."""
+        width, and, until either is known, by Eq. 5 as narrower people. ``following``: the
+        robot has a target, so it backs away from someone else seen inside personal space,
+        ranged without the check's near-side guesses (their own cue or Eq. 5 as is: backing
+        blind is no safe side)."""
         size = (shape[1], shape[0])
         f = self.calibration.focal_length_px
         near = []
+        others = []
         at_side = set()
         for p in people:
             own = p is target or p.range_cue != CALIBRATION_WIDTH
@@ -379,12 +397,15 @@ class Pipeline:
             # The lateral offset scales with the distance (offset px x d / f).
             lateral = p.lateral_m * d / p.distance_m if p.distance_m > 0 else p.lateral_m
             near.append((p.track_id, d, lateral))
+            if p is not target and p.distance_m > 0:
+                others.append(Obstacle(p.distance_m, p.lateral_m))
             if box_at_side(p.detection.box_tlwh, size[0], self.safety):
                 at_side.add(p.track_id)
         obstacles = self.motion.update(
             stamp_s, near, robot_speed_mps, self._last_angular_rps, at_side
         )
-        sent = safe_command(command, obstacles, self.safety, robot_speed_mps)
+        give_way = following and too_near(others, self.safety)
+        sent = safe_command(command, obstacles, self.safety, robot_speed_mps, give_way)
         if sent is not command:
             self.controller.applied(sent)
         self._last_linear_mps = sent.linear_mps

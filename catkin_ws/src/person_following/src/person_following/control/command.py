@@ -20,7 +20,7 @@ class Command:
     linear_mps: float
     angular_rps: float
     label: str  # forward | backward | stop | left | right
-    safety: str = ""  # "" | "slow" | "stop": cut by the safety check (safe_command)
+    safety: str = ""  # "" | "slow" | "stop" | "back": set by the safety check (safe_command)
 
     @property
     def is_stop(self) -> bool:

@@ -24,13 +24,19 @@ from person_following.control.command import (
 # stops at it. Turning in place moves the robot toward nobody, so it is kept unless
 # someone stands within the robot's turning reach. Backing away is never cut (the camera
 # sees nothing behind the robot, and moving away from the person in front is the safe
-# way). This is our addition to the paper; it applies to both controllers alike.
+# way). Standing still is not enough either: while the robot follows, someone else who
+# walks up to it inside its path, nearer than personal_space_m, makes it back away slowly
+# (give_way_mps, straight back) until they are at that distance again (the target's own
+# distance is the controller's to keep). This is our addition to the paper; it applies to
+# both controllers alike.
 
-SAFETY_NONE, SAFETY_SLOW, SAFETY_STOP = "", "slow", "stop"
+SAFETY_NONE, SAFETY_SLOW, SAFETY_STOP, SAFETY_BACK = "", "slow", "stop", "back"
 SAFETY_STEPS = 20  # candidate speeds tried between 0 and the wanted one
 SAFETY_SAMPLES = 10  # points of the next lookahead_s checked on the arc
 NEAR_M = 1.2  # Eq. 5 nearer than this, on a box cut at the bottom: the top row is checked
 STANDING_MPS = 0.3  # slower than this, someone lost from view near the robot is standing
+GIVE_WAY_BAND_M = 0.05  # backs only while someone is this much inside personal space: no
+# dithering at its edge
 
 
 @dataclass(frozen=True)
@@ -56,6 +62,8 @@ class SafetyConfig:
     others_width_ratio: Eq. 5 has one calibrated width, the target's; someone narrower reads
         farther than they are (woman_red 15 % against woman_blue, a 0.3 m child 35 % against
         0.406 m). Everyone but the target is ranged as if this fraction of that width: nearer.
+    give_way_mps: while following, someone in the path nearer than personal_space_m makes
+        the robot back away this fast (m/s; 0 = stop only). Slowly: nothing behind is seen.
     """
 
     personal_space_m: float = 0.8
@@ -75,6 +83,7 @@ class SafetyConfig:
     reaction_s: float = 0.5
     edge_margin_px: float = 4.0
     others_width_ratio: float = 0.75
+    give_way_mps: float = 0.15
 
     def __post_init__(self) -> None:
         check("personal_space_m", self.personal_space_m, 0.0, 10.0)
@@ -94,6 +103,7 @@ class SafetyConfig:
         check("edge_margin_px", self.edge_margin_px, 0.0, 100.0)
         check("reaction_s", self.reaction_s, 0.0, 2.0)
         check("others_width_ratio", self.others_width_ratio, 0.1, 1.0)
+        check("give_way_mps", self.give_way_mps, 0.0, 0.5)
 
     @property
     def half_width_m(self) -> float:
@@ -192,14 +202,35 @@ def _intrudes(
     return False
 
 
+def too_near(obstacles: list[Obstacle], cfg: SafetyConfig) -> bool:
+    """Whether someone of ``obstacles`` (as seen now) is in the robot's path and inside
+    personal space, less the band: the robot should give way (safe_command's give_way)."""
+    return any(
+        o.forward_m > 0
+        and abs(o.lateral_m) <= cfg.half_width_m
+        and o.range_m < cfg.personal_space_m - GIVE_WAY_BAND_M
+        for o in obstacles
+    )
+
+
 def safe_command(
-    want: Command, obstacles: list[Obstacle], cfg: SafetyConfig, robot_speed_mps: float = 0.0
+    want: Command,
+    obstacles: list[Obstacle],
+    cfg: SafetyConfig,
+    robot_speed_mps: float = 0.0,
+    give_way: bool = False,
 ) -> Command:
     """``want`` with its forward speed cut so that nobody in the path comes nearer than
     personal_space_m over the next lookahead_s (see above); ``safety`` says whether it was
     slowed or stopped. A turn is kept unless someone is within turn_clearance_m.
-    robot_speed_mps: the measured forward speed, driven on for reaction_s first."""
-    if cfg.personal_space_m <= 0 or want.linear_mps <= 0 or not obstacles:
+    robot_speed_mps: the measured forward speed, driven on for reaction_s first.
+    give_way: someone is inside personal space while the robot follows (too_near, decided
+    by the caller, who knows who the target is): it backs away at give_way_mps instead."""
+    if cfg.personal_space_m <= 0:
+        return want
+    if give_way and cfg.give_way_mps > 0 and want.linear_mps > -cfg.give_way_mps:
+        return Command(-cfg.give_way_mps, 0.0, label(-cfg.give_way_mps, 0.0), SAFETY_BACK)
+    if want.linear_mps <= 0 or not obstacles:
         return want
     drift_m = max(0.0, robot_speed_mps) * cfg.reaction_s if math.isfinite(robot_speed_mps) else 0
     if drift_m > 0:

@@ -19,6 +19,7 @@ FOV_LENGTH_M = 1.2
 SAFETY_MARKS = {
     "slow": ("o", "tab:orange", "slowed: someone in its path"),
     "stop": ("x", "tab:red", "stopped: someone at personal space"),
+    "back": ("v", "tab:purple", "backed away: someone inside personal space"),
 }
 
 

@@ -131,11 +131,14 @@ def crossing() -> Scenario:
 
 def occlusion() -> Scenario:
     target = _target().go(3.0, 0.0, 0.3).build()  # 5 s at 0.3 m/s, then stands
-    # By t = 10 s a robot that follows well stands ~1.5 m behind her (x ~ 1.5). woman_red
-    # walks in from the right, stands between them (0.8 m from the robot) for 2 s, hiding
-    # her completely, and walks out to the left.
+    # At t = 10 s woman_red walks in from the right, stands between them, 0.8 m in front of
+    # the robot, for 2 s, hiding her completely, and walks out to the left. Her line is
+    # placed from where the robot is when she sets off (anchor_s), as in crossing: the
+    # proportional robot stands ~1.5 m behind the target, the region one (Table 1) ~1.0 m,
+    # and a line fixed for the first stood 0.3 m in front of the second, where she came
+    # into the camera's view already inside personal space.
     occluder = (
-        WalkBuilder(2.3, -2.2).wait(10.0).go(2.3, 0.0, 1.0).wait(2.0).go(2.3, 2.2, 1.0).build()
+        WalkBuilder(0.8, -2.2).wait(10.0).go(0.8, 0.0, 1.0).wait(2.0).go(0.8, 2.2, 1.0).build()
     )
     # man_grey stands to the right all along: a second wrong choice after the occlusion.
     bystander = WalkBuilder(3.6, -1.3).wait(1.0).build()
@@ -145,7 +148,7 @@ def occlusion() -> Scenario:
         "for 2 s; man_grey stands to the right",
         (
             Actor(TARGET_ID, TARGET, target, True),
-            Actor(2, "woman_red", occluder),
+            Actor(2, "woman_red", occluder, anchor_s=10.0),
             Actor(3, "man_grey", bystander),
         ),
         25.0,
