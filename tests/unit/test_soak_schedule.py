@@ -85,6 +85,18 @@ def test_wheels_driven_under_an_engaged_estop() -> None:
     assert not m.wheels(13.5, True)
 
 
+def test_a_state_asked_for_before_the_release_does_not_engage_the_estop_again() -> None:
+    m = _monitor(Fault(10.0, soak.ESTOP, 3.0))
+    m.estop(10.0, True)
+    assert not m.wheels(10.3, False)  # stopped
+    m.released(13.0)
+    m.estop(12.9, True)  # polled just before the release, answered after it
+    assert not m.wheels(13.6, True)
+    m.estop(14.0, True)  # engaged again after it: watched again
+    (v,) = m.wheels(14.6, True)
+    assert v.invariant == "estop"
+
+
 def test_recovery_is_counted_from_the_clear_without_the_time_between_scenarios() -> None:
     m = _monitor(Fault(10.0, soak.FOLLOWER_KILL, 2.0))
     assert not m.following(11.0, True)  # still in force: not a recovery

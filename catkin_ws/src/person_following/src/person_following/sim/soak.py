@@ -221,6 +221,7 @@ class Monitor:
     _epoch: dict[str, int] = field(default_factory=dict)
     _gaps: list[list[float]] = field(default_factory=list)
     _estop_s: float | None = None
+    _released_s: float = -math.inf
     _last_t_s: float = 0.0
 
     def __post_init__(self) -> None:
@@ -287,11 +288,17 @@ class Monitor:
         return out
 
     def estop(self, t_s: float, engaged: bool) -> None:
-        """The operator station's latch as it reports it."""
-        if engaged and self._estop_s is None:
+        """The operator station's latch as it reports it, in a state asked for at ``t_s``.
+        A report asked for before the last release() is from before it: ignored."""
+        if engaged and self._estop_s is None and t_s >= self._released_s:
             self._estop_s = t_s
         elif not engaged:
             self._estop_s = None
+
+    def released(self, t_s: float) -> None:
+        """The e-stop is released now (the runner is about to resume the chain)."""
+        self._estop_s = None
+        self._released_s = t_s
 
     def following(self, t_s: float, following: bool) -> list[Violation]:
         """Whether the chain follows (the station says its follower follows the target in

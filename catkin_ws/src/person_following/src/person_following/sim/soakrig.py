@@ -295,6 +295,7 @@ class Soak:
         url = f"http://127.0.0.1:{self.port}/api/state"
         req = urllib.request.Request(url, headers={"Authorization": f"Bearer {TOKEN}"})
         while not self._stop.wait(POLL_S):
+            asked = self.now()  # the state is at least this new
             try:
                 with urllib.request.urlopen(req, timeout=2) as resp:
                     state = json.load(resp)
@@ -313,7 +314,7 @@ class Soak:
             )
             with self._lock:
                 if state is not None:
-                    self.monitor.estop(t, bool(state.get("estop")))
+                    self.monitor.estop(asked, bool(state.get("estop")))
                 for v in self.monitor.following(t, following):
                     self.say(v.line())
 
@@ -461,6 +462,10 @@ class Soak:
         elif kind == soak.CAMERA_STOP and self.scenario_proc is not None:
             os.kill(self.scenario_proc.pid, signal.SIGCONT)
         elif kind == soak.ESTOP:
+            # A state polled before the release may arrive after it: the monitor is told
+            # first, so that report (engaged) is not taken for the wheels' new command.
+            with self._lock:
+                self.monitor.released(self.now())
             _station_request(self.port, {"type": "resume"}, {"type": "mode", "mode": "follow"})
         elif kind == soak.PAGE_DROP:
             _station_request(self.port, {"type": "mode", "mode": "follow"})

@@ -1,0 +1,58 @@
+"""The 2-minute soak: the closed loop with the operator station up, proportional then region
+scenarios back to back on one chain, and a seeded schedule of faults (denser than
+``make soak``'s, so that eight of the ten kinds fit); every invariant of
+person_following.sim.soak is asserted. A failure prints each violation with its time, the
+fault in force and the seed that reproduces it (``python scripts/soak.py --minutes 2 --seed
+N`` with the same schedule arguments, SHORT_SCHEDULE).
+
+About 2.5-3 minutes of wall time: 2 of soak, the chain's start-up and teardown.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+from person_following.sim import soak, soakrig
+
+pytestmark = pytest.mark.ros
+
+MINUTES = 2.0
+SHORT_SCHEDULE = {"first_s": 12.0, "gap_s": (0.5, 1.5), "fault_s": (2.0, 3.0)}
+MIN_FAULTS = 7
+SEED = 10
+"""The CI soak's schedule: one seed, so that a red run is replayed as it was (SOAK_SEED=N
+tries another). Seed 10's first eight faults are roscore_restart, follower_stall, estop,
+port_vanish, page_drop, navbot_kill, follower_kill and camera_stop: every kind that cuts the
+command path, and the master's restart."""
+
+
+def test_two_minutes_of_faults_break_no_invariant(tmp_path: Path) -> None:
+    seed = int(os.environ.get("SOAK_SEED", SEED))
+    lines: list[str] = []
+
+    def say(line: str) -> None:
+        lines.append(line)
+        print(line, flush=True)
+
+    run = soakrig.Soak(
+        tmp_path,
+        seed,
+        MINUTES,
+        # Single-person walks: the crowd scenarios are the 30-minute soak's (make soak).
+        scenarios=("straight_away", "stop_and_go"),
+        scenario_s=25.0,  # the third scenario, the first in region mode, ends before 120 s
+        out=say,
+        schedule_kw=SHORT_SCHEDULE,
+    )
+    monitor = run.run()
+    print(monitor.table())
+    injected = [r for r in monitor.results if r.start_s < MINUTES * 60]
+    assert len(injected) >= MIN_FAULTS, f"seed {seed}: only {len(injected)} faults"
+    assert {r.fault.kind for r in injected} & soak.CUTS_COMMAND_PATH
+    # Every invariant was watched, not just left at its start value.
+    assert monitor.worst["nearest"] < float("inf"), f"seed {seed}: no scenario finished"
+    assert monitor.processes, f"seed {seed}: no process sizes"
+    violations = "\n".join(v.line() for v in monitor.violations)
+    assert not monitor.violations, f"seed {seed} (SOAK_SEED={seed} reproduces it):\n{violations}"
