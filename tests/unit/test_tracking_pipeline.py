@@ -21,6 +21,22 @@ CAL = Calibration(focal_length_px=450.0, person_width_m=0.5)
 FPS = 15.0
 
 
+class SureDetector:
+    """TruthDetector, but sure of anyone a third visible (someone near, cut by the image's
+    bottom, whom a real detector may still be sure of)."""
+
+    def __init__(self) -> None:
+        self.truth = []
+
+    def detect(self, frame_bgr: np.ndarray) -> list[Detection]:
+        out = [
+            Detection(tuple(t.box_tlwh), 0.9)
+            for t in self.truth
+            if t.box_tlwh is not None and t.visible >= 0.3
+        ]
+        return sorted(out, key=lambda d: -d.box_tlwh[2])
+
+
 class TruthDetector:
     """Returns what the scene says is there: sure boxes when mostly visible, low-score
     boxes when partly hidden (as YOLO does), nothing when mostly hidden."""
@@ -55,9 +71,10 @@ def run(
     select_at=None,
     safety=None,
     calibration=CAL,
+    detector=None,
 ):
     renderer, cast = scene
-    det = TruthDetector()
+    det = detector or TruthDetector()
     pipe = Pipeline(
         det,
         calibration,
@@ -218,19 +235,26 @@ def test_someone_stepping_in_front_stops_either_controller_and_it_resumes(scene,
 
 @pytest.mark.parametrize("controller", [ProportionalController(), RegionController()])
 def test_someone_inside_personal_space_makes_either_controller_back_away(scene, controller):
-    """man_grey stands 0.68 m in front of the robot, inside its path, while it follows (at
-    0.6 m this test's detector returns no box of him): it backs away (these frames do not
-    move it, so throughout), never driving at him; once he is gone it follows her again."""
+    """man_grey stands 0.68 m in front of the robot, inside its path, while it follows.
+    Surely detected, he makes it back away (these frames do not move it, so throughout),
+    and once he is out of view it still does not drive at where he stood (a person seen
+    standing that near is remembered: the camera cannot see them nearer). A low-score box
+    of him, as TruthDetector gives one cut by the image's bottom, only stops it (backing
+    moves it blind, so noise must not), and it drives on once he is gone."""
     target = ("woman_blue", -0.3, 3.0, 1)
     frames = [[target]] * 30
     frames += [[target, ("man_grey", 0.1, 0.68, 3)]] * 20
     frames += [[target]] * 20
-    _, results = run(scene, frames, controller=controller)
-    blocked, after = results[32:50], results[55:]
+    _, unsure = run(scene, frames, controller=controller)
+    assert all(r.command.linear_mps == 0.0 for r, _ in unsure[32:50])
+    assert unsure[-1][0].command.linear_mps > 0.2 and not unsure[-1][0].command.safety
+    _, sure = run(scene, frames, controller=controller, detector=SureDetector())
     give_way = SafetyConfig().give_way_mps
-    assert all(r.command.linear_mps == -give_way and r.command.safety == "back" for r, _ in blocked)
-    assert all(r.command.angular_rps == 0.0 for r, _ in blocked)
-    assert after[-1][0].command.linear_mps > 0.2 and not after[-1][0].command.safety
+    assert all(
+        (r.command.linear_mps, r.command.angular_rps, r.command.safety) == (-give_way, 0.0, "back")
+        for r, _ in sure[32:50]
+    )
+    assert all(r.command.linear_mps <= 0.0 for r, _ in sure[50:])
 
 
 @pytest.mark.parametrize(("ratio", "stops"), [(0.75, True), (1.0, False)])

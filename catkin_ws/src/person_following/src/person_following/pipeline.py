@@ -382,13 +382,17 @@ class Pipeline:
         """``command`` cut so that it drives at nobody in view (control.safe_command). The
         target is ranged by her own filter; the others by their feet row or their own learned
         width, and, until either is known, by Eq. 5 as narrower people. ``following``: the
-        robot has a target, so it backs away from someone else seen inside personal space,
-        ranged without the check's near-side guesses (their own cue or Eq. 5 as is: backing
-        blind is no safe side)."""
+        robot has a target, so it backs away from someone else surely seen inside personal
+        space, ranged without the check's near-side guesses (their own cue or Eq. 5 as is:
+        backing blind is no safe side)."""
         size = (shape[1], shape[0])
         f = self.calibration.focal_length_px
         near = []
         others = []
+        # Backing away moves the robot where the camera cannot see: only for a sure
+        # detection (a low-score box, which may only continue a track, can be noise: a
+        # black frame gave one 0.36 m ahead).
+        sure = self.tracking.tracker.high_score if self.tracking is not None else 0.0
         at_side = set()
         for p in people:
             own = p is target or p.range_cue != CALIBRATION_WIDTH
@@ -397,7 +401,7 @@ class Pipeline:
             # The lateral offset scales with the distance (offset px x d / f).
             lateral = p.lateral_m * d / p.distance_m if p.distance_m > 0 else p.lateral_m
             near.append((p.track_id, d, lateral))
-            if p is not target and p.distance_m > 0:
+            if p is not target and p.distance_m > 0 and p.detection.score >= sure:
                 others.append(Obstacle(p.distance_m, p.lateral_m))
             if box_at_side(p.detection.box_tlwh, size[0], self.safety):
                 at_side.add(p.track_id)
