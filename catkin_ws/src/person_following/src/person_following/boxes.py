@@ -14,6 +14,9 @@ import numpy as np
 # (YOLO's: rows 472-475 of 480 for woman_blue at 1.0-1.2 m): a bottom edge this near the
 # image's counts as cut there.
 BOTTOM_CUT_PX = 12.0
+# A box's left, right or top edge this near the image's counts as cut there: one value
+# for the target's looks, the ranging, the distance filter and the safety check.
+EDGE_MARGIN_PX = 4.0
 
 
 def tlwh_to_xyah(box_tlwh: np.ndarray) -> np.ndarray:

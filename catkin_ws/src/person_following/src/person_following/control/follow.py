@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from person_following.boxes import BOTTOM_CUT_PX, cut_by_side
+from person_following.boxes import BOTTOM_CUT_PX, EDGE_MARGIN_PX, cut_by_side
 from person_following.ranging.distance import Calibration
 from person_following.ranging.learned import CALIBRATION_WIDTH, Range
 from person_following.tracking.tracker import TrackingError
@@ -70,7 +70,7 @@ class DistanceFilterConfig:
     width_tolerance: float = 0.15
     aspect_window: int = 30
     min_aspect_views: int = 3
-    edge_margin_px: float = 4.0
+    edge_margin_px: float = EDGE_MARGIN_PX
     bottom_margin_px: float = BOTTOM_CUT_PX
     min_head_rise_px: float = 12.0
     speed_window_s: float = 0.8

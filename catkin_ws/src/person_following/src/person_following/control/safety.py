@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from person_following.boxes import BOTTOM_CUT_PX, cut_by_side
+from person_following.boxes import BOTTOM_CUT_PX, EDGE_MARGIN_PX, cut_by_side
 from person_following.control.command import (
     Command,
     check,
@@ -81,7 +81,7 @@ class SafetyConfig:
     camera_height_m: float = 1.4
     person_height_m: float = 1.55
     reaction_s: float = 0.5
-    edge_margin_px: float = 4.0
+    edge_margin_px: float = EDGE_MARGIN_PX
     others_width_ratio: float = 0.75
     give_way_mps: float = 0.15
 

@@ -21,7 +21,7 @@ from collections import OrderedDict, deque
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
 
-from person_following.boxes import cut_by_side
+from person_following.boxes import EDGE_MARGIN_PX, cut_by_side
 from person_following.ranging.distance import Calibration, CalibrationError, distance_m
 from person_following.ranging.ground import feet_row_px, ground_distance_m, ground_sigma_m
 
@@ -55,7 +55,7 @@ class RangingConfig:
     calibration_width_sigma: float = 0.25
     agree_sigmas: float = 2.0
     max_ground_m: float = 8.0
-    edge_margin_px: float = 4.0
+    edge_margin_px: float = EDGE_MARGIN_PX
 
     def __post_init__(self) -> None:
         if not 1 <= self.min_views <= self.window <= 1000:

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 from navbot import checks
 
-from person_following.boxes import cut_by_side
+from person_following.boxes import EDGE_MARGIN_PX, cut_by_side
 from person_following.detection.base import DetectorError
 from person_following.detection.keypoints import BodyKeypoints, PoseLandmarker
 
@@ -90,7 +90,7 @@ class PoseWidthConfig:
     near_margin: float = 0.15
     min_keep: float = 0.7
     min_keep_learned: float = 0.5
-    edge_margin_px: float = 4.0
+    edge_margin_px: float = EDGE_MARGIN_PX
     hold_frames: int = 2
     hold_tolerance: float = 0.1
     learn_ratio_range: tuple[float, float] = (1.2, 3.0)

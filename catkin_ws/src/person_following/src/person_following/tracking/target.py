@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from person_following.boxes import EDGE_MARGIN_PX
 from person_following.tracking import appearance as app
 from person_following.tracking.tracker import Track, TrackingError
 
@@ -72,7 +73,7 @@ class TargetConfig:
     update_similarity: float = 0.8  # learn only from views at least this alike
     update_rate: float = 0.05  # EMA weight of one view (about 20 views to turn the model)
     clean_max_covered: float = 0.05  # learn only if no other box covers more of it
-    edge_margin_px: float = 4.0  # a box this near the image side is cut: do not learn
+    edge_margin_px: float = EDGE_MARGIN_PX  # a box this near the image side is cut: do not learn
     lookalike_similarity: float = 0.7  # another track this alike: appearance cannot separate
     lookalike_memory_s: float = 2.0  # the look-alike rule holds this long after one was seen
     size_tolerance: float = 0.25  # her size may change by this ratio (1.25x) at most ...
