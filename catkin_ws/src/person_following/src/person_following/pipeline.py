@@ -401,14 +401,14 @@ class Pipeline:
             # The lateral offset scales with the distance (offset px x d / f).
             lateral = p.lateral_m * d / p.distance_m if p.distance_m > 0 else p.lateral_m
             near.append((p.track_id, d, lateral))
-            if p is not target and p.distance_m > 0 and p.detection.score >= sure:
+            if following and p is not target and p.distance_m > 0 and p.detection.score >= sure:
                 others.append(Obstacle(p.distance_m, p.lateral_m))
             if box_at_side(p.detection.box_tlwh, size[0], self.safety):
                 at_side.add(p.track_id)
         obstacles = self.motion.update(
             stamp_s, near, robot_speed_mps, self._last_angular_rps, at_side
         )
-        give_way = following and too_near(others, self.safety)
+        give_way = too_near(others, self.safety)  # others: only while following
         sent = safe_command(command, obstacles, self.safety, robot_speed_mps, give_way)
         if sent is not command:
             self.controller.applied(sent)

@@ -51,6 +51,7 @@ from .metrics import (
     compute,
     node_frame,
     people_dict,
+    run_dict,
     state_dict,
 )
 from .plot import plot_run
@@ -275,49 +276,33 @@ class FollowSim:
             missing.append(f"no {self.cfg.follow_node}/target_state (is the follower running?)")
         return "; ".join(missing) or "shut down"
 
-    def run_info(self) -> dict:
+    def run_info(self) -> SimRun:
+        """/sim/info: what this run is (sim.metrics.run_dict reads it back as a dict)."""
         defaults = follower_params.defaults()
         node = self.cfg.follow_node
         cam = self.camera
-        return {
-            "scenario": self.scenario.name,
-            "description": self.scenario.description,
-            "controller": str(rospy.get_param(node + "/controller", defaults["controller"])),
-            "follow_distance_m": float(
+        return SimRun(
+            scenario=self.scenario.name,
+            description=self.scenario.description,
+            controller=str(rospy.get_param(node + "/controller", defaults["controller"])),
+            follow_distance_m=float(
                 rospy.get_param(node + "/follow_distance_m", defaults["follow_distance_m"])
             ),
-            "camera": {
-                "focal_length_px": cam.focal_length_px,
-                "width_px": cam.width_px,
-                "height_px": cam.height_px,
-                "height_m": cam.height_m,
-            },
-            "camera_rate_hz": self.cfg.camera_rate_hz,
-            "duration_s": self.cfg.duration_s,
-            "track_width_m": self.robot.track_width_m,
-            "target_id": self.scenario.target.id,
-        }
+            focal_length_px=cam.focal_length_px,
+            width_px=cam.width_px,
+            height_px=cam.height_px,
+            camera_height_m=cam.height_m,
+            camera_rate_hz=self.cfg.camera_rate_hz,
+            duration_s=self.cfg.duration_s,
+            track_width_m=self.robot.track_width_m,
+            target_id=self.scenario.target.id,
+        )
 
     def run(self) -> dict:
         """The scenario in real time; returns the metrics dict."""
-        info = self.run_info()
-        cam = info["camera"]
-        self.run_pub.publish(
-            SimRun(
-                scenario=info["scenario"],
-                description=info["description"],
-                controller=info["controller"],
-                follow_distance_m=info["follow_distance_m"],
-                focal_length_px=cam["focal_length_px"],
-                width_px=cam["width_px"],
-                height_px=cam["height_px"],
-                camera_height_m=cam["height_m"],
-                camera_rate_hz=info["camera_rate_hz"],
-                duration_s=info["duration_s"],
-                track_width_m=info["track_width_m"],
-                target_id=info["target_id"],
-            )
-        )
+        msg = self.run_info()
+        self.run_pub.publish(msg)
+        info = run_dict(msg)  # the same description a recording of the run gives
         period = 1.0 / self.cfg.camera_rate_hz
         t0 = rospy.get_time()
         k = 0
