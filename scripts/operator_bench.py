@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -51,6 +52,7 @@ from latency import TOPIC, load_jpegs  # noqa: E402 - the frames latency.py publ
 TOKEN = "bench-token-0123456789abcdef"
 CLIENTS = 5
 CALL_CLIENTS = 3
+CLIENT_NICE = 19  # the clients are other machines: the lowest priority here
 # The stamp code in each camera frame, bottom left: STAMP_BITS blocks of CODE_PX, the stamp
 # (ms mod 2**STAMP_BITS) in one row and its complement in the row below; a frame whose two
 # rows disagree (the encoder blurred a block) is not counted.
@@ -254,13 +256,23 @@ async def _viewer(port: int, seconds: float, counts: list[int], index: int) -> N
 
 
 def run_clients(client, count: int, port: int, seconds: float) -> list[int]:  # noqa: ANN001
-    """``count`` clients (``_viewer`` or ``_caller``) at once; the bytes each received."""
+    """``count`` clients (``_viewer`` or ``_caller``) at once; the bytes each received.
+
+    The clients stand for the operators' machines. They run in a thread of their own at
+    CLIENT_NICE, and every thread they start (aiortc's decoders, the loop's executor)
+    inherits it: they take the CPU the robot leaves idle, not the detector's."""
     counts = [0] * count
 
     async def run() -> None:
         await asyncio.gather(*(client(port, seconds, counts, i) for i in range(count)))
 
-    asyncio.run(run())
+    def niced() -> None:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), CLIENT_NICE)
+        asyncio.run(run())
+
+    worker = threading.Thread(target=niced, name="bench-clients")
+    worker.start()
+    worker.join()
     return counts
 
 
@@ -298,8 +310,9 @@ def _phase(
     port: int,
     seconds: float,  # noqa: ANN001
 ) -> tuple[tuple[float, float, float], list[int]]:
-    """(detector fps, its CPU ms per frame, the station's), bytes per client."""
-    cpu0 = (cpu_s(node), cpu_s(station))
+    """(detector fps, its CPU ms per frame, the station's, this process's), bytes per client."""
+    me = psutil.Process()
+    cpu0 = (cpu_s(node), cpu_s(station), sum(me.cpu_times()[:2]))
     t0 = time.monotonic()
     with cam._lock:
         n0 = len(cam.answers)
@@ -318,6 +331,7 @@ def _phase(
         frames / (t1 - t0),
         1e3 * (cpu_s(node) - cpu0[0]) / max(frames, 1),
         1e3 * (cpu_s(station) - cpu0[1]) / max(frames, 1),
+        1e3 * (sum(me.cpu_times()[:2]) - cpu0[2]) / max(frames, 1),
     ), counts
 
 
@@ -366,7 +380,7 @@ def main() -> int:
     ap.add_argument("--screenshot", type=Path, help="save the page as PNG here")
     args = ap.parse_args()
     jpegs = load_jpegs([])
-    phases: dict[str, list[tuple[float, float, float]]] = {"none": [], "jpeg": [], "call": []}
+    phases: dict[str, list[tuple[float, ...]]] = {"none": [], "jpeg": [], "call": []}
     counts: dict[str, list[int]] = {"jpeg": [], "call": []}
     with tempfile.TemporaryDirectory(prefix="operator-bench-") as tmp:
         ros = RosEnv(Path(tmp))
@@ -422,11 +436,11 @@ def main() -> int:
             cam.stop()
         finally:
             ros.close()
-    med = {k: [float(np.median([p[i] for p in v])) for i in range(3)] for k, v in phases.items()}
-    fps0, node_ms0, _ = med["none"]
+    med = {k: [float(np.median([p[i] for p in v])) for i in range(4)] for k, v in phases.items()}
+    fps0, node_ms0, _, own_ms0 = med["none"]
 
     def cost(kind: str) -> dict:
-        fps, node_ms, station_ms = med[kind]
+        fps, node_ms, station_ms, own_ms = med[kind]
         per_client = [c / args.seconds for c in counts[kind]]
         return {
             "detector_fps": round(fps, 2),
@@ -434,6 +448,7 @@ def main() -> int:
             "detector_cpu_ms_per_frame": round(node_ms, 2),
             "detector_cpu_cost_pct": round(100.0 * (node_ms / node_ms0 - 1.0), 1),
             "station_cpu_ms_per_frame": round(station_ms, 2),
+            "clients_cpu_ms_per_frame": round(own_ms - own_ms0, 2),
             "bytes_per_s_per_client": round(float(np.mean(per_client))),
             "bytes_per_s_per_client_min": round(float(np.min(per_client))),
         }
