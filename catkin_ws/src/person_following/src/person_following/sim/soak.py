@@ -300,9 +300,9 @@ class Monitor:
         self._estop_s = None
         self._released_s = t_s
 
-    def following(self, t_s: float, following: bool) -> list[Violation]:
+    def following(self, t_s: float, following: bool, why: str = "") -> list[Violation]:
         """Whether the chain follows (the station says its follower follows the target in
-        follow mode, with the board's link up)."""
+        follow mode, with the board's link up); ``why`` not, for the violation's line."""
         out: list[Violation] = []
         for r in self.results:
             f = r.fault
@@ -316,7 +316,10 @@ class Monitor:
                 r.late = True  # one violation; its recovery is still timed until it comes
                 out.append(
                     self.violate(
-                        t_s, "recovery", f"{f.kind}: not following {waited:.1f} s after it cleared"
+                        t_s,
+                        "recovery",
+                        f"{f.kind}: not following {waited:.1f} s after it cleared"
+                        + (f" ({why})" if why else ""),
                     )
                 )
         return out

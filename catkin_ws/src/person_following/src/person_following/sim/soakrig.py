@@ -199,6 +199,26 @@ def _tree_bytes(root: Path) -> int:
     return sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
 
 
+def not_following(state: dict | None) -> str | None:
+    """Why the station's ``/api/state`` does not show the chain following (None if it does):
+    follow mode, no e-stop, the board's link up, the target locked, and the follower
+    processing frames (the station keeps a dead follower's last target state, so its
+    ~cmd_stamped rate over the last 2 s must be above 0)."""
+    if not state:
+        return "station not answering"
+    target = (state.get("target") or {}).get("state")
+    for failed, why in (
+        (state.get("mode") != "follow", f"mode {state.get('mode')}"),
+        (bool(state.get("estop")), "e-stop engaged"),
+        (not state.get("link_up"), "board link down"),
+        ((state.get("detector") or {}).get("fps", 0) <= 0, "follower processing no frames"),
+        (target != "locked", f"target {target}"),
+    ):
+        if failed:
+            return why
+    return None
+
+
 class Soak:
     """The chain, the scenarios and the faults; ``run()`` drives them until the end."""
 
@@ -302,20 +322,11 @@ class Soak:
             except (OSError, urllib.error.URLError, ValueError):
                 state = None  # restarting (a new master): not following
             t = self.now()
-            following = bool(
-                state
-                and state.get("mode") == "follow"
-                and not state.get("estop")
-                and state.get("link_up")
-                and (state.get("target") or {}).get("state") == "locked"
-                # The station keeps a dead follower's last target state: the follower must
-                # also be processing frames (its ~cmd_stamped over the last 2 s).
-                and (state.get("detector") or {}).get("fps", 0) > 0
-            )
+            why = not_following(state)
             with self._lock:
                 if state is not None:
                     self.monitor.estop(asked, bool(state.get("estop")))
-                for v in self.monitor.following(t, following):
+                for v in self.monitor.following(t, why is None, why or ""):
                     self.say(v.line())
 
     # --- scenarios ---
