@@ -352,3 +352,21 @@ def test_with_pose_width_the_node_takes_the_arms_out_of_a_real_persons_width():
     )
     assert distances[True] > 1.05 * distances[False]
     assert distances[True] < 1.5 * distances[False]  # bounded: posewidth never below 0.7 x box
+
+
+@pytest.mark.parametrize("controller", [ProportionalController(), RegionController()])
+def test_someone_who_hides_the_target_inside_personal_space_is_given_way(scene, controller):
+    """occlusion: man_grey stands 0.68 m in front of the robot, square in front of the
+    target, so she is unseen for 3 s and the target goes occluded, then searching. The
+    robot still has a target, so it backs away from him all along, in either controller
+    (it used to stop with him inside personal space once the target was searched for)."""
+    target = ("woman_blue", 0.1, 3.0, 1)
+    frames = [[target]] * 30 + [[("man_grey", 0.1, 0.68, 3)]] * 45
+    _, results = run(scene, frames, controller=controller, detector=SureDetector())
+    hidden = [r for r, _ in results[33:]]
+    assert {r.target_state for r in hidden} >= {"occluded", "searching"}
+    give_way = SafetyConfig().give_way_mps
+    assert all(
+        (r.command.linear_mps, r.command.angular_rps, r.command.safety) == (-give_way, 0.0, "back")
+        for r in hidden
+    )

@@ -35,10 +35,8 @@ from person_following.ranging.distance import Calibration, lateral_offset_m
 from person_following.ranging.learned import CALIBRATION_WIDTH, Range, Ranger
 from person_following.ranging.posewidth import SilhouetteWidth, TargetWidth
 from person_following.tracking.target import (
-    AMBIGUOUS,
     IDLE,
     LOCKED,
-    OCCLUDED,
     SEARCHING,
     TargetConfig,
     TargetSelector,
@@ -254,7 +252,9 @@ class Pipeline:
             stamp_s,
             robot_speed_mps,
             frame_bgr.shape,
-            following=status.state in (LOCKED, OCCLUDED, AMBIGUOUS),
+            # Give way while the robot has a target, also while she is hidden or looked
+            # for: the one who hides her may stand inside personal space (occlusion).
+            following=status.state != IDLE,
         )
         t3 = time.perf_counter()
         if target is not None:
@@ -382,9 +382,9 @@ class Pipeline:
         """``command`` cut so that it drives at nobody in view (control.safe_command). The
         target is ranged by her own filter; the others by their feet row or their own learned
         width, and, until either is known, by Eq. 5 as narrower people. ``following``: the
-        robot has a target, so it backs away from someone else surely seen inside personal
-        space, ranged without the check's near-side guesses (their own cue or Eq. 5 as is:
-        backing blind is no safe side)."""
+        robot has a target (seen, hidden or looked for), so it backs away from someone else
+        surely seen inside personal space, ranged without the check's near-side guesses
+        (their own cue or Eq. 5 as is: backing blind is no safe side)."""
         size = (shape[1], shape[0])
         f = self.calibration.focal_length_px
         near = []

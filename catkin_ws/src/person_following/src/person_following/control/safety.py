@@ -24,7 +24,8 @@ from person_following.control.command import (
 # stops at it. Turning in place moves the robot toward nobody, so it is kept unless
 # someone stands within the robot's turning reach. Backing away is never cut (the camera
 # sees nothing behind the robot, and moving away from the person in front is the safe
-# way). Standing still is not enough either: while the robot follows, someone else who
+# way). Standing still is not enough either: while the robot has a target (seen, hidden by
+# someone, or looked for; not when idle), someone else who
 # walks up to it inside its path, nearer than personal_space_m, makes it back away slowly
 # (give_way_mps, straight back) until they are at that distance again (the target's own
 # distance is the controller's to keep). This is our addition to the paper; it applies to
@@ -62,8 +63,9 @@ class SafetyConfig:
     others_width_ratio: Eq. 5 has one calibrated width, the target's; someone narrower reads
         farther than they are (woman_red 15 % against woman_blue, a 0.3 m child 35 % against
         0.406 m). Everyone but the target is ranged as if this fraction of that width: nearer.
-    give_way_mps: while following, someone in the path nearer than personal_space_m makes
-        the robot back away this fast (m/s; 0 = stop only). Slowly: nothing behind is seen.
+    give_way_mps: while the robot has a target, someone in the path nearer than
+        personal_space_m makes the robot back away this fast (m/s; 0 = stop only). Slowly:
+        nothing behind is seen.
     """
 
     personal_space_m: float = 0.8
