@@ -377,3 +377,55 @@ def test_a_missing_sound_card_is_one_line_and_the_calls_go_on() -> None:
     assert len(warnings) == 2, warnings  # one line per device, not one per call
     assert any("~audio_in 'no-such-card'" in w for w in warnings), warnings
     assert any("~audio_out 'no-such-card'" in w for w in warnings), warnings
+
+
+def test_calls_share_one_encoder_and_each_page_decodes_from_a_keyframe() -> None:
+    async def run() -> tuple[list[tuple[int, int]], int, int, int]:
+        frames = LatestFrame(asyncio.get_running_loop())
+        calls = Calls(CallConfig(True, (), "", "", 3), frames, lambda n: None, lambda s: None)
+        pages, tracks = [], []
+        for key in ("first page", "second page"):
+            page = RTCPeerConnection(RTCConfiguration(iceServers=[]))
+            page.addTransceiver("video", direction="recvonly")
+            page.on("track", tracks.append)
+            await page.setLocalDescription(await page.createOffer())
+            answer = await calls.offer(key, page.localDescription.sdp)
+            await page.setRemoteDescription(RTCSessionDescription(answer, "answer"))
+            pages.append(page)
+        fed = 0
+        for i in range(400):
+            frames.put(np.full((96, 128, 3), (i * 7) % 255, np.uint8))
+            fed += 1
+            await asyncio.sleep(0.02)
+            if i > 30 and all(p.connectionState == "connected" for p in pages):
+                break
+        feeder = asyncio.ensure_future(_feed(frames))
+        # The second page joined while the first was being sent to: it still decodes.
+        sizes = []
+        for track in tracks:
+            frame = await asyncio.wait_for(track.recv(), 10)
+            sizes.append((frame.width, frame.height))
+        feeder.cancel()
+        fed += 50  # at most, from the feeder
+        encoded = calls.video.encoded
+        await calls.close_all()
+        for page in pages:
+            await page.close()
+        await asyncio.sleep(0.3)
+        after = calls.video.encoded
+        for _ in range(10):
+            frames.put(np.zeros((96, 128, 3), np.uint8))
+            await asyncio.sleep(0.02)
+        return sizes, encoded, fed, calls.video.encoded - after
+
+    sizes, encoded, fed, encoded_after_close = asyncio.run(run())
+    assert sizes == [(128, 96), (128, 96)]
+    # One encoder for both calls: never more frames encoded than frames fed.
+    assert 0 < encoded <= fed
+    assert encoded_after_close == 0  # nobody calls: nothing is encoded
+
+
+async def _feed(frames: LatestFrame) -> None:
+    for i in range(50):
+        frames.put(np.full((96, 128, 3), (i * 11) % 255, np.uint8))
+        await asyncio.sleep(0.02)

@@ -6,7 +6,8 @@ Signalling rides the page's authenticated control WebSocket (web.py): the page s
 ends it. The call carries
 
 * video, robot -> page: the newest annotated frame, each frame once, as it comes
-  (the camera's rate); aiortc's VP8 encoder follows the page's bandwidth estimate (REMB);
+  (the camera's rate), VP8, encoded once for all the calls (SharedVideo) at the lowest
+  bandwidth estimate (REMB) any page sends;
 * audio, robot -> page: ``audio_in`` (an ALSA capture device, or a sound file played in
   a loop, which is how the tests give the robot a microphone);
 * audio, page -> robot: to ``audio_out`` (an ALSA playback device, or a WAV file written
@@ -38,6 +39,7 @@ from aiortc import (
     RTCConfiguration,
     RTCIceServer,
     RTCPeerConnection,
+    RTCRtpSender,
     RTCSessionDescription,
 )
 from aiortc.contrib.media import MediaPlayer, MediaRelay
@@ -54,6 +56,13 @@ ECHO = "echo"
 # Per-socket ceiling on offers: a page that floods offers is refused, not served.
 MIN_OFFER_INTERVAL_S = 1.0
 LATE_COLLECT_S = (1.0, 3.0)  # after a hangup: once the jobs in flight are done
+DEFAULT_BITRATE = 500_000  # b/s, until the page's estimate comes (aiortc's own default)
+MAX_QUEUED_FRAMES = 30  # a call further behind than this is restarted from a keyframe
+VP8_ONLY = [
+    codec
+    for codec in RTCRtpSender.getCapabilities("video").codecs
+    if codec.mimeType in ("video/VP8", "video/rtx")
+]
 
 
 def _yield_cpu() -> None:
@@ -130,28 +139,169 @@ class LatestFrame:
             await self._changed.wait()
 
 
-class AnnotatedTrack(MediaStreamTrack):
-    """The annotated view as a video track: every new frame once, stamped by arrival."""
+def _vp8(width: int, height: int, bitrate: int) -> av.video.codeccontext.VideoCodecContext:
+    """A realtime VP8 encoder at ``bitrate`` (CBR), as aiortc's own, on one thread."""
+    codec = av.CodecContext.create("libvpx", "w")
+    codec.width, codec.height = width, height
+    codec.pix_fmt = "yuv420p"
+    codec.bit_rate = bitrate
+    codec.gop_size = 3000  # a keyframe only when a page asks for one
+    codec.qmin, codec.qmax = 2, 56
+    codec.thread_count = 1
+    codec.options = {
+        "bufsize": str(bitrate),
+        "cpu-used": "-6",
+        "deadline": "realtime",
+        "lag-in-frames": "0",
+        "minrate": str(bitrate),  # minrate = maxrate = bit_rate: constant bitrate
+        "maxrate": str(bitrate),
+        "noise-sensitivity": "4",
+        "overshoot-pct": "15",
+        "partitions": "0",
+        "static-thresh": "1",
+        "undershoot-pct": "100",
+    }
+    return codec
+
+
+def _sender_bitrate(sender: RTCRtpSender | None) -> int:
+    """The bitrate the page last asked of ``sender`` (REMB), or aiortc's default.
+
+    aiortc 1.17 (pinned) keeps it on the sender's packetizer, which it also uses for
+    pre-encoded packets: the one place the page's estimate lands."""
+    packetizer = getattr(sender, "_RTCRtpSender__encoder", None)
+    return int(getattr(packetizer, "target_bitrate", DEFAULT_BITRATE))
+
+
+class SharedVideo:
+    """The annotated view encoded once for every call.
+
+    Each new frame is encoded once (in the loop's niced executor), and every call's track
+    sends the same packets: a call adds packetizing, not an encoder. The bitrate is the
+    lowest any page asks for (REMB), so the slowest link sets it; a page that joins or
+    loses a picture (PLI/FIR) gets a keyframe."""
+
+    def __init__(self, frames: LatestFrame) -> None:
+        self._frames = frames
+        self._tracks: set[EncodedTrack] = set()
+        self._task: asyncio.Task | None = None
+        self._codec: av.video.codeccontext.VideoCodecContext | None = None
+        self._codec_lock = threading.Lock()  # the codec is used in the executor's threads
+        self._generation = 0  # bumped when the last call leaves: late jobs then do nothing
+        self._keyframe = False
+        self.encoded = 0  # frames encoded, for all the calls together
+
+    def subscribe(self) -> EncodedTrack:
+        """A track for one call; it joins the encoder when its sender first asks for a frame."""
+        return EncodedTrack(self)
+
+    def join(self, track: EncodedTrack) -> None:
+        self._tracks.add(track)
+        self._keyframe = True
+        if self._task is None:
+            self._task = asyncio.ensure_future(self._run())
+
+    def leave(self, track: EncodedTrack) -> None:
+        self._tracks.discard(track)
+        if self._tracks or self._task is None:
+            return
+        self._task.cancel()
+        self._task = None
+        self._generation += 1
+        asyncio.get_running_loop().run_in_executor(None, self._drop_codec)
+
+    def request_keyframe(self) -> None:
+        self._keyframe = True
+
+    def bitrate(self) -> int:
+        return min((_sender_bitrate(t.sender) for t in self._tracks), default=DEFAULT_BITRATE)
+
+    async def _run(self) -> None:
+        loop = asyncio.get_running_loop()
+        generation = self._generation
+        seq, t0_s = 0, time.monotonic()
+        while True:
+            seq, bgr = await self._frames.after(seq)
+            pts = int((time.monotonic() - t0_s) * VIDEO_CLOCK_HZ)
+            keyframe, self._keyframe = self._keyframe, False
+            packets = await loop.run_in_executor(
+                None, self._encode, bgr, pts, keyframe, self.bitrate(), generation
+            )
+            for track in list(self._tracks):
+                for packet in packets:
+                    track.put(packet)
+
+    def _encode(
+        self, bgr: np.ndarray, pts: int, keyframe: bool, bitrate: int, generation: int
+    ) -> list[av.Packet]:
+        with self._codec_lock:
+            if generation != self._generation:
+                return []  # the calls it was for have all left
+            height, width = bgr.shape[:2]
+            codec = self._codec
+            if codec is not None and (
+                (codec.width, codec.height) != (width, height)
+                or abs(bitrate - codec.bit_rate) > 0.1 * codec.bit_rate
+            ):
+                codec = None  # a new size or bitrate: a new encoder, which starts on a keyframe
+            if codec is None:
+                codec = self._codec = _vp8(width, height, bitrate)
+            frame = av.VideoFrame.from_ndarray(bgr, format="bgr24").reformat(format="yuv420p")
+            frame.pts = pts
+            frame.time_base = VIDEO_TIME_BASE
+            if keyframe:
+                frame.pict_type = av.video.frame.PictureType.I
+            packets = codec.encode(frame)
+            for packet in packets:
+                packet.pts = pts
+                packet.time_base = VIDEO_TIME_BASE
+            self.encoded += 1
+            return packets
+
+    def _drop_codec(self) -> None:
+        with self._codec_lock:
+            self._codec = None
+
+
+class EncodedTrack(MediaStreamTrack):
+    """One call's view of the shared video: its queue of encoded frames, from a keyframe."""
 
     kind = "video"
 
-    def __init__(self, frames: LatestFrame) -> None:
+    def __init__(self, video: SharedVideo) -> None:
         super().__init__()
-        self._frames = frames
-        self._seq = 0
-        self._t0_s: float | None = None
+        self._video = video
+        self._queue: asyncio.Queue[av.Packet] = asyncio.Queue()
+        self._joined = False
+        self._started = False  # a keyframe is queued: what follows can be decoded
+        self.sender: RTCRtpSender | None = None
 
-    async def recv(self) -> av.VideoFrame:
+    def put(self, packet: av.Packet) -> None:
+        if self._queue.qsize() >= MAX_QUEUED_FRAMES:
+            # This call's link does not keep up: drop what it has not sent, and start it
+            # again from a keyframe rather than let it fall further behind.
+            while not self._queue.empty():
+                self._queue.get_nowait()
+            self._started = False
+            self._video.request_keyframe()
+        if not self._started and not packet.is_keyframe:
+            return
+        self._started = True
+        self._queue.put_nowait(packet)
+
+    async def recv(self) -> av.Packet:
         if self.readyState != "live":
             raise MediaStreamError
-        self._seq, bgr = await self._frames.after(self._seq)
-        now_s = time.monotonic()
-        if self._t0_s is None:
-            self._t0_s = now_s
-        frame = av.VideoFrame.from_ndarray(bgr, format="bgr24")
-        frame.pts = int((now_s - self._t0_s) * VIDEO_CLOCK_HZ)
-        frame.time_base = VIDEO_TIME_BASE
-        return frame
+        if not self._joined:
+            self._joined = True
+            self._video.join(self)
+        return await self._queue.get()
+
+    def stop(self) -> None:
+        if self._joined:
+            self._joined = False
+            self._video.leave(self)
+        super().stop()
 
 
 class _Once:
@@ -231,6 +381,7 @@ class Call:
     def __init__(self, pc: RTCPeerConnection) -> None:
         self.pc = pc
         self.microphone: MediaPlayer | None = None
+        self.video: EncodedTrack | None = None
         self.tasks: set[asyncio.Task] = set()
         self.closed = False
 
@@ -238,6 +389,8 @@ class Call:
         if self.closed:
             return
         self.closed = True
+        if self.video is not None:
+            self.video.stop()
         if self.microphone is not None and self.microphone.audio is not None:
             self.microphone.audio.stop()  # joins its reader thread and closes its file
         await self.pc.close()  # stops the receivers: the speaker's loop ends
@@ -257,7 +410,7 @@ class Calls:
         warn: Callable[[str], None],
     ) -> None:
         self.cfg = cfg
-        self.frames = frames
+        self.video = SharedVideo(frames)
         self.on_count = on_count  # the number of calls, each time it changes
         self._calls: dict[object, Call] = {}
         self._last_offer_s: dict[object, float] = {}
@@ -320,7 +473,14 @@ class Calls:
 
         try:
             await pc.setRemoteDescription(RTCSessionDescription(sdp=sdp, type="offer"))
-            pc.addTrack(AnnotatedTrack(self.frames))
+            call.video = self.video.subscribe()
+            call.video.sender = pc.addTrack(call.video)
+            # The packets are VP8 whatever the page prefers, and a page's picture-loss
+            # report asks the shared encoder, not this sender, for a keyframe.
+            for transceiver in pc.getTransceivers():
+                if transceiver.sender is call.video.sender:
+                    transceiver.setCodecPreferences(VP8_ONLY)
+            call.video.sender._send_keyframe = self.video.request_keyframe  # type: ignore[method-assign]
             if self.cfg.audio_in and self.cfg.audio_in != ECHO:
                 call.microphone = _open_microphone(self.cfg.audio_in, self._say)
                 if call.microphone is not None and call.microphone.audio is not None:
