@@ -9,7 +9,8 @@ ends it. The call carries
   (the camera's rate), VP8, encoded once for all the calls (SharedVideo) at the lowest
   bandwidth estimate (REMB) any page sends;
 * audio, robot -> page: ``audio_in`` (an ALSA capture device, or a sound file played in
-  a loop, which is how the tests give the robot a microphone);
+  a loop, which is how the tests give the robot a microphone), opened once and shared
+  by the calls;
 * audio, page -> robot: to ``audio_out`` (an ALSA playback device, or a WAV file written
   afresh by each call). The robot has one speaker: the first call that sends sound has it,
   the others' sound is read and dropped.
@@ -33,6 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import av
+import cv2
 import numpy as np
 from aiortc import (
     MediaStreamTrack,
@@ -49,7 +51,7 @@ VIDEO_CLOCK_HZ = 90_000  # RTP's video clock
 VIDEO_TIME_BASE = fractions.Fraction(1, VIDEO_CLOCK_HZ)
 SPEAKER_RATE_HZ = 48_000
 ALSA = "alsa"
-WORKER_NICE = 10  # the encoders' priority below the node's (nice 0)
+WORKER_NICE = 19  # the encoders take only CPU that the detector and the control path leave
 # ``~audio_in: echo``: the robot sends back what it hears from the page (a sound check for
 # the operator; the benchmark's round trip).
 ECHO = "echo"
@@ -237,6 +239,7 @@ class SharedVideo:
         with self._codec_lock:
             if generation != self._generation:
                 return []  # the calls it was for have all left
+            bgr = bgr[: bgr.shape[0] // 2 * 2, : bgr.shape[1] // 2 * 2]  # 4:2:0 wants even sides
             height, width = bgr.shape[:2]
             codec = self._codec
             if codec is not None and (
@@ -246,7 +249,8 @@ class SharedVideo:
                 codec = None  # a new size or bitrate: a new encoder, which starts on a keyframe
             if codec is None:
                 codec = self._codec = _vp8(width, height, bitrate)
-            frame = av.VideoFrame.from_ndarray(bgr, format="bgr24").reformat(format="yuv420p")
+            yuv = cv2.cvtColor(bgr, cv2.COLOR_BGR2YUV_I420)  # half the time of swscale's
+            frame = av.VideoFrame.from_ndarray(yuv, format="yuv420p")
             frame.pts = pts
             frame.time_base = VIDEO_TIME_BASE
             if keyframe:
@@ -380,7 +384,7 @@ class Call:
 
     def __init__(self, pc: RTCPeerConnection) -> None:
         self.pc = pc
-        self.microphone: MediaPlayer | None = None
+        self.microphone: MediaStreamTrack | None = None  # this call's share of the robot's
         self.video: EncodedTrack | None = None
         self.tasks: set[asyncio.Task] = set()
         self.closed = False
@@ -391,8 +395,8 @@ class Call:
         self.closed = True
         if self.video is not None:
             self.video.stop()
-        if self.microphone is not None and self.microphone.audio is not None:
-            self.microphone.audio.stop()  # joins its reader thread and closes its file
+        if self.microphone is not None:
+            self.microphone.stop()
         await self.pc.close()  # stops the receivers: the speaker's loop ends
         for task in list(self.tasks):
             task.cancel()
@@ -416,6 +420,8 @@ class Calls:
         self._last_offer_s: dict[object, float] = {}
         self._say = _Once(warn)
         self.speaker = Speaker(cfg.audio_out, self._say)
+        self._microphone: MediaPlayer | None = None  # one capture for all the calls
+        self._microphone_relay = MediaRelay()
         self.refused = 0
         self._closing = 0  # calls hung up whose connection and files are not closed yet
 
@@ -482,14 +488,29 @@ class Calls:
                     transceiver.setCodecPreferences(VP8_ONLY)
             call.video.sender._send_keyframe = self.video.request_keyframe  # type: ignore[method-assign]
             if self.cfg.audio_in and self.cfg.audio_in != ECHO:
-                call.microphone = _open_microphone(self.cfg.audio_in, self._say)
-                if call.microphone is not None and call.microphone.audio is not None:
-                    pc.addTrack(call.microphone.audio)
+                call.microphone = self._microphone_share()
+                if call.microphone is not None:
+                    pc.addTrack(call.microphone)
             await pc.setLocalDescription(await pc.createAnswer())
         except (ValueError, av.FFmpegError) as exc:
             await self.hangup(key)
             raise CallError(f"bad offer: {exc}") from None
         return pc.localDescription.sdp
+
+    def _microphone_share(self) -> MediaStreamTrack | None:
+        """The robot's microphone for one more call: opened by the first, shared after."""
+        if self._microphone is None:
+            self._microphone = _open_microphone(self.cfg.audio_in, self._say)
+        if self._microphone is None or self._microphone.audio is None:
+            self._microphone = None
+            return None
+        return self._microphone_relay.subscribe(self._microphone.audio)
+
+    def _microphone_unused(self) -> None:
+        if self._microphone is not None and not any(c.microphone for c in self._calls.values()):
+            if self._microphone.audio is not None:
+                self._microphone.audio.stop()  # joins its reader thread and closes its file
+            self._microphone = None
 
     def _spawn(self, call: Call, coro: object) -> None:
         task = asyncio.ensure_future(coro)  # type: ignore[arg-type]
@@ -507,6 +528,7 @@ class Calls:
             await call.close()
         finally:
             self._closing -= 1
+            self._microphone_unused()
         # A closed connection's encoders and decoders sit in reference cycles, each with
         # its codec's native threads: collected now, not at some later collection. A frame
         # still being encoded in the executor holds its encoder until that job ends, so
