@@ -128,6 +128,9 @@ search_time_s: 3.0          # "searching" this long -> "lost" (stays stopped)
 search_turn_rps: 0.3        # while searching, turn toward the side it left by (0 = do not turn)
 accept_similarity: 0.55     # appearance (0..1) the target's own track must keep, else refused
 reacquire_similarity: 0.75  # appearance another track needs to be taken as the target
+target_memory_s: 60.0       # a restarted node (crash, systemd, roscore restart) that finds its target's
+                            # looks saved this recently starts "lost" and re-acquires only her (0 = off)
+target_memory_file: ''      # where they are kept; '' = $ROS_HOME/person_following/<node>_<master port>.npz
 distance_time_constant_s: 0.3  # low-pass of the target's distance
 target_speed_window_s: 0.8  # the target's speed along the camera axis: least-squares slope of her
                             # distance plus the robot's travel over this many seconds of frames

@@ -34,7 +34,11 @@ import math
 import threading
 import time
 from collections import deque
+from pathlib import Path
+from urllib.parse import urlparse
 
+import rosgraph
+import rospkg
 import rospy
 import tf2_geometry_msgs
 import tf2_ros
@@ -66,6 +70,7 @@ from person_following.io.source import CameraSource, SourceError
 from person_following.io.staleness import FrameDelay
 from person_following.msg import People, TargetState
 from person_following.ranging.posewidth import width_source
+from person_following.tracking import memory
 
 from . import messages, params
 from .annotate import annotate
@@ -116,6 +121,7 @@ class PeopleAndDistance:
         self.detector = make_detector(params.detector_config(p))
         self.pipeline = params.pipeline(p, self.detector, self.calibration)
         self.regions = self.pipeline.regions.cfg  # drawn on ~annotated
+        self.memory = self._recall_target(p)
         self.cmd_pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
         self.arbiter = Arbiter(p["manual_timeout_s"])
         self._subscribe_operator()
@@ -238,6 +244,29 @@ class PeopleAndDistance:
         point.header.frame_id = self.p["camera_optical_frame"]
         return tf2_geometry_msgs.do_transform_point(point, self._to_base)
 
+    def _recall_target(self, p: dict) -> memory.Keeper | None:
+        """The target of the run before this one, if it ended just now (see memory.py)."""
+        if p["target_memory_s"] <= 0 or self.pipeline.tracking is None:
+            return None
+        keeper = memory.Keeper(target_memory_path(p))
+        remembered, why = memory.load(keeper.path, p["target_memory_s"], time.time())
+        if remembered is None:
+            rospy.loginfo("people_and_distance: %s", why)
+        else:
+            self.pipeline.recall(remembered)
+            rospy.logwarn(
+                "people_and_distance: %s: re-acquiring her by her looks, and nobody else "
+                "(~release to choose anew)",
+                why,
+            )
+        return keeper
+
+    def keep_target(self) -> None:
+        if self.memory is not None:
+            problem = self.memory.update(self.pipeline.memory(), time.monotonic(), time.time())
+            if problem:
+                self.faults("target_memory", f"people_and_distance: {problem}")
+
     # --- the loop -----------------------------------------------------------------
     def spin(self) -> None:
         stale_s = self.p["stale_timeout_s"]
@@ -303,6 +332,7 @@ class PeopleAndDistance:
             self.publish_stop(f"bad frame ({exc})", stamp)
             return
         self.frames += 1
+        self.keep_target()
         self.rate.add(time.monotonic(), result.stage_ms.get("detect", math.nan))
         self.publish_command(result.command, stamp)
         if self._camera is not None and self.camera_pub.has_subscribers():
@@ -467,6 +497,15 @@ class PeopleAndDistance:
         )
 
 
+def target_memory_path(p: dict) -> Path:
+    """``~target_memory_file``, or one file per node name and master port in $ROS_HOME."""
+    if p["target_memory_file"]:
+        return Path(p["target_memory_file"]).expanduser()
+    port = urlparse(rosgraph.get_master_uri()).port
+    name = rospy.get_name().strip("/").replace("/", "_")
+    return Path(rospkg.get_ros_home()) / "person_following" / f"{name}_{port}.npz"
+
+
 def read_params() -> dict:
     """Private parameters over the config/ defaults, checked; ParamError names a bad one."""
     p = params.resolve(private_params(nested=params.defaults()))
@@ -505,6 +544,8 @@ def main() -> int:
         },
     )
     rospy.on_shutdown(node.shutdown)
+    if node.memory is not None:
+        rospy.on_shutdown(node.memory.close)  # not run by a re-execution for a new master
     masterwatch.supervise(
         rospy.get_name(),
         on_lost=lambda _why: node.master_lost.set(),

@@ -363,6 +363,10 @@ def validate(p: dict[str, Any]) -> None:
             f"parameter ~stale_timeout_s must be in (0, {MAX_STALE_TIMEOUT_S:g}], "
             f"got {p['stale_timeout_s']}"
         )
+    if p["target_memory_s"] < 0:
+        raise ParamError(
+            f"parameter ~target_memory_s must be >= 0 (0 = off), got {p['target_memory_s']}"
+        )
     if p["max_frame_delay_s"] < 0:
         raise ParamError(
             f"parameter ~max_frame_delay_s must be >= 0 (0 = off), got {p['max_frame_delay_s']}"

@@ -34,6 +34,7 @@ from person_following.control.search import SearchConfig, search_command
 from person_following.ranging.distance import Calibration, lateral_offset_m
 from person_following.ranging.learned import CALIBRATION_WIDTH, Range, Ranger
 from person_following.ranging.posewidth import SilhouetteWidth, TargetWidth
+from person_following.tracking.memory import TargetMemory
 from person_following.tracking.target import (
     IDLE,
     LOCKED,
@@ -162,6 +163,15 @@ class Pipeline:
             self.selector.release()
             self.distance.reset()
             self._filtered_id = -1
+
+    def memory(self) -> TargetMemory | None:
+        """The target's looks, to carry across a restart (None without one)."""
+        return self.selector.memory() if self.tracking is not None else None
+
+    def recall(self, memory: TargetMemory) -> None:
+        """Go on with the target a run before this one followed: "lost" until she is seen."""
+        if self.tracking is not None:
+            self.selector.recall(memory)
 
     # --- per frame -------------------------------------------------------------
     def measure(

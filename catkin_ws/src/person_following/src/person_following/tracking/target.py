@@ -8,6 +8,7 @@
     locked | occluded ──(a look-alike in view, and motion and size cannot tell)──> ambiguous
     ambiguous ──(one track continues her motion and size)──> locked
     any ──(~release)──> idle;  any ──(~select id)──> locked on that track
+    start ──(her looks remembered from a run just before: recall())──> lost
 
 The target's looks (appearance.py) are learned online, slowly, as up to max_views views
 (a robot that follows sees her back most of the time, not the front it locked on), and
@@ -42,6 +43,7 @@ import numpy as np
 
 from person_following.boxes import EDGE_MARGIN_PX
 from person_following.tracking import appearance as app
+from person_following.tracking.memory import TargetMemory
 from person_following.tracking.tracker import Track, TrackingError
 
 IDLE, LOCKED, OCCLUDED, SEARCHING, LOST = "idle", "locked", "occluded", "searching", "lost"
@@ -167,6 +169,20 @@ class TargetSelector:
         self._views: deque[tuple[float, float, float, float, bool]] = deque(maxlen=GEOMETRY_VIEWS)
         self._lookalike_seen_s = -math.inf
         self.image_height_px = 0
+
+    def memory(self) -> TargetMemory | None:
+        """Her looks, to carry across a restart (memory.py); None without a target."""
+        if self.state == IDLE or self.model is None:
+            return None
+        return TargetMemory(self.model.copy(), tuple(v.copy() for v in self.other_views))
+
+    def recall(self, memory: TargetMemory) -> None:
+        """Start "lost" with ``memory``'s looks: she is re-acquired by appearance only, and
+        nobody is auto-locked meanwhile (a restarted node must not take someone else)."""
+        self.release()
+        self.model = memory.model.copy()
+        self.other_views = [v.copy() for v in memory.other_views][: self.cfg.max_views - 1]
+        self.state = LOST
 
     def select(self, track_id: int) -> None:
         """Follow ``track_id`` from the next update() on (ignored if it is not in view)."""
