@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import yaml
 from person_following.sim import config, scenarios
+from person_following.sim.scene import DEFAULT_FOCAL_LENGTH_PX
 from person_following.sim.world import Anchors, Pose2D, people_at
 
 STEP_S = 0.05
@@ -82,6 +83,26 @@ def test_the_occluder_stands_square_between_robot_and_target_at_personal_space(b
             assert o.lateral_m == pytest.approx(0.0)
             assert o.forward_m == pytest.approx(0.8, abs=0.01) and o.forward_m < g.forward_m
         assert o.range_m >= 0.8 - 1e-9
+
+
+def test_the_occluder_is_placed_from_a_robot_still_catching_up_before_it_can_see_her() -> None:
+    """A robot stopped by a fault just before drives on after t = 10 s to catch up (here
+    0.3 m/s until 11.5 s): her line is fixed from where it is when she is about to come into
+    view, not where it was when she set off, so she still stops 0.8 m in front of it."""
+    s = scenarios.get("occlusion")
+    occluder = next(a for a in s.actors if a.name == "woman_red")
+    anchors = Anchors()
+    half_view = 320.0 / DEFAULT_FOCAL_LENGTH_PX  # tan of half the camera's field of view
+    for k in range(round(14.0 / STEP_S)):
+        t = k * STEP_S
+        lag_m = 0.3 * max(0.0, occluder.anchor_s - t)  # 0.45 m behind at t = 10 s
+        robot = Pose2D(s.target.walk.position(t)[0] - 1.5 - lag_m, 0.0, 0.0)
+        o = {p.actor.name: p for p in people_at(s.actors, robot, t, anchors)}["woman_red"].rel
+        if t < occluder.anchor_s:  # her centre out of the image while her line may move
+            assert abs(o.lateral_m) > half_view * o.forward_m
+        if 12.2 <= t <= 13.8:
+            assert o.lateral_m == pytest.approx(0.0)
+            assert o.forward_m == pytest.approx(0.8, abs=0.01)
 
 
 def test_the_crossing_distractor_crosses_between_robot_and_target_ahead_of_the_robot() -> None:

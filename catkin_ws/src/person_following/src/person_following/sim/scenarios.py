@@ -133,10 +133,13 @@ def occlusion() -> Scenario:
     target = _target().go(3.0, 0.0, 0.3).build()  # 5 s at 0.3 m/s, then stands
     # At t = 10 s woman_red walks in from the right, stands between them, 0.8 m in front of
     # the robot, for 2 s, hiding her completely, and walks out to the left. Her line is
-    # placed from where the robot is when she sets off (anchor_s), as in crossing: the
+    # placed from where the robot is just before she comes into the camera's view
+    # (anchor_s 11.5 s, her centre 0.7 m to the side, the image's edge at ~0.43 m): the
     # proportional robot stands ~1.5 m behind the target, the region one (Table 1) ~1.0 m,
-    # and a line fixed for the first stood 0.3 m in front of the second, where she came
-    # into the camera's view already inside personal space.
+    # and a line fixed for the first stood 0.3 m in front of the second. A robot still
+    # catching up (a fault stopped it a moment before, in the soak) drives on while she is
+    # out of view; a line fixed when she set off (10 s) then lay 0.67 m in front of it,
+    # inside personal space before the camera could show her.
     occluder = (
         WalkBuilder(0.8, -2.2).wait(10.0).go(0.8, 0.0, 1.0).wait(2.0).go(0.8, 2.2, 1.0).build()
     )
@@ -148,7 +151,7 @@ def occlusion() -> Scenario:
         "for 2 s; man_grey stands to the right",
         (
             Actor(TARGET_ID, TARGET, target, True),
-            Actor(2, "woman_red", occluder, anchor_s=10.0),
+            Actor(2, "woman_red", occluder, anchor_s=11.5),
             Actor(3, "man_grey", bystander),
         ),
         25.0,
