@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
+import threading
 
 import cv2
 import numpy as np
@@ -14,7 +16,7 @@ import tornado.testing
 import tornado.websocket
 from aiortc import RTCConfiguration, RTCPeerConnection, RTCSessionDescription
 from operator_station import params
-from operator_station.call import CallConfig, Calls, LatestFrame
+from operator_station.call import WORKER_NICE, CallConfig, CallLoop, Calls, LatestFrame
 from operator_station.commands import RequestError, parse, pick_track
 from operator_station.station import Station, Telemetry
 from operator_station.teleop import Teleop
@@ -224,16 +226,21 @@ class _Server(tornado.testing.AsyncHTTPTestCase):
         self.station, self.out = make_station()
         self.video = LatestJpeg(70, 15.0)
         self.viewers: list[int] = []
-        self.frames = LatestFrame(self.io_loop.asyncio_loop)
         self.warnings: list[str] = []
-        self.calls = Calls(
-            CallConfig(self.webrtc, (), "", "", 2),
-            self.frames,
-            lambda n: None,
-            self.warnings.append,
+        # As the node runs them: on a loop of their own, in a niced thread.
+        self.calls = CallLoop(
+            lambda frames: Calls(
+                CallConfig(self.webrtc, (), "", "", 2), frames, lambda n: None, self.warnings.append
+            ),
+            2,
         )
+        self.frames = self.calls.frames
         self.hub = Hub(self.station, self.video, TOKEN, 10.0, 15.0, self.viewers.append, self.calls)
         return make_app(self.hub)
+
+    def tearDown(self) -> None:
+        super().tearDown()
+        self.calls.stop()
 
     def _ws(self, path: str, protocols: list[str], origin: str | None = None):  # noqa: ANN202
         headers = {"Origin": origin or self.get_url("")}
@@ -336,6 +343,15 @@ class TestCallSignalling(_Server):
         assert (frame.width, frame.height) == (128, 96)
         assert self.calls.stats()["peers"] == 1
         assert self.out.log == []  # the call is no command
+        # The call's packets and encoders run below the station's loop (nice 0), which
+        # keeps the commands.
+        niced = {
+            t.name: os.getpriority(os.PRIO_PROCESS, t.native_id)
+            for t in threading.enumerate()
+            if t.name == "calls" or t.name.startswith("call-worker")
+        }
+        assert len(niced) == 3 and set(niced.values()) == {WORKER_NICE}, niced
+        assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == 0
         conn.write_message('{"type": "hangup"}')
         for _ in range(100):
             if self.calls.stats()["peers"] == 0:

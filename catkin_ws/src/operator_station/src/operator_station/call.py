@@ -29,7 +29,7 @@ import gc
 import os
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Coroutine
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -51,7 +51,8 @@ VIDEO_CLOCK_HZ = 90_000  # RTP's video clock
 VIDEO_TIME_BASE = fractions.Fraction(1, VIDEO_CLOCK_HZ)
 SPEAKER_RATE_HZ = 48_000
 ALSA = "alsa"
-WORKER_NICE = 19  # the encoders take only CPU that the detector and the control path leave
+WORKER_NICE = 10  # the calls below the detector and the station's own loop (nice 0); not 19: a
+# thread that holds the GIL and waits for the CPU would hold up that loop too
 # ``~audio_in: echo``: the robot sends back what it hears from the page (a sound check for
 # the operator; the benchmark's round trip).
 ECHO = "echo"
@@ -545,6 +546,64 @@ class Calls:
     async def close_all(self) -> None:
         for key in list(self._calls):
             await self.hangup(key)
+
+
+class CallLoop:
+    """The calls on an event loop of their own, in a thread at WORKER_NICE.
+
+    Everything a call does per packet (aiortc's RTP, SRTP and ICE, in Python) and every
+    thread it starts (the encoders' pool, aiortc's decoders, the microphone's reader)
+    then runs below the detector and below the station's own loop, which keeps the
+    commands, the e-stop and the dead-man: a busy call delays neither. The station's loop
+    awaits offer/hangup here as it would on Calls."""
+
+    def __init__(self, make: Callable[[LatestFrame], Calls], workers: int) -> None:
+        self.loop = asyncio.new_event_loop()
+        self.frames = LatestFrame(self.loop)  # put from any thread, read on this loop
+        made: concurrent.futures.Future[Calls] = concurrent.futures.Future()
+
+        def run() -> None:
+            _yield_cpu()  # before anything starts a thread: they all inherit it
+            asyncio.set_event_loop(self.loop)
+            start_workers(self.loop, workers)
+            made.set_result(make(self.frames))
+            self.loop.run_forever()
+            self.loop.run_until_complete(self.loop.shutdown_default_executor())
+            self.loop.close()
+
+        self._thread = threading.Thread(target=run, name="calls", daemon=True)
+        self._thread.start()
+        self.calls = made.result(10.0)
+
+    async def _there(self, coro: Coroutine) -> object:
+        return await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(coro, self.loop))
+
+    async def offer(self, key: object, sdp: str) -> str:
+        return await self._there(self.calls.offer(key, sdp))  # type: ignore[return-value]
+
+    async def hangup(self, key: object) -> None:
+        await self._there(self.calls.hangup(key))
+
+    async def page_left(self, key: object) -> None:
+        await self._there(self.calls.page_left(key))
+
+    async def close_all(self) -> None:
+        await self._there(self.calls.close_all())
+
+    def page_config(self) -> dict:
+        return self.calls.page_config()
+
+    def stats(self) -> dict:
+        return self.calls.stats()
+
+    @property
+    def count(self) -> int:
+        return self.calls.count
+
+    def stop(self) -> None:
+        """Ends the loop (after close_all) and joins its threads."""
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self._thread.join(5.0)
 
 
 def check_ice_server(entry: object, name: str, error: type[Exception]) -> dict:

@@ -32,7 +32,7 @@ from tornado.httpserver import HTTPServer
 from tornado.ioloop import IOLoop, PeriodicCallback
 from tornado.netutil import bind_sockets
 
-from .call import Calls, LatestFrame, start_workers
+from .call import CallLoop, Calls, LatestFrame
 from .commands import Request
 from .params import ConfigError, OperatorConfig, validate
 from .station import Station, Telemetry
@@ -201,10 +201,13 @@ def main() -> int:
         # Engaged before roscore restarted: latch it again on the new master.
         station.apply(Request("estop"), time.monotonic())
     video = LatestJpeg(cfg.jpeg_quality, cfg.max_fps)
-    start_workers(loop.asyncio_loop, CALL_WORKERS)
-    frames = LatestFrame(loop.asyncio_loop)
-    feed = VideoFeed(cfg.follower + "/annotated", video, loop, lambda: hub.frame_ready(), frames)
-    calls = Calls(cfg.call, frames, feed.calls, rospy.logwarn)
+    calls = CallLoop(
+        lambda frames: Calls(cfg.call, frames, lambda n: feed.calls(n), rospy.logwarn),
+        CALL_WORKERS,
+    )
+    feed = VideoFeed(
+        cfg.follower + "/annotated", video, loop, lambda: hub.frame_ready(), calls.frames
+    )
     hub = Hub(station, video, token, cfg.state_rate_hz, cfg.max_fps, feed.clients, calls)
     _subscribe_telemetry(cfg, tel)
     try:
@@ -239,6 +242,7 @@ def main() -> int:
 
     async def hang_up_and_stop() -> None:
         await calls.close_all()
+        calls.stop()
         loop.stop()
 
     def stop() -> None:

@@ -23,7 +23,7 @@ import tornado.web
 import tornado.websocket
 from tornado.ioloop import IOLoop, PeriodicCallback
 
-from .call import CallError, Calls
+from .call import CallError, CallLoop, Calls
 from .commands import RequestError, parse
 from .params import STATIC_DIR
 from .station import Station
@@ -47,7 +47,7 @@ class Hub:
         state_rate_hz: float,
         max_fps: float,
         on_video_clients: Callable[[int], None],
-        calls: Calls,
+        calls: Calls | CallLoop,
     ) -> None:
         self.station = station
         self.video = video
