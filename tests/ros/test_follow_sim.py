@@ -15,10 +15,10 @@ and the follower on the shipped calibration, ranging her by her silhouette (sim/
 straight_away, proportional: in view 100 %, RMSE 0.07-0.14 m, min 1.23-1.35 m, 0 wrong;
     asserted in view >= 99 %, RMSE <= 0.25 m (the issue's 0.2 m plus room for a loaded
     machine), min >= 1.0 m, 0 wrong, following >= 80 %.
-crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.10-0.22 m (0.29 at
-    load 7), min to the target 1.25-1.34 m; woman_red (her line placed from the robot's
+crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.17-0.26 m (VM-C,
+    quiet), min to the target 1.33-1.48 m; woman_red (her line placed from the robot's
     position, sim/scenarios.py) is stopped for (9-27 frames) and passes 0.94-1.11 m from
-    the robot; asserted 0 wrong, in view >= 99 %, RMSE <= 0.3 m, min to the target >= 1.0
+    the robot; asserted 0 wrong, in view >= 99 %, RMSE <= 0.35 m, min to the target >= 1.0
     m, a safety stop, nobody nearer than 0.72 m (personal space less the sim's step),
     following >= 60 %, and the bag's offline metrics equal the live ones.
 crossing, region: min to anyone 0.93-1.00 m, 145-158 stop frames, 0 wrong; asserted >= 0.72 m.
@@ -125,7 +125,9 @@ def test_crossing_proportional_never_follows_the_distractors(ros: RosEnv, tmp_pa
     assert offline["min_distance_target_m"] == pytest.approx(m["min_distance_target_m"], abs=0.02)
     assert m["wrong_person_frames"] == 0
     assert m["in_view_fraction"] >= 0.99
-    assert m["distance_rmse_m"] is not None and m["distance_rmse_m"] <= 0.3  # measured 0.10-0.14
+    # Measured 0.17-0.26 m over seven quiet runs (VM-C): the spread is the stops for people
+    # at the image's sides, whom the safety check ranges by their head row.
+    assert m["distance_rmse_m"] is not None and m["distance_rmse_m"] <= 0.35
     assert m["min_distance_target_m"] >= 1.0
     # Everyone is an obstacle: woman_red, stepping in from outside the camera's view
     # ~0.9 m ahead, is stopped for, and nobody comes nearer than personal space less the

@@ -211,6 +211,22 @@ def test_a_box_cut_at_the_side_and_the_top_is_someone_very_near():
     assert obstacle_distance_m(whole, 2.0, IMAGE_PX, FOCAL_PX, CFG) == 2.0
 
 
+def test_a_far_person_at_the_side_with_head_and_feet_in_view_is_ranged_by_their_height():
+    """man_grey ~5 m away, leaving the view at the left side in `crossing` (the node's box):
+    his head row, just above the horizon, read 1.2 m, and he stayed a ghost in the robot's
+    path for 2 s after he left. His whole height is in the box: far, as he is."""
+    box = (0.0, 183.0, 64.0, 191.0)
+    head_row_m = FOCAL_PX * (CFG.person_height_m - CFG.camera_height_m) / (240.0 - 183.0)
+    by_height_m = FOCAL_PX * CFG.person_height_m / 191.0
+    assert head_row_m < CFG.memory_range_m < by_height_m
+    assert obstacle_distance_m(box, 5.0, IMAGE_PX, FOCAL_PX, CFG) == pytest.approx(by_height_m)
+    # Eq. 5 nearer still (a wide box) is kept: the nearer reading counts.
+    assert obstacle_distance_m(box, 3.0, IMAGE_PX, FOCAL_PX, CFG) == 3.0
+    # His feet cut by the bottom: the head row, as before.
+    cut = (0.0, 183.0, 64.0, 297.0)
+    assert obstacle_distance_m(cut, 5.0, IMAGE_PX, FOCAL_PX, CFG) == pytest.approx(head_row_m)
+
+
 def test_someone_coming_in_at_the_image_side_counts_as_stepping_in_until_seen_whole():
     """woman_red stepping in from the right in `crossing` (the node's sightings, 7.5 fps):
     while her box is cut by the image's side its head row puts her ~0.8 m away, then in

@@ -140,9 +140,11 @@ def obstacle_distance_m(
 ) -> float:
     """A person's distance (m) for the safety check: ``width_distance_m`` (Eq. 5), or
     nearer when the box is cut by the image's left or right side (or, nearer than NEAR_M,
-    at the bottom) and the head row says so: the top of the box, above the horizon, or,
+    at the bottom) and their height says so: with head and feet in view, the box's height
+    taken as person_height_m; else the head row: the top of the box, above the horizon, or,
     when the box is cut at the top too, the image's top row (the head is above it, so
-    they are nearer still). image_size_px: (width, height)."""
+    they are nearer still). A taller person reads nearer: the safe side.
+    image_size_px: (width, height)."""
     x, y, w, h = box_tlwh
     width_px, height_px = image_size_px
     margin = cfg.edge_margin_px
@@ -151,6 +153,11 @@ def obstacle_distance_m(
     near_cut = y + h >= height_px - max(margin, BOTTOM_CUT_PX) and width_distance_m <= NEAR_M
     if not (cut_side or near_cut):
         return width_distance_m
+    if cut_side and y > margin and y + h < height_px - max(margin, BOTTOM_CUT_PX) and h > 0:
+        # Head and feet in view: the box's height is their whole height, a far better
+        # measure than the head row just above the horizon (man_grey ~5 m away, walking
+        # out at the left side, read 1.2 m by it and was kept 2 s as a ghost in the path).
+        return min(width_distance_m, focal_length_px * cfg.person_height_m / h)
     # Head above the horizon row, px. Cut at the top, the head is at least this high: a
     # person that near (0.3-0.7 m for 1.55-1.78 m tall) fills the frame, their box is a
     # side of them, and Eq. 5 read 1.0 m for woman_red 0.55 m away.
