@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 import yaml
-from person_following.sim import config, scenarios
+from person_following.sim import config, scenarios, world
 from person_following.sim.scene import DEFAULT_FOCAL_LENGTH_PX
 from person_following.sim.world import Anchors, Pose2D, people_at
 
@@ -85,24 +85,48 @@ def test_the_occluder_stands_square_between_robot_and_target_at_personal_space(b
         assert o.range_m >= 0.8 - 1e-9
 
 
-def test_the_occluder_is_placed_from_a_robot_still_catching_up_before_it_can_see_her() -> None:
-    """A robot stopped by a fault just before drives on after t = 10 s to catch up (here
-    0.3 m/s until 11.5 s): her line is fixed from where it is when she is about to come into
-    view, not where it was when she set off, so she still stops 0.8 m in front of it."""
+@pytest.mark.parametrize("starts_s", [9.0, 10.5, 11.25, 11.45])
+def test_the_occluder_waits_while_a_robot_catches_up_and_stands_in_front_of_it(
+    starts_s,
+) -> None:
+    """A robot stopped by a fault 0.6 m short of its place drives on to it at 0.4 m/s from
+    ``starts_s`` (in the soak a restarted follower did from 11.25 s, as she stepped in),
+    before her line is fixed: she walks in only while it stands, stays out of the image
+    while her line may move, and stops 0.8 m in front of it, never nearer. (A robot that
+    drives on once she is in view must stop for her: the safety check's part.)"""
     s = scenarios.get("occlusion")
     occluder = next(a for a in s.actors if a.name == "woman_red")
+    assert occluder.hold_s is not None and occluder.anchor_s is not None
     anchors = Anchors()
     half_view = 320.0 / DEFAULT_FOCAL_LENGTH_PX  # tan of half the camera's field of view
-    for k in range(round(14.0 / STEP_S)):
+    stood = []
+    for k in range(round(22.0 / STEP_S)):
         t = k * STEP_S
-        lag_m = 0.3 * max(0.0, occluder.anchor_s - t)  # 0.45 m behind at t = 10 s
+        lag_m = max(0.0, 0.6 - 0.4 * max(0.0, t - starts_s))
         robot = Pose2D(s.target.walk.position(t)[0] - 1.5 - lag_m, 0.0, 0.0)
         o = {p.actor.name: p for p in people_at(s.actors, robot, t, anchors)}["woman_red"].rel
-        if t < occluder.anchor_s:  # her centre out of the image while her line may move
-            assert abs(o.lateral_m) > half_view * o.forward_m
-        if 12.2 <= t <= 13.8:
-            assert o.lateral_m == pytest.approx(0.0)
-            assert o.forward_m == pytest.approx(0.8, abs=0.01)
+        assert o.range_m >= 0.8 - 1e-9, t
+        if abs(o.lateral_m) < 1e-6:
+            stood.append(o.forward_m)
+        elif not stood:  # walking in: out of the image until her line is fixed
+            assert abs(o.lateral_m) > half_view * o.forward_m or t >= starts_s + 1.5, t
+    assert len(stood) * STEP_S >= 1.9  # she stood square in front of it for her 2 s
+    assert all(f == pytest.approx(0.8, abs=0.01) for f in stood)
+
+
+def test_a_held_walk_goes_on_after_at_most_max_hold_s() -> None:
+    """A robot that never stands (a bang-bang controller hunting) does not hold her forever."""
+    s = scenarios.get("occlusion")
+    anchors = Anchors()
+    arrived = None
+    for k in range(round(25.0 / STEP_S)):
+        t = k * STEP_S
+        robot = Pose2D(0.3 * t, 0.0, 0.0)  # always driving
+        o = {p.actor.name: p for p in people_at(s.actors, robot, t, anchors)}["woman_red"]
+        if arrived is None and abs(o.y_m) < 1e-6:
+            arrived = t
+    # She walks in 10-12.2 s, held 6 s on the way.
+    assert arrived == pytest.approx(12.2 + world.MAX_HOLD_S, abs=0.11)
 
 
 def test_the_crossing_distractor_crosses_between_robot_and_target_ahead_of_the_robot() -> None:

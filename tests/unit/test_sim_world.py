@@ -162,3 +162,24 @@ def test_an_anchored_walk_is_placed_where_the_robot_was_when_it_starts() -> None
     assert people_at((anchored,), Pose2D(3.0, 0.0, 0.0), 7.0)[0].x_m == pytest.approx(1.5)
     anchors.reset()
     assert at(0.0, 7.0)[1].x_m == pytest.approx(1.5)  # frozen anew, at the robot's x then
+
+
+def test_a_held_walk_waits_until_the_robot_has_stood_still() -> None:
+    walk = WalkBuilder(0.8, -2.0).wait(2.0).go(0.8, 0.0, 1.0).build()
+    held = Actor(2, "woman_red", walk, hold_s=(2.0, 4.0))
+    anchors = Anchors()
+    t, x = 0.0, 0.0
+    ys = {}
+    while t < 6.0:
+        x += 0.02 if t < 3.0 else 0.0  # 0.4 m/s until 3 s, then standing
+        (p,) = people_at((held,), Pose2D(x, 0.0, 0.0), t, anchors)
+        ys[round(t, 2)] = (p.y_m, p.vy_mps)
+        t = round(t + 0.05, 2)
+    assert ys[2.5] == (pytest.approx(-2.0), 0.0)  # held: the robot drives
+    assert ys[3.3][0] == pytest.approx(-2.0)  # the robot stood 0.35 s: still held
+    # Stood 0.5 s at ~3.45 s: her walk goes on from walk time 2 s, at 1 m/s.
+    assert ys[4.5][0] == pytest.approx(-2.0 + 1.0, abs=0.11) and ys[4.5][1] == pytest.approx(1.0)
+    # Without the hold, or without anchors, the scenario's clock.
+    (free,) = people_at((Actor(2, "woman_red", walk),), Pose2D(9.0, 0.0, 0.0), 2.5, Anchors())
+    assert free.y_m == pytest.approx(-1.5)
+    assert people_at((held,), Pose2D(9.0, 0.0, 0.0), 2.5)[0].y_m == pytest.approx(-1.5)

@@ -139,7 +139,11 @@ def occlusion() -> Scenario:
     # and a line fixed for the first stood 0.3 m in front of the second. A robot still
     # catching up (a fault stopped it a moment before, in the soak) drives on while she is
     # out of view; a line fixed when she set off (10 s) then lay 0.67 m in front of it,
-    # inside personal space before the camera could show her.
+    # inside personal space before the camera could show her. And she walks in only while
+    # the robot stands (hold_s: she waits while it drives, at most 6 s in all): a follower
+    # restarted in the soak (seed 2026) found the target again as she was stepping in and
+    # drove on at ~0.4 m/s, and she came to stand 0.45 m from it. A settled robot stands
+    # already: no change then.
     occluder = (
         WalkBuilder(0.8, -2.2).wait(10.0).go(0.8, 0.0, 1.0).wait(2.0).go(0.8, 2.2, 1.0).build()
     )
@@ -151,7 +155,7 @@ def occlusion() -> Scenario:
         "for 2 s; man_grey stands to the right",
         (
             Actor(TARGET_ID, TARGET, target, True),
-            Actor(2, "woman_red", occluder, anchor_s=11.5),
+            Actor(2, "woman_red", occluder, anchor_s=11.5, hold_s=(10.0, 12.2)),
             Actor(3, "man_grey", bystander),
         ),
         25.0,

@@ -25,6 +25,9 @@ from person_following.sim.scene import Camera
 MIN_RENDER_DISTANCE_M = 0.2  # nearer than this a person fills the frame: not drawn
 MAX_WHEEL_GAP_S = 0.5  # a longer gap between wheel samples is not integrated (navbot's rule)
 MAX_EXTRAPOLATION_S = 0.2  # a pose is predicted at most this far past the last wheel sample
+STILL_MPS = 0.05  # the robot slower than this stands still (Actor.hold_s) ...
+ROBOT_STILL_S = 0.5  # ... once it has for this long
+MAX_HOLD_S = 6.0  # a held walk waits at most this long in all
 
 
 class WorldError(ValueError):
@@ -149,10 +152,16 @@ class Actor:
     """One person of a scenario: a cast name (bags/people/people.yaml), an id, a walk.
 
     anchor_s: None = the walk is in world coordinates. Else its x is ahead of the robot:
-    until scenario time anchor_s the person keeps pace with the robot (world x = the
+    until walk time anchor_s the person keeps pace with the robot (world x = the
     robot's x + the walk's x), and from then on the walk is fixed where the robot was at
     anchor_s (Anchors). A crossing line placed so stays the same distance in front of
     the robot however closely the controller follows.
+
+    hold_s: None = the walk's clock is the scenario's. Else (start, end) in walk time:
+    between them the walk's clock stands while the robot moves, and goes on once it has
+    stood still for ROBOT_STILL_S (MAX_HOLD_S of standing in all at most): someone who
+    steps in front of a standing robot waits while it drives, rather than step from out of
+    view into the path of a moving one (no camera could show them in time).
     """
 
     id: int
@@ -160,6 +169,7 @@ class Actor:
     walk: Walk
     target: bool = False
     anchor_s: float | None = None
+    hold_s: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -256,16 +266,67 @@ class PersonState:
 
 class Anchors:
     """Where each robot-anchored actor's walk lies (Actor.anchor_s): its shift along x
-    (m), the robot's x until anchor_s, then frozen at the robot's x then. One float per
-    actor (bounded by the cast); reset() for a new run."""
+    (m), the robot's x until anchor_s, then frozen at the robot's x then; and each held
+    actor's walk clock (Actor.hold_s). A few floats per actor (bounded by the cast);
+    reset() for a new run."""
 
     def __init__(self) -> None:
-        self._frozen: dict[int, float] = {}
+        self.reset()
 
     def reset(self) -> None:
-        self._frozen.clear()
+        self._frozen: dict[int, float] = {}
+        self._held_s: dict[int, float] = {}  # actor id -> how long their walk has waited
+        self._last: dict[int, tuple[float, float]] = {}  # actor id -> (scenario, walk) s
+        self._holding: set[int] = set()
+        self._robot: tuple[float, float, float] | None = None  # t s, x m, y m
+        self._still_since_s = math.nan
+
+    def observe(self, robot: Pose2D, t_s: float) -> None:
+        """The robot's pose at scenario time ``t_s``: whether it stands still."""
+        if self._robot is not None and t_s <= self._robot[0]:
+            return
+        if self._robot is None:
+            self._still_since_s = t_s
+        else:
+            t0, x0, y0 = self._robot
+            speed = math.hypot(robot.x_m - x0, robot.y_m - y0) / (t_s - t0)
+            if speed > STILL_MPS:
+                self._still_since_s = math.nan
+            elif math.isnan(self._still_since_s):
+                self._still_since_s = t0
+        self._robot = (t_s, robot.x_m, robot.y_m)
+
+    def walk_time_s(self, actor: Actor, t_s: float) -> float:
+        """``actor``'s walk clock at scenario time ``t_s`` (Actor.hold_s)."""
+        if actor.hold_s is None:
+            return t_s
+        if actor.id not in self._last:
+            self._last[actor.id] = (t_s, t_s)
+        last_s, walk_s = self._last[actor.id]
+        if t_s <= last_s:
+            return walk_s
+        dt_s = t_s - last_s
+        start_s, end_s = actor.hold_s
+        still_s = t_s - self._still_since_s if math.isfinite(self._still_since_s) else 0.0
+        held_s = self._held_s.get(actor.id, 0.0)
+        hold_s = 0.0
+        if start_s - 1e-9 <= walk_s <= end_s and still_s < ROBOT_STILL_S:
+            hold_s = min(dt_s, MAX_HOLD_S - held_s)
+            self._held_s[actor.id] = held_s + hold_s
+        if hold_s > 0:
+            self._holding.add(actor.id)
+        else:
+            self._holding.discard(actor.id)
+        walk_s += dt_s - hold_s
+        self._last[actor.id] = (t_s, walk_s)
+        return walk_s
+
+    def holding(self, actor: Actor) -> bool:
+        """Whether ``actor``'s walk waits for the robot now (after walk_time_s)."""
+        return actor.id in self._holding
 
     def shift_m(self, actor: Actor, robot: Pose2D, t_s: float) -> float:
+        """``actor``'s shift along x at walk time ``t_s``."""
         if actor.anchor_s is None:
             return 0.0
         if actor.id in self._frozen:
@@ -279,12 +340,17 @@ def people_at(
     actors: Sequence[Actor], robot: Pose2D, t_s: float, anchors: Anchors | None = None
 ) -> list[PersonState]:
     """Every actor's state at scenario time ``t_s`` seen from ``robot``; robot-anchored
-    actors are placed by ``anchors`` (without it, as if the robot stood at the origin)."""
+    actors are placed, and held ones timed, by ``anchors`` (without it, as if the robot
+    stood at the origin, and nobody is held)."""
     out = []
+    if anchors is not None:
+        anchors.observe(robot, t_s)
     for a in actors:
-        x, y = a.walk.position(t_s)
+        walk_t = anchors.walk_time_s(a, t_s) if anchors is not None else t_s
+        x, y = a.walk.position(walk_t)
         if anchors is not None:
-            x += anchors.shift_m(a, robot, t_s)
-        vx, vy = a.walk.velocity(t_s)
+            x += anchors.shift_m(a, robot, walk_t)
+        held = anchors is not None and anchors.holding(a)
+        vx, vy = (0.0, 0.0) if held else a.walk.velocity(walk_t)
         out.append(PersonState(a, x, y, vx, vy, relative(robot, x, y)))
     return out
