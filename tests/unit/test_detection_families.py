@@ -313,3 +313,26 @@ def test_a_bad_second_pass_is_named():
         params.validate(params.resolve({"second_pass": "both"}))
     with pytest.raises(params.ParamError, match=r"unknown parameter\(s\): ~grey_pass"):
         params.resolve({"grey_pass": False})
+
+
+def test_the_zoom_does_not_box_again_someone_the_whole_frame_found():
+    """follow_sim's zig_zag, woman_blue standing 1.1 m ahead (tests/data/zoom_duplicate.jpg):
+    the whole frame finds her at 0.94; a square round a weak box beside her found her
+    again at 0.97, a second box on her (IoU 0.9) that the tracker made a second track
+    and the look-alike rule her twin, so the robot stood still ("ambiguous")."""
+    from person_following.boxes import iou_tlwh
+
+    frame = cv2.imread(str(Path(__file__).resolve().parents[1] / "data" / "zoom_duplicate.jpg"))
+    zoom = make_detector(  # the node's defaults: zoom_below = confidence
+        DetectorConfig(
+            detector="ssdlite",
+            threads=2,
+            confidence=0.4,
+            extra={"second_pass": "zoom", "zoom_below": 0.4},
+        )
+    )
+    (her,) = zoom.detect(frame)
+    assert her.score > 0.9 and 140 <= her.box_tlwh[2] <= 170  # her whole body, ~150 px wide
+    # The square itself still sees her: it is the merge that keeps one box of her.
+    colour = make_detector(DetectorConfig(detector="ssdlite", threads=2, confidence=0.4))
+    assert [iou_tlwh(d.box_tlwh, her.box_tlwh) > 0.9 for d in colour.detect(frame)] == [True]

@@ -272,8 +272,13 @@ class SsdLite:
             )
             if rescored is None or (on_it is not None and rescored.score <= on_it.score):
                 continue
-            if self._clear(rescored, added):  # two squares may see one person
-                found = [d for d in found if d is not on_it]
+            others = [d for d in found if d is not on_it]
+            # Two squares may see one person, and a square round a weak box beside someone
+            # the whole frame found may find that person again: then it is nobody new (a
+            # woman 1.1 m ahead got a second, overlapping box, that the look-alike rule
+            # took for her twin: the robot stood still, "ambiguous").
+            if self._clear(rescored, added) and self._clear(rescored, others):
+                found = others
                 added.append(rescored)
         # Not remembered: someone cut by the frame's side, stepping in or out of view (a
         # square can't centre on them, and the safety check takes a cut box's person to
