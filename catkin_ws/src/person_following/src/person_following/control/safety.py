@@ -150,10 +150,11 @@ def obstacle_distance_m(
     margin = cfg.edge_margin_px
     cut_side = box_at_side(box_tlwh, width_px, cfg)
     # Near, YOLO's box of a person cut at the bottom is narrower than they are too.
-    near_cut = y + h >= height_px - max(margin, BOTTOM_CUT_PX) and width_distance_m <= NEAR_M
+    cut_bottom = y + h >= height_px - max(margin, BOTTOM_CUT_PX)
+    near_cut = cut_bottom and width_distance_m <= NEAR_M
     if not (cut_side or near_cut):
         return width_distance_m
-    if cut_side and y > margin and y + h < height_px - max(margin, BOTTOM_CUT_PX) and h > 0:
+    if cut_side and y > margin and not cut_bottom and h > 0:
         # Head and feet in view: the box's height is their whole height, a far better
         # measure than the head row just above the horizon (man_grey ~5 m away, walking
         # out at the left side, read 1.2 m by it and was kept 2 s as a ghost in the path).

@@ -277,7 +277,7 @@ class SsdLite:
             # the whole frame found may find that person again: then it is nobody new (a
             # woman 1.1 m ahead got a second, overlapping box, that the look-alike rule
             # took for her twin: the robot stood still, "ambiguous").
-            if self._clear(rescored, added) and self._clear(rescored, others):
+            if self._clear(rescored, added + others):
                 found = others
                 added.append(rescored)
         # Not remembered: someone cut by the frame's side, stepping in or out of view (a

@@ -264,6 +264,17 @@ class PersonState:
         return math.hypot(self.vx_mps, self.vy_mps)
 
 
+@dataclass
+class _Clock:
+    """A held actor's walk clock (Actor.hold_s): at scenario time last_s it read walk_s,
+    after held_s of waiting in all; holding: it stood over the last step."""
+
+    last_s: float
+    walk_s: float
+    held_s: float = 0.0
+    holding: bool = False
+
+
 class Anchors:
     """Where each robot-anchored actor's walk lies (Actor.anchor_s): its shift along x
     (m), the robot's x until anchor_s, then frozen at the robot's x then; and each held
@@ -275,9 +286,7 @@ class Anchors:
 
     def reset(self) -> None:
         self._frozen: dict[int, float] = {}
-        self._held_s: dict[int, float] = {}  # actor id -> how long their walk has waited
-        self._last: dict[int, tuple[float, float]] = {}  # actor id -> (scenario, walk) s
-        self._holding: set[int] = set()
+        self._clocks: dict[int, _Clock] = {}
         self._robot: tuple[float, float, float] | None = None  # t s, x m, y m
         self._still_since_s = math.nan
 
@@ -300,30 +309,25 @@ class Anchors:
         """``actor``'s walk clock at scenario time ``t_s`` (Actor.hold_s)."""
         if actor.hold_s is None:
             return t_s
-        if actor.id not in self._last:
-            self._last[actor.id] = (t_s, t_s)
-        last_s, walk_s = self._last[actor.id]
-        if t_s <= last_s:
-            return walk_s
-        dt_s = t_s - last_s
+        clock = self._clocks.setdefault(actor.id, _Clock(t_s, t_s))
+        if t_s <= clock.last_s:
+            return clock.walk_s
+        dt_s = t_s - clock.last_s
         start_s, end_s = actor.hold_s
         still_s = t_s - self._still_since_s if math.isfinite(self._still_since_s) else 0.0
-        held_s = self._held_s.get(actor.id, 0.0)
         hold_s = 0.0
-        if start_s - 1e-9 <= walk_s <= end_s and still_s < ROBOT_STILL_S:
-            hold_s = min(dt_s, MAX_HOLD_S - held_s)
-            self._held_s[actor.id] = held_s + hold_s
-        if hold_s > 0:
-            self._holding.add(actor.id)
-        else:
-            self._holding.discard(actor.id)
-        walk_s += dt_s - hold_s
-        self._last[actor.id] = (t_s, walk_s)
-        return walk_s
+        if start_s - 1e-9 <= clock.walk_s <= end_s and still_s < ROBOT_STILL_S:
+            hold_s = min(dt_s, MAX_HOLD_S - clock.held_s)
+        clock.held_s += hold_s
+        clock.holding = hold_s > 0
+        clock.walk_s += dt_s - hold_s
+        clock.last_s = t_s
+        return clock.walk_s
 
     def holding(self, actor: Actor) -> bool:
         """Whether ``actor``'s walk waits for the robot now (after walk_time_s)."""
-        return actor.id in self._holding
+        clock = self._clocks.get(actor.id)
+        return clock is not None and clock.holding
 
     def shift_m(self, actor: Actor, robot: Pose2D, t_s: float) -> float:
         """``actor``'s shift along x at walk time ``t_s``."""
