@@ -49,7 +49,7 @@ T0_NS = 1_700_000_000 * 10**9  # fixed bag start, so regenerated bags are byte-i
 FRAME_ID = "camera"
 
 # Real heights are assumptions (the photos carry no scale); SOURCES.md says why.
-HEIGHTS_M = {"woman_blue": 1.65, "man_grey": 1.78, "woman_red": 1.65}
+HEIGHTS_M = {"woman_blue": 1.65, "man_grey": 1.78, "woman_red": 1.65, "man_ball": 1.78}
 TARGET = "woman_blue"
 CALIBRATION_LATERALS_M = (-0.20, -0.08, 0.05, 0.15, 0.25)
 
@@ -319,6 +319,74 @@ def walk_in_man(cast: Cast, rng: np.random.Generator) -> list[Frame]:
     ]
 
 
+# The ranging bags: a real person holding something up before his chest, a person partly
+# hidden by a nearer one, and a narrower one walking away to 6 m and back.
+HOLD_UP_KEYS = [(0.0, 0.0, 6.0), (0.5, 0.0, 6.0), (5.5, 0.0, 1.5), (12.0, 0.0, 1.5)]
+# (start s, end s) while man_ball (man_grey with the ball he holds up) stands in for him.
+HOLD_UP_BALL_S = ((6.5, 8.5), (9.5, 11.5))
+PARTLY_HIDDEN_KEYS = [(0.0, -0.12, 5.0), (0.5, -0.12, 5.0), (6.5, -0.12, 2.6), (8.0, -0.12, 2.6)]
+PARTLY_HIDDEN_FRONT = ("woman_red", 0.18, 1.7)  # who stands nearer: lateral m, distance m
+NARROW_WIDTH_SCALE = 0.85
+NARROW_HEIGHT_M = 1.58
+WALK_FAR_NARROW_KEYS = [
+    (0.0, 0.0, 1.5),
+    (0.5, 0.0, 1.5),
+    (6.0, 0.05, 6.0),
+    (7.0, 0.05, 6.0),
+    (12.5, 0.0, 1.5),
+    (13.5, 0.0, 1.5),
+]
+
+
+def hold_up(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    """man_grey walks in from 6 m to 1.5 m and stands; twice for 2 s he is man_ball, the
+    same photo with the ball he holds up (its cut-out is wider only on the ball's side, so
+    its centre moves by that half: his body stays where it was)."""
+    plain, ball = cast.cutouts["man_grey"], cast.cutouts["man_ball"]
+    px_m = plain.height_m / plain.bgra.shape[0]
+    shift_m = (ball.bgra.shape[1] - plain.bgra.shape[1]) / 2.0 * px_m  # the ball is on his left
+    frames = []
+    for t in frames_at(12.0):
+        y, d = path(t, HOLD_UP_KEYS)
+        up = any(a <= t < b for a, b in HOLD_UP_BALL_S)
+        name, y = ("man_ball", y + sway(t) - shift_m) if up else ("man_grey", y + sway(t))
+        frames.append([cast.person(name, y, d, 1, True)])
+    return frames
+
+
+def narrow_of(cutout: Cutout) -> Cutout:
+    """``cutout`` drawn NARROW_WIDTH_SCALE as wide and NARROW_HEIGHT_M tall."""
+    h, w = cutout.bgra.shape[:2]
+    size = (round(w * NARROW_WIDTH_SCALE), h)
+    narrow = cv2.resize(cutout.bgra, size, interpolation=cv2.INTER_AREA)
+    return Cutout(f"{cutout.name}_narrow", narrow, NARROW_HEIGHT_M)
+
+
+def partly_hidden(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    """The target walks in from 5 m to 2.6 m behind woman_red, who stands at 1.7 m a
+    little to the side and hides about half of her, her feet included."""
+    name, front_y, front_d = PARTLY_HIDDEN_FRONT
+    frames = []
+    for t in frames_at(8.0):
+        y, d = path(t, PARTLY_HIDDEN_KEYS)
+        frames.append(
+            [
+                cast.person(TARGET, y + sway(t), d, 1, True),
+                cast.person(name, front_y + sway(t + 0.4, 0.01), front_d, 2),
+            ]
+        )
+    return frames
+
+
+def walk_far_narrow(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    narrow = narrow_of(cast.cutouts["woman_blue"])
+    frames = []
+    for t in frames_at(13.5):
+        y, d = path(t, WALK_FAR_NARROW_KEYS)
+        frames.append([Person(narrow, y + sway(t), d, 1, True)])
+    return frames
+
+
 BAGS: dict[str, Callable[[Cast, np.random.Generator], list[Frame]]] = {
     "distance_sweep": distance_sweep,
     "regions": regions,
@@ -333,6 +401,9 @@ BAGS: dict[str, Callable[[Cast, np.random.Generator], list[Frame]]] = {
     # Appended, so the bags before them keep their seeds.
     "walk_in_wide": walk_in_wide,
     "walk_in_man": walk_in_man,
+    "hold_up": hold_up,
+    "partly_hidden": partly_hidden,
+    "walk_far_narrow": walk_far_narrow,
 }
 
 

@@ -46,6 +46,10 @@ class Source:
     background_tlwh: list[tuple[int, int, int, int]] = field(default_factory=list)
     foreground_tlwh: list[tuple[int, int, int, int]] = field(default_factory=list)
     floor_y_px: int | None = None  # clip the mask below this row (feet cut by the frame)
+    region_tlwh: tuple[int, int, int, int] | None = None  # GrabCut's region; None: the box
+    foreground_ellipses: list[tuple[int, int, int, int]] = field(
+        default_factory=list
+    )  # cx cy rx ry
 
 
 SOURCES = [
@@ -73,6 +77,31 @@ SOURCES = [
             (118, 458, 18, 10),
         ],
     ),
+    # The same man in the same photo with the ball he holds up before his chin: a real
+    # person holding something up, for the ranging bags. The region reaches past his YOLO
+    # box to the ball's right edge.
+    Source(
+        "man_ball",
+        "opencv-doc:basketball1.png",
+        80,
+        background_tlwh=[
+            (101, 60, 12, 80),
+            (113, 84, 11, 32),
+            (88, 400, 12, 60),
+            (188, 80, 10, 80),
+        ],
+        foreground_tlwh=[
+            (68, 95, 25, 35),
+            (55, 150, 50, 100),
+            (50, 300, 25, 150),
+            (108, 340, 15, 40),
+            (112, 380, 14, 90),
+            (50, 455, 20, 12),
+            (118, 458, 18, 10),
+        ],
+        region_tlwh=(10, 53, 180, 427),
+        foreground_ellipses=[(151, 120, 27, 26)],  # the ball, traced by eye, inside its edge
+    ),
 ]
 
 
@@ -96,15 +125,21 @@ def person_box(image: np.ndarray, detector: Detector, pick_x: int) -> tuple[int,
 def cut_out(image: np.ndarray, box_tlwh: tuple[int, ...], src: Source) -> np.ndarray:
     """RGBA (BGRA order) crop of the person, alpha 0..255, tight to the mask."""
     height, width = image.shape[:2]
-    x, y, w, h = box_tlwh
-    x0, y0 = max(0, x - BOX_MARGIN_PX), max(0, y - BOX_MARGIN_PX)
-    x1, y1 = min(width, x + w + BOX_MARGIN_PX), min(height, y + h + BOX_MARGIN_PX)
+    if src.region_tlwh is not None:
+        x, y, w, h = src.region_tlwh
+        x0, y0, x1, y1 = max(0, x), max(0, y), min(width, x + w), min(height, y + h)
+    else:
+        x, y, w, h = box_tlwh
+        x0, y0 = max(0, x - BOX_MARGIN_PX), max(0, y - BOX_MARGIN_PX)
+        x1, y1 = min(width, x + w + BOX_MARGIN_PX), min(height, y + h + BOX_MARGIN_PX)
     mask = np.full((height, width), cv2.GC_BGD, np.uint8)
     mask[y0:y1, x0:x1] = cv2.GC_PR_FGD
     for bx, by, bw, bh in src.background_tlwh:
         mask[by : by + bh, bx : bx + bw] = cv2.GC_BGD
     for fx, fy, fw, fh in src.foreground_tlwh:
         mask[fy : fy + fh, fx : fx + fw] = cv2.GC_FGD
+    for cx, cy, rx, ry in src.foreground_ellipses:
+        cv2.ellipse(mask, (cx, cy), (rx, ry), 0, 0, 360, int(cv2.GC_FGD), -1)
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
     cv2.grabCut(image, mask, None, bgd, fgd, GRABCUT_ITERATIONS, cv2.GC_INIT_WITH_MASK)
     solid = np.isin(mask, (cv2.GC_FGD, cv2.GC_PR_FGD)).astype(np.uint8)

@@ -30,3 +30,10 @@ people:
     reference_box_width_px: 203
     reference_score: 0.944
     silhouette_width_m: 0.4851
+  man_ball:
+    file: man_ball.png
+    height_m: 1.78
+    width_m: 0.4496
+    reference_box_width_px: 177
+    reference_score: 0.73
+    silhouette_width_m: 0.668
