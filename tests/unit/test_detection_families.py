@@ -336,3 +336,35 @@ def test_the_zoom_does_not_box_again_someone_the_whole_frame_found():
     # The square itself still sees her: it is the merge that keeps one box of her.
     colour = make_detector(DetectorConfig(detector="ssdlite", threads=2, confidence=0.4))
     assert [iou_tlwh(d.box_tlwh, her.box_tlwh) > 0.9 for d in colour.detect(frame)] == [True]
+
+
+def test_someone_half_behind_a_nearer_person_is_no_part_of_her():
+    """bags/partly_hidden.bag: woman_blue walks in from 5 m behind woman_red, who stands at
+    1.7 m and hides 25-50 % of her. The zoom finds her, but 60-63 % of her box lies inside
+    woman_red's; she sticks out beside it, so she is somebody, not a part of woman_red
+    (before: found in 3 of the 66 frames she is >= 60 % visible in; now 51)."""
+    from person_following.boxes import iou_tlwh
+    from person_following.detection.ssdlite import _part_of
+    from person_following.io.bagio import read_frames
+
+    red = (205.0, 180.0, 140.0, 300.0)
+    assert not _part_of((299.0, 210.0, 67.0, 219.0), red)  # beside her, 63 % inside
+    assert _part_of((215.0, 190.0, 120.0, 140.0), red)  # her upper body
+    zoom = make_detector(
+        DetectorConfig(
+            detector="ssdlite",
+            threads=2,
+            confidence=0.2,
+            extra={"second_pass": "zoom", "zoom_below": 0.4},
+        )
+    )
+    seen = found = strangers = 0
+    for frame in read_frames(Path(__file__).resolve().parents[2] / "bags" / "partly_hidden.bag"):
+        boxes = [d.box_tlwh for d in zoom.detect(frame.frame_bgr)]
+        people = frame.truth["people"]
+        strangers += sum(all(iou_tlwh(b, q["box_tlwh"]) < 0.3 for q in people) for b in boxes)
+        blue = next(q for q in people if q["name"] == "woman_blue")
+        if blue["visible"] >= 0.6:
+            seen += 1
+            found += any(iou_tlwh(b, blue["box_tlwh"]) >= 0.3 for b in boxes)
+    assert seen == 66 and found >= 45 and strangers == 0, (found, strangers)

@@ -91,7 +91,10 @@ ZOOM_SECOND_MIN = 0.1  # a new candidate's score to take a square beside a remem
 # person's: the bags' background boxes score 0.03-0.06, the far people they hide 0.1-0.4
 TILE_FRACTION = 0.55  # each tile's width, of the frame's: 352 of 640 px, 64 px shared mid-frame
 EDGE_PX = 3  # a box this near an image's side is a person that side cuts
-CONTAINED = 0.6  # a second-pass box this much inside a found one is a part of that person
+CONTAINED = 0.6  # a second-pass box this much inside a found one, and ...
+PART_COLUMNS = 0.8  # ... this much of its width within that one's columns, is a part of
+# that person. Someone standing behind a nearer person, half hidden, is no part of them: a
+# woman 40 % behind another's box has 60-63 % of her box inside it but sticks out beside it.
 
 
 @dataclass(frozen=True)
@@ -129,6 +132,14 @@ def zoom_square(box: tuple, frame_h: int, frame_w: int) -> tuple[int, int, int]:
     x0 = round(min(max(box[0] + w / 2 - side / 2, 0), frame_w - side))
     y0 = round(min(max(box[1] + h / 2 - side / 2, 0), frame_h - side))
     return x0, y0, side
+
+
+def _part_of(box: tuple, of: tuple) -> bool:
+    """Whether ``box`` looks like a part of the person in ``of`` (CONTAINED, PART_COLUMNS)."""
+    if inside_fraction_tlwh(box, of) < CONTAINED:
+        return False
+    columns = min(box[0] + box[2], of[0] + of[2]) - max(box[0], of[0])
+    return columns >= PART_COLUMNS * box[2]
 
 
 class SsdLite:
@@ -291,8 +302,7 @@ class SsdLite:
     def _clear(self, d: Detection, found: list[Detection]) -> bool:
         """Whether ``d`` is nobody in ``found`` (nor a part of one of them)."""
         return all(
-            iou_tlwh(d.box_tlwh, c.box_tlwh) < self.cfg.nms
-            and inside_fraction_tlwh(d.box_tlwh, c.box_tlwh) < CONTAINED
+            iou_tlwh(d.box_tlwh, c.box_tlwh) < self.cfg.nms and not _part_of(d.box_tlwh, c.box_tlwh)
             for c in found
         )
 
