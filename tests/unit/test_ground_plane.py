@@ -3,9 +3,14 @@
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
+from person_following.detection.keypoints import mask_feet_row_px
 from person_following.ranging.distance import Calibration, CalibrationError
 from person_following.ranging.ground import (
+    CUT,
+    FeetRow,
+    MaskRows,
     feet_row_px,
     ground_distance_m,
     solve_height_m,
@@ -128,3 +133,42 @@ def test_calibrate_measures_the_height_from_a_floor_mark(capsys, tmp_path):
     cal = Calibration.load(out_path)
     assert cal.camera_height_m * cal.focal_length_px == pytest.approx(6.0 * 105.0, rel=1e-4)
     assert cal.camera_pitch_deg == 0.0
+
+
+def person_mask(rows: tuple[int, int], cols: tuple[int, int]) -> np.ndarray:
+    """A 256 x 256 mask of logits: a person (+10) on ``rows`` x ``cols``, nobody (-10) else."""
+    mask = np.full((256, 256), -10.0, np.float32)
+    mask[rows[0] : rows[1], cols[0] : cols[1]] = 10.0
+    return mask
+
+
+# Mask pixel (i, j) is frame pixel (200 + i, 100 + j): a crop at 1:1.
+TO_FRAME = np.array([[1.0, 0.0, 200.0], [0.0, 1.0, 100.0]])
+
+
+def test_the_mask_gives_the_feet_row_where_the_box_bottom_is_short():
+    mask = person_mask((20, 200), (50, 100))  # frame rows 120..299: the feet's edge at 300
+    box = (250.0, 120.0, 50.0, 165.0)  # drawn 15 px short of her feet
+    assert mask_feet_row_px(mask, TO_FRAME, box, 480) == pytest.approx(300.0, abs=0.5)
+    # Her legs go on below the frame: cut, whatever the box says.
+    assert mask_feet_row_px(mask, TO_FRAME, box, 300) == math.inf
+    # Nobody near the box's bottom (the mask ends at her waist): no feet row.
+    waist = person_mask((20, 100), (50, 100))
+    assert math.isnan(mask_feet_row_px(waist, TO_FRAME, box, 480))
+
+
+def test_mask_rows_are_carried_between_mask_frames():
+    rows = MaskRows(max_age_s=0.35)
+    assert rows.update(0.0, None) is None  # nothing measured yet: the box's bottom
+    assert rows.update(0.0, 400.0) == FeetRow(400.0, rows.measured_sigma_px)
+    held = rows.update(0.1, None)
+    assert held.row_px == 400.0 and held.sigma_px == rows.held_sigma_px
+    rows.update(0.2, 410.0)  # she walks nearer: 50 px/s
+    ahead = rows.update(0.3, None)
+    assert ahead.row_px == pytest.approx(415.0) and ahead.sigma_px == rows.extrapolated_sigma_px
+    assert rows.update(0.9, None) is None  # too old
+    assert rows.update(1.0, math.inf) is CUT
+    assert rows.update(1.1, None) is CUT  # until the next measurement
+    assert rows.update(1.2, math.nan) is None  # the mask found no row: the box's bottom
+    rows.update(2.0, 420.0)
+    assert rows.update(1.0, None) is None  # time went back: a replay started over

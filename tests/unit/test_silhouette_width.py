@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from person_following import params
 from person_following.detection import make_detector
-from person_following.detection.keypoints import PoseLandmarker
+from person_following.detection.keypoints import BodyKeypoints, PoseLandmarker
 from person_following.io.bagio import read_frames
 from person_following.ranging.distance import Calibration, CalibrationError
 from person_following.ranging.posewidth import PoseWidthError, SilhouetteWidth
@@ -50,17 +50,19 @@ def test_the_sweep_is_ranged_within_5_cm_a_distance_and_10_cm_a_frame(landmarker
 
 def test_between_network_frames_the_silhouette_holds_and_it_never_drops_below_min_keep():
     class Fixed:
-        """A landmarker whose silhouette is always 60 px (or none)."""
+        """A landmarker whose silhouette is always the same (or none), feet on row 400."""
 
         def __init__(self, silhouette: float) -> None:
             self.silhouette = silhouette
 
         def keypoints(self, frame, box):  # noqa: ANN001, ANN201
-            return type("K", (), {"silhouette_width_px": self.silhouette})()
+            return BodyKeypoints({}, 1.0, self.silhouette, 400.0)
 
     width = SilhouetteWidth(Fixed(60.0), 0.8, every_n_frames=2)
     assert width.width_px(None, (0, 0, 100, 200)) == pytest.approx(75.0)  # 60 / 0.8
+    assert width.feet_row_px == 400.0
     assert width.width_px(None, (0, 0, 104, 200)) == pytest.approx(75.0)  # held, not the box
+    assert width.feet_row_px is None  # the network did not run on this frame
     narrow = SilhouetteWidth(Fixed(20.0), 0.8)
     assert narrow.width_px(None, (0, 0, 100, 200)) == pytest.approx(70.0)  # min_keep 0.7
     none = SilhouetteWidth(Fixed(math.nan), 0.8)

@@ -5,6 +5,7 @@ import math
 
 import pytest
 from person_following.ranging.distance import Calibration, CalibrationError
+from person_following.ranging.ground import CUT, FeetRow
 from person_following.ranging.learned import (
     CALIBRATION_WIDTH,
     GROUND,
@@ -55,7 +56,7 @@ def test_the_state_is_bounded_in_tracks_and_views():
             learner.learn(track, 0.5)
     assert len(learner) == 3
     assert learner.width_m(0) is None and learner.width_m(9) == 0.5
-    assert len(learner._views[9]) == 4
+    assert [len(views) for views in learner._views[9]] == [4, 0]
 
 
 def test_a_wider_person_is_ranged_by_her_own_width_once_her_feet_were_seen():
@@ -106,3 +107,44 @@ def test_fusion_weighs_by_sigma_and_errs_near_when_the_cues_disagree():
 def test_bad_config_is_named(field):
     with pytest.raises(CalibrationError, match=field.split("_")[0]):
         RangingConfig(**{field: 0})
+
+
+def test_a_sharp_feet_row_ranges_where_the_box_bottom_is_short_and_its_widths_win():
+    """The mask's feet row (ground.FeetRow, 1.5 px) in place of a box bottom drawn 20 px
+    short (which alone reads 3.0 m as 3.6 m); once min_views widths from sharp rows are in,
+    they alone give the width, whatever the box's bottom taught before."""
+    ranger = Ranger(CAL)
+    for _ in range(8):  # rough views first: the box's bottom 20 px short reads her far
+        x, y, w, h = box_at(3.0, 0.5)
+        rough = ranger.range(1, (x, y, w, h - 20.0), IMAGE)
+        assert rough.distance_m > 3.3
+    assert ranger.widths.width_m(1) > 0.55  # 3.6 m x her 75 px / f: too wide
+    x, y, w, h = box_at(3.0, 0.5)
+    short = (x, y, w, h - 20.0)
+    true_row = y + h
+    for _ in range(5):
+        sharp = ranger.range(1, short, IMAGE, feet_row=FeetRow(true_row, 1.5))
+        assert sharp.cue == GROUND and sharp.distance_m == pytest.approx(3.0, rel=0.01)
+    assert ranger.widths.width_m(1) == pytest.approx(0.5, rel=0.01)
+    # A given row far from the box's bottom is not this box's feet: the box's bottom.
+    odd = ranger.ground_range(short, IMAGE[1], feet_row=FeetRow(true_row + 80.0, 1.5))
+    assert odd.distance_m == pytest.approx(rough.distance_m, rel=0.05)
+    # The mask saying her legs go on below the frame: no feet row, whatever the box says.
+    assert ranger.ground_range(short, IMAGE[1], feet_row=CUT) is None
+    # A width held from an earlier frame is not learned from.
+    before = ranger.widths.width_m(1)
+    for _ in range(10):
+        ranger.range(1, short, IMAGE, 200.0, feet_row=FeetRow(true_row, 1.5), learn=False)
+    assert ranger.widths.width_m(1) == before
+
+
+def test_sharp_and_rough_views_are_gated_apart():
+    learner = WidthLearner(RangingConfig(min_views=3))
+    for _ in range(5):
+        learner.learn(1, 0.60)  # from a box's bottom
+    assert learner.width_m(1) == pytest.approx(0.60)
+    # 0.50 is 17 % off the rough median, but a sharp view is gated against sharp ones only.
+    for _ in range(3):
+        assert learner.learn(1, 0.50, sharp=True)
+    assert learner.width_m(1) == pytest.approx(0.50)
+    assert not learner.learn(1, 0.70, sharp=True)  # 40 % off the sharp median: refused

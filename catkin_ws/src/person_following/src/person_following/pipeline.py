@@ -32,6 +32,7 @@ from person_following.control.safety import (
 )
 from person_following.control.search import SearchConfig, search_command
 from person_following.ranging.distance import Calibration, lateral_offset_m
+from person_following.ranging.ground import FeetRow, MaskRows
 from person_following.ranging.learned import CALIBRATION_WIDTH, Range, Ranger
 from person_following.ranging.posewidth import SilhouetteWidth, TargetWidth
 from person_following.tracking.memory import TargetMemory
@@ -132,6 +133,7 @@ class Pipeline:
         self.target_width = target_width
         self.calibration = calibration
         self.ranger = Ranger(calibration)
+        self.target_feet = MaskRows()  # the target's mask feet rows, carried between
         self.controller = controller
         # The paper's regions decide "middle" for auto-lock and annotation, whatever drives.
         self.regions = regions or (
@@ -347,6 +349,7 @@ class Pipeline:
         people = []
         if status.target_id != self._filtered_id:
             self.distance.reset()  # another person: their distance history is not ours
+            self.target_feet.reset()
             if self.target_width is not None:
                 self.target_width.reset()
             self._filtered_id = status.target_id
@@ -356,17 +359,25 @@ class Pipeline:
             box = t.detection.box_tlwh
             others = [b for b in boxes if b is not box]
             if status.track is t:
-                pose_w = (
-                    self.target_width.width_px(frame_bgr, box)
-                    if self.target_width is not None
-                    else None
-                )
+                pose_w, feet, fresh = None, None, True
+                if self.target_width is not None:
+                    pose_w = self.target_width.width_px(frame_bgr, box)
+                    feet = self.target_feet.update(stamp_s, self.target_width.feet_row_px)
+                    fresh = not self.target_width.held
 
                 # Her silhouette's width is in the box widths Eq. 5 was calibrated on
                 # (silhouette_per_box), so it shares the width learned from her box before
                 # she was locked.
-                def range_fn(width: float, key=t.track_id, box=box, others=others) -> Range:  # noqa: ANN001
-                    return self.ranger.range(key, box, (width_px, height_px), width, others)
+                def range_fn(
+                    width: float,
+                    key: int = t.track_id,
+                    box: tuple[float, float, float, float] = box,
+                    others: list = others,
+                    feet: FeetRow | None = feet,
+                    fresh: bool = fresh,
+                ) -> Range:
+                    size = (width_px, height_px)
+                    return self.ranger.range(key, box, size, width, others, feet, learn=fresh)
 
                 d = self.distance.update(
                     box, height_px, stamp_s, robot_speed_mps, width_px, pose_w, range_fn

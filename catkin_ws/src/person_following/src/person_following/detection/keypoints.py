@@ -20,7 +20,8 @@ What MediaPipe's graph does around the network is done here:
     visibility and presence are logits (a sigmoid here); the pose flag is a probability
     already (it gave 0.03-1.0 on the photos; a logit would go below 0);
   * the same pass also gives a 256 x 256 person mask of the crop (logits), from which
-    silhouette_width_px measures the person's width row by row (BodyKeypoints).
+    silhouette_width_px measures the person's width row by row, and mask_feet_row_px the
+    row of their feet (BodyKeypoints).
 """
 
 from __future__ import annotations
@@ -50,6 +51,10 @@ CUT_MARGIN_PX = 4  # a box edge this near the frame's bottom is cut by it
 # mean) where the box gave 0.09 m (`make compare`, the +silhouette row).
 SILHOUETTE_PERCENTILE = 90.0
 SILHOUETTE_SIDE_MARGIN = 0.3
+# The feet row: the mask's lowest person row within this share of the box's height of the
+# box's bottom (either way). A detector's box bottom is 0-28 px off the feet at 3-6 m on
+# the bags; the mask's was within 1 px at 2.8-6 m (walk, walk_in_man, walk_in_wide).
+FEET_SEARCH_PER_HEIGHT = 0.15
 
 # MediaPipe's BlazePose topology: the landmarks the width needs, by index. "left" is
 # the person's left (the right of the image when they face the camera).
@@ -84,6 +89,7 @@ class BodyKeypoints:
     points: dict[str, Keypoint]
     pose_score: float
     silhouette_width_px: float = math.nan  # see SILHOUETTE_PERCENTILE; nan: no mask rows
+    feet_row_px: float = math.nan  # mask_feet_row_px; inf: cut by the frame; nan: none
 
     def _pair_width_px(self, left: str, right: str) -> float:
         a, b = self.points[left], self.points[right]
@@ -161,6 +167,69 @@ def silhouette_width_px(
     first = inside.argmax(axis=1)
     last = inside.shape[1] - 1 - inside[:, ::-1].argmax(axis=1)
     return float(np.percentile(last - first + 1, SILHOUETTE_PERCENTILE))
+
+
+def _row_maxima(
+    mask: np.ndarray,
+    to_frame: np.ndarray,
+    box_tlwh: tuple[float, float, float, float],
+    top: int,
+    rows: int,
+) -> np.ndarray:
+    """Per frame row ``top`` .. ``top + rows - 1``: the mask's highest person probability
+    over the box's columns widened by SILHOUETTE_SIDE_MARGIN (bilinear)."""
+    x, _, w, _ = box_tlwh
+    left = int(x - SILHOUETTE_SIDE_MARGIN * w)
+    size = (max(1, int(math.ceil(w * (1.0 + 2 * SILHOUETTE_SIDE_MARGIN)))), rows)
+    # Pixel (i, j) of the region is the frame's pixel (left + i, top + j).
+    to_region = to_frame - np.array([[0.0, 0.0, left], [0.0, 0.0, top]])
+    return cv2.warpAffine(
+        _sigmoid(mask).astype(np.float32), to_region, size, flags=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT, borderValue=0.0,
+    ).max(axis=1)  # fmt: skip
+
+
+def _crossing(prob: np.ndarray, inside: int, outside: int) -> float:
+    """Where ``prob`` crosses 0.5 between row ``inside`` (> 0.5) and its neighbour
+    ``outside`` (px from row ``inside``'s centre, towards ``outside``)."""
+    frac = (prob[inside] - 0.5) / max(prob[inside] - prob[outside], 1e-6)
+    return min(max(float(frac), 0.0), 1.0)
+
+
+def mask_feet_row_px(
+    mask: np.ndarray,
+    to_frame: np.ndarray,
+    box_tlwh: tuple[float, float, float, float],
+    frame_height_px: int,
+) -> float:
+    """The row (frame px, the bottom edge of the lowest person pixel, sub-pixel) where the
+    crop's mask (logits; ``to_frame`` maps input px to frame px) ends below the box's
+    middle, searched within FEET_SEARCH_PER_HEIGHT x the box's height of its bottom over the
+    box's columns widened by SILHOUETTE_SIDE_MARGIN. inf where the person goes on below the
+    frame (the image cuts the legs, whatever the box's bottom says); nan where the mask shows
+    no feet row (nobody near the box's bottom, or a body going on below the search)."""
+    _, y, _, h = box_tlwh
+    reach = FEET_SEARCH_PER_HEIGHT * h
+    top = int(y + h / 2.0)
+    bottom = min(float(frame_height_px), y + h + reach)
+    rows = int(math.floor(bottom)) - top
+    if rows < 2:
+        return math.nan
+    prob = _row_maxima(mask, to_frame, box_tlwh, top, rows)
+    hit = np.nonzero(prob > 0.5)[0]
+    if len(hit) == 0:
+        return math.nan
+    last = int(hit[-1])
+    if last >= rows - 1:
+        # The person goes on below what may be searched: the frame's bottom, or the box's.
+        return math.inf if bottom >= frame_height_px else math.nan
+    # + 0.5 px from a pixel's centre to its bottom edge (a box's y + h).
+    row = top + last + 0.5 + _crossing(prob, last, last + 1)
+    if row < y + h - reach:
+        return math.nan  # the mask ends far above the box's bottom: not the feet
+    if row > frame_height_px - CUT_MARGIN_PX:
+        return math.inf  # the mask fades into the frame's bottom edge: cut there
+    return float(row)
 
 
 def _sigmoid(v: np.ndarray) -> np.ndarray:
@@ -255,4 +324,9 @@ class PoseLandmarker:
             name: Keypoint(float(xy[i, 0]), float(xy[i, 1]), float(score[i]))
             for name, i in LANDMARKS.items()
         }
-        return BodyKeypoints(points, flag, silhouette_width_px(mask, to_frame, box_tlwh))
+        return BodyKeypoints(
+            points,
+            flag,
+            silhouette_width_px(mask, to_frame, box_tlwh),
+            mask_feet_row_px(mask, to_frame, box_tlwh, frame_bgr.shape[0]),
+        )

@@ -10,6 +10,10 @@ the bottom of the person's box, but only where that bottom is the feet (``feet_r
 a box cut by the image's bottom ends at the image, not at the feet, and a box whose bottom
 another (nearer) person's box covers ends where the occluder's body starts.
 
+For the target the pose network's person mask gives a sharper feet row than the box
+(detection.keypoints.mask_feet_row_px: within 1.5 px where the box's bottom was 0-28 px
+off); it runs every few frames, and MaskRows carries its row to the frames between.
+
 The calibrate CLI solves the same equation the other way (``solve_pitch_deg``,
 ``solve_height_m``) from a person at a known distance whose feet are in view, or a floor mark.
 """
@@ -17,7 +21,9 @@ The calibrate CLI solves the same equation the other way (``solve_pitch_deg``,
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from person_following.boxes import BOTTOM_CUT_PX
 from person_following.ranging.distance import CalibrationError
@@ -114,3 +120,74 @@ def feet_row_px(
         if overlap >= HIDDEN_FEET_OVERLAP * w:
             return None
     return bottom
+
+
+@dataclass(frozen=True)
+class FeetRow:
+    """A feet row (px) and its one-sigma error (px)."""
+
+    row_px: float
+    sigma_px: float
+
+
+# The legs go on below the frame: no feet row, whatever the box's bottom says.
+CUT = FeetRow(math.inf, math.inf)
+
+
+class MaskRows:
+    """One of the target's mask rows (her feet, the top of her head: measured every few
+    frames) carried to every frame: on a frame the mask measured, its row; between, the row
+    extrapolated from the last two measured rows (a walker's feet move ~5 px a frame at 3 m,
+    15 fps), or the last one held where there is one only, each no older than ``max_age_s``.
+    A mask that shows her going on beyond the frame gives CUT until the next measurement
+    (the box's bottom may stop short of the image's and look like feet); one that finds no
+    row drops what was kept (the box's edge is used). reset() on a new target.
+
+    On walk, walk_in_man and walk_in_wide with the mask every third frame, the extrapolated
+    rows ranged to 0.5-0.6 % median, 1.3-1.6 % p95 (the box's bottom: 2.7-4.4 %, 6.4-12.3 %).
+    """
+
+    def __init__(
+        self,
+        max_age_s: float = 0.35,
+        measured_sigma_px: float = 1.5,
+        extrapolated_sigma_px: float = 2.5,
+        held_sigma_px: float = 4.0,
+    ) -> None:
+        self.max_age_s = max_age_s
+        self.measured_sigma_px = measured_sigma_px
+        self.extrapolated_sigma_px = extrapolated_sigma_px
+        self.held_sigma_px = held_sigma_px
+        self.reset()
+
+    def reset(self) -> None:
+        self._rows: deque[tuple[float, float]] = deque(maxlen=2)  # (stamp s, row px)
+        self._cut_s = math.nan  # when the mask last showed the legs cut by the frame
+
+    def update(self, stamp_s: float, measured_px: float | None) -> FeetRow | None:
+        """The feet row at ``stamp_s`` (s), CUT, or None (use the box's bottom).
+        ``measured_px``: the mask's row this frame (inf: cut by the frame; nan: the mask ran
+        and found none; None: it did not run)."""
+        last_s = self._rows[-1][0] if self._rows else self._cut_s
+        if math.isfinite(last_s) and stamp_s < last_s:
+            self.reset()  # time went back: a replay started over
+        if measured_px is not None:
+            if not math.isfinite(measured_px):
+                self.reset()
+                if math.isinf(measured_px):
+                    self._cut_s = stamp_s
+                    return CUT
+                return None
+            self._cut_s = math.nan
+            self._rows.append((stamp_s, float(measured_px)))
+            return FeetRow(float(measured_px), self.measured_sigma_px)
+        if stamp_s - self._cut_s <= self.max_age_s:
+            return CUT
+        fresh = [(t, r) for t, r in self._rows if stamp_s - t <= self.max_age_s]
+        if not fresh:
+            return None
+        if len(fresh) == 2 and fresh[1][0] > fresh[0][0]:
+            (t0, r0), (t1, r1) = fresh
+            row = r1 + (r1 - r0) / (t1 - t0) * (stamp_s - t1)
+            return FeetRow(row, self.extrapolated_sigma_px)
+        return FeetRow(fresh[-1][1], self.held_sigma_px)

@@ -7,6 +7,8 @@ view its ground-plane range (ground.py) is independent of its width, so each suc
 gives its width: box px x range / f. The median of the last ``window`` of them, with an
 outlier gate once ``min_views`` are in (a box that swallowed a raised arm, a feet row the
 detector drew short), is that track's width from then on, also when the feet leave the view.
+Widths from a sharp feet row (the target's mask, ground.MaskRows) are kept apart from those
+from a box's bottom, and once ``min_views`` of them are in, they alone give the width.
 
 Fusion: inverse-variance mean of the ground range and the width range. Where the two
 disagree by more than ``agree_sigmas`` of their combined sigma, one of them is wrong and
@@ -23,7 +25,13 @@ from dataclasses import dataclass
 
 from person_following.boxes import EDGE_MARGIN_PX, cut_by_side
 from person_following.ranging.distance import Calibration, CalibrationError, distance_m
-from person_following.ranging.ground import feet_row_px, ground_distance_m, ground_sigma_m
+from person_following.ranging.ground import (
+    CUT,
+    FeetRow,
+    feet_row_px,
+    ground_distance_m,
+    ground_sigma_m,
+)
 
 GROUND = "ground"
 LEARNED_WIDTH = "learned_width"
@@ -37,6 +45,10 @@ class RangingConfig:
     outlier_gate: once learned, a width this far (relative) from the median is not learned.
     max_tracks: tracks whose widths are kept (the least recently seen is forgotten).
     feet_row_sigma_px: one-sigma error of a box's bottom row as the feet row.
+    sharp_row_sigma_px: a given feet row (ground.FeetRow) this sharp or sharper learns
+        widths apart from the box's bottom's (WidthLearner's ``sharp``).
+    max_row_off_box: a given feet row farther than this share of the box's height from the
+        box's bottom is not this box's feet (the box's bottom is used).
     learned_width_sigma, calibration_width_sigma: relative one-sigma error of a width range
         by the track's own learned width / by the calibrated person's (someone else's:
         adults differ by +-25 % in width).
@@ -51,6 +63,8 @@ class RangingConfig:
     outlier_gate: float = 0.15
     max_tracks: int = 32
     feet_row_sigma_px: float = 6.0
+    sharp_row_sigma_px: float = 3.0
+    max_row_off_box: float = 0.15
     learned_width_sigma: float = 0.05
     calibration_width_sigma: float = 0.25
     agree_sigmas: float = 2.0
@@ -67,6 +81,8 @@ class RangingConfig:
         for name in (
             "outlier_gate",
             "feet_row_sigma_px",
+            "sharp_row_sigma_px",
+            "max_row_off_box",
             "learned_width_sigma",
             "calibration_width_sigma",
             "agree_sigmas",
@@ -78,23 +94,31 @@ class RangingConfig:
 
 
 class WidthLearner:
-    """Widths (m) per key (a track id, or a track id and what measured the width):
-    median of the last ``window``, None until ``min_views``; bounded in keys and views."""
+    """Widths (m) per key (a track id, or a track id and what measured the width): the
+    median of the last ``window``, None until ``min_views``; bounded in keys and views.
+    Views from a sharp feet row (``sharp``) are kept apart and, once ``min_views`` are in,
+    give the width alone: a box's bottom biases its widths by up to ~10 %."""
 
     def __init__(self, cfg: RangingConfig | None = None) -> None:
         self.cfg = cfg or RangingConfig()
-        self._views: OrderedDict[Hashable, deque[float]] = OrderedDict()
+        # key -> (views from a box's bottom, views from a sharp feet row)
+        self._views: OrderedDict[Hashable, tuple[deque[float], deque[float]]] = OrderedDict()
 
-    def learn(self, key: Hashable, width_m: float) -> bool:
-        """Add one view; False (not learned) for a bad value or one the outlier gate refuses."""
+    def learn(self, key: Hashable, width_m: float, sharp: bool = False) -> bool:
+        """Add one view; False (not learned) for a bad value or one the outlier gate
+        (against the median of the views of its kind) refuses."""
         if not (math.isfinite(width_m) and width_m > 0):
             return False
-        views = self._views.get(key)
-        if views is None:
-            views = self._views[key] = deque(maxlen=self.cfg.window)
+        kinds = self._views.get(key)
+        if kinds is None:
+            kinds = self._views[key] = (
+                deque(maxlen=self.cfg.window),
+                deque(maxlen=self.cfg.window),
+            )
             while len(self._views) > self.cfg.max_tracks:
                 self._views.popitem(last=False)
         self._views.move_to_end(key)
+        views = kinds[1 if sharp else 0]
         if len(views) >= self.cfg.min_views:
             median = statistics.median(views)
             if abs(width_m - median) > self.cfg.outlier_gate * median:
@@ -103,11 +127,14 @@ class WidthLearner:
         return True
 
     def width_m(self, key: Hashable) -> float | None:
-        """The learned width (m), or None before ``min_views`` views."""
-        views = self._views.get(key)
-        if views is None or len(views) < self.cfg.min_views:
+        """The learned width (m), or None before ``min_views`` views of either kind."""
+        kinds = self._views.get(key)
+        if kinds is None:
             return None
-        return statistics.median(views)
+        for views in (kinds[1], kinds[0]):
+            if len(views) >= self.cfg.min_views:
+                return statistics.median(views)
+        return None
 
     def forget(self, key: Hashable) -> None:
         self._views.pop(key, None)
@@ -155,22 +182,46 @@ class Ranger:
             return Range(d, d * self.cfg.calibration_width_sigma, CALIBRATION_WIDTH)
         return Range(d, d * self.cfg.learned_width_sigma, LEARNED_WIDTH)
 
+    def feet_row(
+        self,
+        box_tlwh: Sequence[float],
+        image_height_px: int,
+        others_tlwh: Sequence[Sequence[float]] = (),
+        given: FeetRow | None = None,
+    ) -> FeetRow | None:
+        """The row the feet range by, or None (feet not in view or hidden): the box decides
+        whether its feet are in view, unless ``given`` (the mask's, ground.MaskRows) is CUT
+        (her legs go on below the frame); ``given``, where near the box's bottom, is the row,
+        else the box's bottom."""
+        row = feet_row_px(box_tlwh, image_height_px, others_tlwh)
+        if row is None or given is CUT:
+            return None
+        if (
+            given is not None
+            and math.isfinite(given.row_px)
+            and abs(given.row_px - row) <= self.cfg.max_row_off_box * float(box_tlwh[3])
+        ):
+            return given
+        return FeetRow(row, self.cfg.feet_row_sigma_px)
+
     def ground_range(
         self,
         box_tlwh: Sequence[float],
         image_height_px: int,
         others_tlwh: Sequence[Sequence[float]] = (),
+        feet_row: FeetRow | None = None,
     ) -> Range | None:
         """The feet row's range, or None (no camera height, feet not in view or hidden,
-        feet too near the horizon or beyond max_ground_m)."""
+        feet too near the horizon or beyond max_ground_m); ``feet_row``: see feet_row."""
+        row = self.feet_row(box_tlwh, image_height_px, others_tlwh, feet_row)
+        return self._ground(row, image_height_px)
+
+    def _ground(self, row: FeetRow | None, image_height_px: int) -> Range | None:
         cal = self.calibration
-        if not cal.ground_plane:
-            return None
-        row = feet_row_px(box_tlwh, image_height_px, others_tlwh)
-        if row is None:
+        if row is None or not cal.ground_plane:
             return None
         d = ground_distance_m(
-            row,
+            row.row_px,
             cal.focal_length_px,
             image_height_px / 2.0,
             cal.camera_height_m,
@@ -178,9 +229,7 @@ class Ranger:
         )
         if not (math.isfinite(d) and 0 < d <= self.cfg.max_ground_m):
             return None
-        sigma = ground_sigma_m(
-            d, cal.focal_length_px, cal.camera_height_m, self.cfg.feet_row_sigma_px
-        )
+        sigma = ground_sigma_m(d, cal.focal_length_px, cal.camera_height_m, row.sigma_px)
         return Range(d, sigma, GROUND)
 
     def range(
@@ -190,18 +239,27 @@ class Ranger:
         image_size_px: tuple[int, int],
         width_px: float | None = None,
         others_tlwh: Sequence[Sequence[float]] = (),
+        feet_row: FeetRow | None = None,
+        learn: bool = True,
     ) -> Range:
         """The range of the person ``key`` (a track) whose box is ``box_tlwh`` in an image of
         ``image_size_px`` (width, height), ranged by ``width_px`` (default: the box's);
-        ``others_tlwh``: the other people's boxes (a nearer one may hide the feet).
-        Learns the width where the feet give a range; never raises for a hidden foot."""
+        ``others_tlwh``: the other people's boxes (a nearer one may hide the feet);
+        ``feet_row``: a sharper feet row than the box's bottom (see feet_row).
+        Learns the width where the feet give a range (unless not ``learn``: a width held
+        from an earlier frame); never raises for a hidden foot."""
         width_px = float(box_tlwh[2]) if width_px is None else float(width_px)
         by_width = self.width_range(key, width_px)
-        ground = self.ground_range(box_tlwh, image_size_px[1], others_tlwh)
+        row = self.feet_row(box_tlwh, image_size_px[1], others_tlwh, feet_row)
+        ground = self._ground(row, image_size_px[1])
         if ground is None:
             return by_width
         margin = self.cfg.edge_margin_px
         whole = box_tlwh[1] > margin and not cut_by_side(box_tlwh, image_size_px[0], margin)
-        if key is not None and whole:
-            self.widths.learn(key, width_px * ground.distance_m / self.calibration.focal_length_px)
+        if key is not None and whole and learn:
+            self.widths.learn(
+                key,
+                width_px * ground.distance_m / self.calibration.focal_length_px,
+                sharp=row.sigma_px <= self.cfg.sharp_row_sigma_px,
+            )
         return fuse(ground, by_width, self.cfg.agree_sigmas)

@@ -288,17 +288,23 @@ class TargetWidth:
         self.every_n_frames = every_n_frames
         self.state = PoseWidthState(cfg)
         self._frame = 0
+        self.feet_row_px: float | None = None  # see SilhouetteWidth.feet_row_px
+        self.held = False  # see SilhouetteWidth.held: this width follows the box each frame
 
     def reset(self) -> None:
         self.state.reset()
         self._frame = 0
+        self.feet_row_px = None
 
     def width_px(self, frame_bgr: np.ndarray, box_tlwh: tuple[float, float, float, float]) -> float:
         """The width (px) Eq. 5 should use for the target's box in this frame."""
         keypoints, failure = None, ""
+        self.feet_row_px = None
         if self._frame % self.every_n_frames == 0:
+            self.feet_row_px = math.nan
             try:
                 keypoints = self.landmarker.keypoints(frame_bgr, box_tlwh)
+                self.feet_row_px = keypoints.feet_row_px
             except DetectorError as exc:
                 failure = f" (keypoints failed: {exc})"
         self._frame += 1
@@ -320,6 +326,12 @@ class SilhouetteWidth:
     hunched body's narrow silhouette reads at most 1 / min_keep farther than the box).
     Where the network fails or finds no silhouette, the box width; ``last_reason`` says
     why. reset() on a new target.
+
+    ``feet_row_px`` after each width_px: the mask's feet row in that frame
+    (keypoints.mask_feet_row_px; inf: cut by the frame; nan: none found; None: the network
+    did not run).
+    ``held``: that width is an earlier frame's silhouette (a walker's lags her by up to
+    ``every_n_frames`` - 1 frames: not one to learn her width from).
     """
 
     cue = "silhouette"  # the Person.range_cue of a distance from this width
@@ -346,14 +358,19 @@ class SilhouetteWidth:
         self._width_px = math.nan  # the last mask frame's silhouette, in box px
         self._frame = 0
         self.last_reason = ""
+        self.feet_row_px: float | None = None
+        self.held = False
 
     def width_px(self, frame_bgr: np.ndarray, box_tlwh: tuple[float, float, float, float]) -> float:
         """The width (px) Eq. 5 should use for the target's box in this frame."""
         box_w = float(box_tlwh[2])
+        self.feet_row_px = None
         if self._frame % self.every_n_frames == 0:
-            self._width_px = math.nan
+            self._width_px = self.feet_row_px = math.nan
             try:
-                silhouette = self.landmarker.keypoints(frame_bgr, box_tlwh).silhouette_width_px
+                keypoints = self.landmarker.keypoints(frame_bgr, box_tlwh)
+                silhouette = keypoints.silhouette_width_px
+                self.feet_row_px = keypoints.feet_row_px
                 reason = "box: no silhouette in the box"
             except DetectorError as exc:
                 silhouette, reason = math.nan, f"box: keypoints failed: {exc}"
@@ -361,6 +378,7 @@ class SilhouetteWidth:
                 self._width_px = silhouette / self.silhouette_per_box
                 reason = "silhouette"
             self.last_reason = reason
+        self.held = self._frame % self.every_n_frames != 0 and math.isfinite(self._width_px)
         self._frame += 1
         if not math.isfinite(self._width_px):
             return box_w
