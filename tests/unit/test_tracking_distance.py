@@ -19,10 +19,11 @@ H = 480  # image height px
 
 
 def box_at(distance_m: float, arm_px: float = 0.0) -> tuple:
-    """A whole-body box of a 0.5 m wide, 1.7 m tall person; ``arm_px`` widens it."""
+    """A whole-body box of a 0.5 m wide, 1.7 m tall person seen by a level lens 0.9 m up;
+    ``arm_px`` widens it."""
     w = 450.0 * 0.5 / distance_m
     h = 450.0 * 1.7 / distance_m
-    return (320 - w / 2, 20.0, w + arm_px, h)
+    return (320 - w / 2, 240.0 - 450.0 * (1.7 - 0.9) / distance_m, w + arm_px, h)
 
 
 def test_raised_arm_does_not_make_the_person_nearer():
@@ -250,16 +251,17 @@ def test_robot_travel_is_bounded():
 
 
 def test_a_keypoint_width_replaces_the_box_width_for_eq5_only():
-    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    def first(**kw: object) -> float:  # a new filter each: no history to guard a pose by
+        f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+        return f.update(arms_out, H, 0.0, image_width_px=640, **kw)
+
     x, y, w, h = near_box_at(1.5)
     arms_out = (x - 40, y, w + 80, h)  # her arms widen the box by 80 px
-    assert f.update(arms_out, H, 0.0, image_width_px=640) == pytest.approx(CAL.distance_m(w + 80))
-    assert f.update(arms_out, H, 0.1, image_width_px=640, pose_width_px=w) == pytest.approx(1.5)
+    assert first() == pytest.approx(CAL.distance_m(w + 80))
+    assert first(pose_width_px=w) == pytest.approx(1.5)
     # An unusable keypoint width is no width: the box's.
     for bad in (None, 0.0, math.nan):
-        assert f.update(arms_out, H, 0.2, image_width_px=640, pose_width_px=bad) == pytest.approx(
-            CAL.distance_m(w + 80)
-        )
+        assert first(pose_width_px=bad) == pytest.approx(CAL.distance_m(w + 80))
 
 
 def test_a_box_stopping_just_short_of_the_bottom_is_not_a_whole_body():
@@ -286,3 +288,51 @@ def test_a_walking_target_is_not_lagged_by_the_low_pass():
     for k in range(31, 61):
         d = f.update(box_at(true_m), H, k / fps)
     assert d == pytest.approx(true_m, rel=0.01)
+
+
+def widened(box: tuple, factor: float, top_shift_px: float = 0.0) -> tuple:
+    """``box`` widened by ``factor`` about its centre, its top moved down by ``top_shift_px``."""
+    x, y, w, h = box
+    return (x - w * (factor - 1) / 2, y + top_shift_px, w * factor, h - top_shift_px)
+
+
+def stand(f: DistanceFilter, d_m: float, t0_s: float = 0.0, n: int = 15) -> float:
+    """``n`` frames at 15 fps of her standing at ``d_m``; the stamp after the last."""
+    for k in range(n):
+        assert f.update(near_box_at(d_m), H, t0_s + k / 15, image_width_px=640) == (
+            pytest.approx(d_m)
+        )
+    return t0_s + n / 15
+
+
+def test_a_phone_held_up_moves_her_distance_by_less_than_5_percent_and_never_farther():
+    """Her box 25 % wider (a phone, a ball held up before the chest) while her head row
+    stays put: a pose, not a distance. Eq. 5 alone would read her 20 % nearer."""
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    t = stand(f, 1.5)
+    up = widened(near_box_at(1.5), 1.25)
+    assert CAL.distance_m(up[2]) == pytest.approx(1.2)
+    for k in range(30):  # 2 s holding it
+        d = f.update(up, H, t + k / 15, image_width_px=640)
+        assert 1.5 * 0.95 < d <= 1.5 and f.pose_held
+    # Held longer than max_pose_hold_s (3 s): the width ranges her again, nearer: safe.
+    late = t + f.cfg.max_pose_hold_s + 0.5
+    assert f.update(up, H, late, image_width_px=640) == pytest.approx(1.2)
+    # Turned sideways (20 % narrower): no farther than she stood.
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    t = stand(f, 1.5)
+    assert f.update(widened(near_box_at(1.5), 0.8), H, t, image_width_px=640) <= 1.5
+
+
+def test_a_head_that_moves_lets_the_width_range_her():
+    # She crouches: her head row drops by a third, her width stays: the width ranges her.
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    t = stand(f, 1.5)
+    crouched = widened(near_box_at(1.5), 1.0, top_shift_px=30.0)
+    assert f.update(crouched, H, t, image_width_px=640) == pytest.approx(1.5)
+    assert not f.pose_held
+    # She walks in from 2 m to 1.4 m: width and head row change together.
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    for k in range(20):
+        d = 2.0 - 0.03 * k
+        assert f.update(near_box_at(d), H, k / 15, image_width_px=640) == pytest.approx(d)

@@ -41,7 +41,7 @@ import numpy as np
 
 from person_following.boxes import BOTTOM_CUT_PX, EDGE_MARGIN_PX, cut_by_side
 from person_following.ranging.distance import Calibration
-from person_following.ranging.learned import CALIBRATION_WIDTH, Range
+from person_following.ranging.learned import CALIBRATION_WIDTH, GROUND, Range
 from person_following.tracking.tracker import TrackingError
 
 # At a low frame rate (a busy machine) the window may hold too few samples for a slope;
@@ -64,6 +64,12 @@ class DistanceFilterConfig:
         older ones than the window are kept to make up this number (up to 3 windows old).
     max_speed_samples: samples kept at most (bounds the history at any frame rate).
     max_lag_rate_mps: the low-pass lag is added back for range rates up to this (a walk).
+    pose_tolerance: the width's range and her head row's disagreeing by more than this
+        (relative) since the last frame they agreed is a pose change (arms out, a phone or
+        a ball held up) if her head row moved by less than head_still (relative) ...
+    max_pose_hold_s: ... and then, for up to this long, her head row ranges her (pose_guard_m).
+    min_pose_rise_px: the head row guards against a pose only this many rows or more above
+        the horizon (a box top jitters by 2-4 px: 5 % of 60 px).
     """
 
     time_constant_s: float = 0.3
@@ -77,6 +83,10 @@ class DistanceFilterConfig:
     min_speed_samples: int = 3
     max_speed_samples: int = 64
     max_lag_rate_mps: float = 1.5
+    pose_tolerance: float = 0.06
+    head_still: float = 0.04
+    max_pose_hold_s: float = 3.0
+    min_pose_rise_px: float = 60.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.time_constant_s) and self.time_constant_s >= 0):
@@ -91,6 +101,13 @@ class DistanceFilterConfig:
             raise TrackingError("need 2 <= min_speed_samples <= max_speed_samples <= 1000")
         if not (math.isfinite(self.max_lag_rate_mps) and self.max_lag_rate_mps >= 0):
             raise TrackingError(f"max_lag_rate_mps must be >= 0, got {self.max_lag_rate_mps}")
+        for name in ("pose_tolerance", "head_still"):
+            if not 0.0 < getattr(self, name) < 1.0:
+                raise TrackingError(f"{name} must be in (0, 1), got {getattr(self, name)}")
+        if not (math.isfinite(self.max_pose_hold_s) and self.max_pose_hold_s >= 0):
+            raise TrackingError(f"max_pose_hold_s must be >= 0, got {self.max_pose_hold_s}")
+        if not (math.isfinite(self.min_pose_rise_px) and self.min_pose_rise_px > 0):
+            raise TrackingError(f"min_pose_rise_px must be > 0, got {self.min_pose_rise_px}")
 
 
 class SpeedEstimator:
@@ -191,6 +208,9 @@ class RobotTravel:
         return (b - a) / (t1_s - t0_s)
 
 
+POSE_AGREED_FRAMES = 7  # the agreeing frames (~0.5 s) pose_guard_m keeps: their median
+
+
 class DistanceFilter:
     """One target's distance and speed; reset() when the target changes."""
 
@@ -221,6 +241,10 @@ class DistanceFilter:
         self.width_used_px = math.nan
         self.cue = CALIBRATION_WIDTH  # which cue ranged the last frame (learned.RANGE_CUES)
         self._stamp_s = math.nan
+        # The recent frames whose width and head row agreed: (stamp s, distance m, rise px).
+        self._agreed: deque[tuple[float, float, float]] = deque(maxlen=POSE_AGREED_FRAMES)
+        self._pose_since_s = math.nan
+        self.pose_held = False  # the last frame was ranged by her head row (a pose change)
 
     def effective_width_px(
         self, box_tlwh: tuple[float, float, float, float], image_height_px: int
@@ -265,6 +289,67 @@ class DistanceFilter:
             return width_distance_m
         return min(width_distance_m, float(np.median(self._head_rows)) / rise_px)
 
+    def pose_guard_m(
+        self,
+        box_tlwh: tuple[float, float, float, float],
+        width_distance_m: float,
+        image_size_px: tuple[int, int],
+        stamp_s: float,
+        trusted: bool = False,
+    ) -> float:
+        """``width_distance_m``, or the distance she was at where her width changed and her
+        head did not: arms out, a phone or a ball held up widen her box or silhouette, and
+        Eq. 5 would read her nearer by it (15 % median, 29 % at worst for the ball in
+        hold_up.bag), although her head row stays put.
+
+        The frames whose width and head row agreed are kept (the last POSE_AGREED_FRAMES,
+        ~0.5 s). Where the width's distance differs from the one their head rows predict
+        (d x rise is a constant of her height on a level camera: median(d x rise) / rise)
+        by more than pose_tolerance, her head row is within head_still of theirs and their
+        distances within head_still of each other (she stood, not walked), she is taken to
+        stand where she stood: their median distance, half the tolerance nearer
+        where the width reads nearer (never farther than before), for at most
+        max_pose_hold_s. A head that moved (she walks, bends, sits, crouches) lets the width
+        range her; so does a head cut by the image's top or fewer than min_pose_rise_px rows
+        above the horizon (the head row's lever is her height above the lens), and a box cut
+        by the image's side (side_cut_bound_m's). image_size_px: (width, height).
+
+        ``trusted``: a distance not from a width (her feet row), only recorded as agreed.
+        The head row is the box's top: the pose network's mask gave no steadier one (its top
+        took in what stood behind her head, 20-30 px above it in 5 % of the frames)."""
+        cfg = self.cfg
+        self.pose_held = False
+        image_width_px, image_height_px = image_size_px
+        rise_px = image_height_px / 2.0 - box_tlwh[1]
+        side = image_width_px > 0 and cut_by_side(box_tlwh, image_width_px, cfg.edge_margin_px)
+        if box_tlwh[1] <= cfg.edge_margin_px or rise_px < cfg.min_pose_rise_px or side:
+            self._agreed.clear()
+            return width_distance_m
+        agreed = self._agreed
+        if agreed and stamp_s < agreed[-1][0]:
+            agreed.clear()  # time went back
+        while agreed and stamp_s - agreed[0][0] > cfg.max_pose_hold_s:
+            agreed.popleft()
+        if agreed and not trusted:
+            head_m = float(np.median([d * r for _, d, r in agreed])) / rise_px
+            off = width_distance_m / head_m - 1.0
+            rise_ref = float(np.median([r for _, _, r in agreed]))
+            ds = [d for _, d, _ in agreed]
+            stood = max(ds) / min(ds) - 1.0 < 2 * cfg.pose_tolerance  # not walking then
+            still = abs(rise_px / rise_ref - 1.0) < cfg.head_still
+            if abs(off) > cfg.pose_tolerance and still and stood:
+                if not math.isfinite(self._pose_since_s):
+                    self._pose_since_s = stamp_s
+                if stamp_s - self._pose_since_s <= cfg.max_pose_hold_s:
+                    self.pose_held = True
+                    stood_m = float(np.median(ds))
+                    if off < 0:  # wider: nearer than she stood by half the tolerance at most
+                        return max(width_distance_m, stood_m * (1.0 - cfg.pose_tolerance / 2))
+                    return min(width_distance_m, stood_m)  # narrower: no farther than she stood
+        self._pose_since_s = math.nan
+        agreed.append((stamp_s, width_distance_m, rise_px))
+        return width_distance_m
+
     def update(
         self,
         box_tlwh: tuple[float, float, float, float],
@@ -295,6 +380,9 @@ class DistanceFilter:
         else:
             ranged = range_fn(width)
             by_width_m, self.cue = ranged.distance_m, ranged.cue
+        by_width_m = self.pose_guard_m(
+            box_tlwh, by_width_m, (image_width_px, image_height_px), stamp_s, self.cue == GROUND
+        )
         raw = self.side_cut_bound_m(box_tlwh, by_width_m, (image_width_px, image_height_px))
         # The unfiltered distance: the regression is its own filter, and a low-pass in
         # front of it would only add lag.
