@@ -314,7 +314,7 @@ def test_a_phone_held_up_moves_her_distance_by_less_than_5_percent_and_never_far
     assert CAL.distance_m(up[2]) == pytest.approx(1.2)
     for k in range(30):  # 2 s holding it
         d = f.update(up, H, t + k / 15, image_width_px=640)
-        assert 1.5 * 0.95 < d <= 1.5 and f.pose_held
+        assert 1.5 * 0.95 < d <= 1.5 and f.pose_held and f.cue == "pose_held"
     # Held longer than max_pose_hold_s (3 s): the width ranges her again, nearer: safe.
     late = t + f.cfg.max_pose_hold_s + 0.5
     assert f.update(up, H, late, image_width_px=640) == pytest.approx(1.2)

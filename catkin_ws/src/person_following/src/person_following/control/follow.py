@@ -41,7 +41,7 @@ import numpy as np
 
 from person_following.boxes import BOTTOM_CUT_PX, EDGE_MARGIN_PX, cut_by_side
 from person_following.ranging.distance import Calibration
-from person_following.ranging.learned import CALIBRATION_WIDTH, GROUND, Range
+from person_following.ranging.learned import CALIBRATION_WIDTH, GROUND, POSE_HELD, Range
 from person_following.tracking.tracker import TrackingError
 
 # At a low frame rate (a busy machine) the window may hold too few samples for a slope;
@@ -383,6 +383,8 @@ class DistanceFilter:
         by_width_m = self.pose_guard_m(
             box_tlwh, by_width_m, (image_width_px, image_height_px), stamp_s, self.cue == GROUND
         )
+        if self.pose_held:
+            self.cue = POSE_HELD
         raw = self.side_cut_bound_m(box_tlwh, by_width_m, (image_width_px, image_height_px))
         # The unfiltered distance: the regression is its own filter, and a low-pass in
         # front of it would only add lag.

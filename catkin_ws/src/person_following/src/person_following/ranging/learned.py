@@ -36,7 +36,10 @@ from person_following.ranging.ground import (
 GROUND = "ground"
 LEARNED_WIDTH = "learned_width"
 CALIBRATION_WIDTH = "calibration_width"
-RANGE_CUES = (GROUND, LEARNED_WIDTH, CALIBRATION_WIDTH)
+# The target only: her width jumped while her head row stayed put (a pose: arms out, a
+# phone held up), and she is ranged where she stood (control.follow's pose_guard_m).
+POSE_HELD = "pose_held"
+RANGE_CUES = (GROUND, LEARNED_WIDTH, CALIBRATION_WIDTH, POSE_HELD)
 
 
 @dataclass(frozen=True)
