@@ -336,3 +336,19 @@ def test_a_head_that_moves_lets_the_width_range_her():
     for k in range(20):
         d = 2.0 - 0.03 * k
         assert f.update(near_box_at(d), H, k / 15, image_width_px=640) == pytest.approx(d)
+
+
+def test_legs_her_mask_shows_cut_are_no_whole_body_whatever_the_box_says():
+    """walk_far_narrow at 2.6 m: SSDLite's box ended 28 px above the image's bottom while
+    her legs went on below it; her learned width/height ratio times that short box read her
+    13 % too far. Her mask showing the legs cut (ground.CUT) keeps the width."""
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    for k in range(10):
+        f.update(box_at(2.5), H, k * 0.1)  # whole body: the ratio is learned
+    w = 450.0 * 0.5 / 2.0
+    short = (320 - w / 2, 150.0, w, 300.0)  # ends at row 450: looks like feet
+    assert f.update(short, H, 1.1) > 2.3  # read by the short box's height
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    for k in range(10):
+        f.update(box_at(2.5), H, k * 0.1)
+    assert f.update(short, H, 1.1, legs_cut=True) == pytest.approx(2.0)

@@ -32,7 +32,7 @@ from person_following.control.safety import (
 )
 from person_following.control.search import SearchConfig, search_command
 from person_following.ranging.distance import Calibration, lateral_offset_m
-from person_following.ranging.ground import FeetRow, MaskRows
+from person_following.ranging.ground import CUT, FeetRow, MaskRows
 from person_following.ranging.learned import CALIBRATION_WIDTH, Range, Ranger
 from person_following.ranging.posewidth import SilhouetteWidth, TargetWidth
 from person_following.tracking.memory import TargetMemory
@@ -380,7 +380,14 @@ class Pipeline:
                     return self.ranger.range(key, box, size, width, others, feet, learn=fresh)
 
                 d = self.distance.update(
-                    box, height_px, stamp_s, robot_speed_mps, width_px, pose_w, range_fn
+                    box,
+                    height_px,
+                    stamp_s,
+                    robot_speed_mps,
+                    width_px,
+                    pose_w,
+                    range_fn,
+                    legs_cut=feet is CUT,
                 )
                 target = self._person(t.detection, d, width_px, t.track_id, self.distance.cue)
                 people.append(target)

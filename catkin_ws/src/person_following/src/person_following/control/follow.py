@@ -247,13 +247,20 @@ class DistanceFilter:
         self.pose_held = False  # the last frame was ranged by her head row (a pose change)
 
     def effective_width_px(
-        self, box_tlwh: tuple[float, float, float, float], image_height_px: int
+        self,
+        box_tlwh: tuple[float, float, float, float],
+        image_height_px: int,
+        legs_cut: bool = False,
     ) -> float:
-        """The width Eq. 5 should use for ``box_tlwh`` (px), learning the aspect as it goes."""
+        """The width Eq. 5 should use for ``box_tlwh`` (px), learning the aspect as it goes.
+        ``legs_cut``: her mask shows her legs going on below the frame (ground.CUT), whatever
+        the box's bottom says."""
         _, y, w, h = box_tlwh
-        # A box of legs cut by the image's bottom may stop a few rows short of it.
+        # A box of legs cut by the image's bottom may stop a few rows short of it (SSDLite's
+        # of a woman at 2.6 m ended 28 px above it: her height would read her 13 % too far).
         whole_body = (
-            y >= self.cfg.edge_margin_px
+            not legs_cut
+            and y >= self.cfg.edge_margin_px
             and y + h <= image_height_px - self.cfg.bottom_margin_px
             and h > 0
         )
@@ -359,6 +366,7 @@ class DistanceFilter:
         image_width_px: int = 0,
         pose_width_px: float | None = None,
         range_fn: Callable[[float], Range] | None = None,
+        legs_cut: bool = False,
     ) -> float:
         """Filtered distance (m) of the target whose box is ``box_tlwh`` (px) at ``stamp_s`` (s).
 
@@ -369,11 +377,12 @@ class DistanceFilter:
             box's, for Eq. 5 only; the box's edges still tell whether it is cut.
         range_fn: the range of the width used (px) by the ground plane and her learned width
             (learned.Ranger.range); None = Eq. 5 with the calibration's width.
+        legs_cut: her mask shows her legs cut by the frame (effective_width_px).
         """
         x, y, w, h = box_tlwh
         if pose_width_px is not None and math.isfinite(pose_width_px) and pose_width_px > 0:
             w = pose_width_px
-        width = max(self.effective_width_px((x, y, w, h), image_height_px), 1.0)
+        width = max(self.effective_width_px((x, y, w, h), image_height_px, legs_cut), 1.0)
         self.width_used_px = width
         if range_fn is None:
             by_width_m, self.cue = self.calibration.distance_m(width), CALIBRATION_WIDTH
