@@ -18,7 +18,7 @@ from test_replay import replay
 
 BAGS = ROOT / "bags"
 # Measured offline on this bag (python -m person_following.tools.ranging): 1.5-2 m median
-# 2.5 %, p95 4.7 %; by the shipped calibration's width alone 19.6 % near.
+# 2.4 %, p95 4.1 %; by the shipped calibration's width alone 19.9 % near.
 NEAR_MEDIAN_PCT = 3.0
 NEAR_P95_PCT = 5.0
 
