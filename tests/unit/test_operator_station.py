@@ -8,6 +8,7 @@ import asyncio
 import json
 import os
 import threading
+import time
 
 import cv2
 import numpy as np
@@ -445,3 +446,38 @@ async def _feed(frames: LatestFrame) -> None:
     for i in range(50):
         frames.put(np.full((96, 128, 3), (i * 11) % 255, np.uint8))
         await asyncio.sleep(0.02)
+
+
+def test_the_call_video_is_encoded_at_most_max_fps_a_second() -> None:
+    """Frames come at the detector's rate; the calls' encoder takes at most ~max_fps of
+    them (as the JPEG stream), whatever comes in."""
+
+    async def run() -> tuple[int, int, float]:
+        frames = LatestFrame(asyncio.get_running_loop())
+        cfg = CallConfig(True, (), "", "", 2, max_fps=10.0)
+        calls = Calls(cfg, frames, lambda n: None, lambda s: None)
+        page = RTCPeerConnection(RTCConfiguration(iceServers=[]))
+        page.addTransceiver("video", direction="recvonly")
+        await page.setLocalDescription(await page.createOffer())
+        answer = await calls.offer("page", page.localDescription.sdp)
+        await page.setRemoteDescription(RTCSessionDescription(answer, "answer"))
+        for i in range(400):  # until the call has started encoding
+            frames.put(np.full((96, 128, 3), i % 255, np.uint8))
+            await asyncio.sleep(0.02)
+            if calls.video.encoded:
+                break
+        start, t0 = calls.video.encoded, time.monotonic()
+        fed = 0
+        while time.monotonic() - t0 < 2.0:  # 50 frames/s in
+            frames.put(np.full((96, 128, 3), fed % 255, np.uint8))
+            fed += 1
+            await asyncio.sleep(0.02)
+        elapsed = time.monotonic() - t0
+        encoded = calls.video.encoded - start
+        await calls.close_all()
+        await page.close()
+        return encoded, fed, elapsed
+
+    encoded, fed, elapsed = asyncio.run(run())
+    # At most one frame per 0.9 / max_fps s, plus a keyframe a page may ask for.
+    assert 0 < encoded <= elapsed * 10.0 / 0.9 + 3 and encoded < fed / 2, (encoded, fed)

@@ -8,7 +8,8 @@ port: 8080
 # Access token. "" = a random one is generated and printed once at start, in the URL
 # to open (http://HOST:PORT/#token=...). Every data or command request needs it.
 token: ""
-# JPEG quality (1-100) of the video frames, and their highest rate per client, frames/s.
+# JPEG quality (1-100) of the video frames, and their highest rate, frames/s: per client
+# for the JPEG stream, for every call together for WebRTC.
 jpeg_quality: 70
 max_fps: 15.0
 # Manual driving: a held key commands these speeds (m/s forward, rad/s turning).

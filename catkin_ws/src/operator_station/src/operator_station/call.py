@@ -26,6 +26,7 @@ import asyncio
 import concurrent.futures
 import fractions
 import gc
+import math
 import os
 import threading
 import time
@@ -96,13 +97,15 @@ class CallError(RuntimeError):
 
 @dataclass(frozen=True)
 class CallConfig:
-    """What ``~webrtc``, ``~ice_servers``, ``~audio_in``, ``~audio_out``, ``~max_calls`` say."""
+    """What ``~webrtc``, ``~ice_servers``, ``~audio_in``, ``~audio_out``, ``~max_calls`` and
+    ``~max_fps`` (the video's highest rate, as the JPEG stream's) say."""
 
     enabled: bool
     ice_servers: tuple[dict, ...]  # each {"urls": [...], "username"?, "credential"?}
     audio_in: str  # ALSA device name, a file path (starts with / or .), "echo", "" for none
     audio_out: str
     max_calls: int
+    max_fps: float = 15.0
 
 
 def is_file(device: str) -> bool:
@@ -179,13 +182,18 @@ def _sender_bitrate(sender: RTCRtpSender | None) -> int:
 class SharedVideo:
     """The annotated view encoded once for every call.
 
-    Each new frame is encoded once (in the loop's niced executor), and every call's track
-    sends the same packets: a call adds packetizing, not an encoder. The bitrate is the
-    lowest any page asks for (REMB), so the slowest link sets it; a page that joins or
-    loses a picture (PLI/FIR) gets a keyframe."""
+    Each new frame, at most ``max_fps`` a second (as the JPEG stream: the detector's ~28
+    frames/s would cost the encoder, every call's packets and every page's decoder twice
+    the CPU for motion a telepresence view does not need), is encoded once (in the loop's
+    niced executor), and every call's track sends the same packets: a call adds
+    packetizing, not an encoder. The bitrate is the lowest any page asks for (REMB), so the
+    slowest link sets it; a page that joins or loses a picture (PLI/FIR) gets a keyframe."""
 
-    def __init__(self, frames: LatestFrame) -> None:
+    def __init__(self, frames: LatestFrame, max_fps: float = 15.0) -> None:
         self._frames = frames
+        # A frame this soon after the last one encoded waits for the next: 0.9 of the
+        # period, so that 30 frames/s in give 15 out, not every third one.
+        self.min_period_s = 0.9 / max_fps
         self._tracks: set[EncodedTrack] = set()
         self._task: asyncio.Task | None = None
         self._codec: av.video.codeccontext.VideoCodecContext | None = None
@@ -222,10 +230,14 @@ class SharedVideo:
     async def _run(self) -> None:
         loop = asyncio.get_running_loop()
         generation = self._generation
-        seq, t0_s = 0, time.monotonic()
+        seq, t0_s, last_s = 0, time.monotonic(), -math.inf
         while True:
             seq, bgr = await self._frames.after(seq)
-            pts = int((time.monotonic() - t0_s) * VIDEO_CLOCK_HZ)
+            now_s = time.monotonic()
+            if now_s - last_s < self.min_period_s and not self._keyframe:
+                continue
+            last_s = now_s
+            pts = int((now_s - t0_s) * VIDEO_CLOCK_HZ)
             keyframe, self._keyframe = self._keyframe, False
             packets = await loop.run_in_executor(
                 None, self._encode, bgr, pts, keyframe, self.bitrate(), generation
@@ -415,7 +427,7 @@ class Calls:
         warn: Callable[[str], None],
     ) -> None:
         self.cfg = cfg
-        self.video = SharedVideo(frames)
+        self.video = SharedVideo(frames, cfg.max_fps)
         self.on_count = on_count  # the number of calls, each time it changes
         self._calls: dict[object, Call] = {}
         self._last_offer_s: dict[object, float] = {}
