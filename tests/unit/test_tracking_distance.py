@@ -318,10 +318,11 @@ def test_a_phone_held_up_moves_her_distance_by_less_than_5_percent_and_never_far
     # Held longer than max_pose_hold_s (3 s): the width ranges her again, nearer: safe.
     late = t + f.cfg.max_pose_hold_s + 0.5
     assert f.update(up, H, late, image_width_px=640) == pytest.approx(1.2)
-    # Turned sideways (20 % narrower): no farther than she stood.
+    # A step back (or a turn) reads farther: taken as it is.
     f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
     t = stand(f, 1.5)
-    assert f.update(widened(near_box_at(1.5), 0.8), H, t, image_width_px=640) <= 1.5
+    d = f.update(widened(near_box_at(1.5), 0.8), H, t, image_width_px=640)
+    assert d == pytest.approx(1.5 / 0.8) and not f.pose_held
 
 
 def test_a_head_that_moves_lets_the_width_range_her():

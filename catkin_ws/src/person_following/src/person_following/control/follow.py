@@ -310,16 +310,18 @@ class DistanceFilter:
         hold_up.bag), although her head row stays put.
 
         The frames whose width and head row agreed are kept (the last POSE_AGREED_FRAMES,
-        ~0.5 s). Where the width's distance differs from the one their head rows predict
+        ~0.5 s). Where the width's distance is nearer than the one their head rows predict
         (d x rise is a constant of her height on a level camera: median(d x rise) / rise)
         by more than pose_tolerance, her head row is within head_still of theirs and their
-        distances within head_still of each other (she stood, not walked), she is taken to
-        stand where she stood: their median distance, half the tolerance nearer
-        where the width reads nearer (never farther than before), for at most
-        max_pose_hold_s. A head that moved (she walks, bends, sits, crouches) lets the width
-        range her; so does a head cut by the image's top or fewer than min_pose_rise_px rows
-        above the horizon (the head row's lever is her height above the lens), and a box cut
-        by the image's side (side_cut_bound_m's). image_size_px: (width, height).
+        distances within twice pose_tolerance of each other (she stood, not walked), she is
+        taken to stand where she stood: their median distance, half the tolerance nearer at
+        most, for at most max_pose_hold_s. A head that moved (she walks, bends, sits,
+        crouches) lets the width range her; so does a head cut by the image's top or fewer
+        than min_pose_rise_px rows above the horizon (the head row's lever is her height
+        above the lens), and a box cut by the image's side (side_cut_bound_m's). A width
+        that reads her farther is taken as it is: the box's top is too unsteady to tell a
+        turn from a step back (distance_sweep's 0.2 m steps at 1.7 m moved it by 3 %, not
+        12 %). image_size_px: (width, height).
 
         ``trusted``: a distance not from a width (her feet row), only recorded as agreed.
         The head row is the box's top: the pose network's mask gave no steadier one (its top
@@ -344,15 +346,14 @@ class DistanceFilter:
             ds = [d for _, d, _ in agreed]
             stood = max(ds) / min(ds) - 1.0 < 2 * cfg.pose_tolerance  # not walking then
             still = abs(rise_px / rise_ref - 1.0) < cfg.head_still
-            if abs(off) > cfg.pose_tolerance and still and stood:
+            if off < -cfg.pose_tolerance and still and stood:
                 if not math.isfinite(self._pose_since_s):
                     self._pose_since_s = stamp_s
                 if stamp_s - self._pose_since_s <= cfg.max_pose_hold_s:
                     self.pose_held = True
+                    # Nearer than she stood by half the tolerance at most.
                     stood_m = float(np.median(ds))
-                    if off < 0:  # wider: nearer than she stood by half the tolerance at most
-                        return max(width_distance_m, stood_m * (1.0 - cfg.pose_tolerance / 2))
-                    return min(width_distance_m, stood_m)  # narrower: no farther than she stood
+                    return max(width_distance_m, stood_m * (1.0 - cfg.pose_tolerance / 2))
         self._pose_since_s = math.nan
         agreed.append((stamp_s, width_distance_m, rise_px))
         return width_distance_m
