@@ -107,6 +107,7 @@ class Row:
     ms_p50: float = float("nan")
     ms_p95: float = float("nan")
     per_distance: list[dict] = field(default_factory=list)
+    recall_by_bag: dict[str, tuple[int, int]] = field(default_factory=dict)  # (found, people)
 
 
 def detector_config(name: str, p: dict) -> DetectorConfig:
@@ -246,6 +247,7 @@ def match_people(dets: list[Detection], people: list[dict]) -> tuple[set[int], i
 def recall(det: Detector, row: Row, bags: list[Path]) -> None:
     persons = hits = fps = frames = 0
     for bag in bags:
+        before = (hits, persons)
         for frame in read_frames(bag):
             if frame.truth is None:
                 continue
@@ -257,6 +259,7 @@ def recall(det: Detector, row: Row, bags: list[Path]) -> None:
                 if p.get("visible", 1.0) >= MIN_VISIBLE:
                     persons += 1
                     hits += j in found
+        row.recall_by_bag[bag.stem] = (hits - before[0], persons - before[1])
     row.persons, row.frames = persons, frames
     row.recall_pct = 100.0 * hits / persons if persons else float("nan")
     row.fp_per_100_frames = 100.0 * fps / frames if frames else float("nan")
@@ -418,6 +421,12 @@ COLUMNS = (
 )
 
 
+def _recall_cell(counts: tuple[int, int] | None) -> str:
+    if not counts or not counts[1]:
+        return "-"
+    return f"{100.0 * counts[0] / counts[1]:.1f} ({counts[0]}/{counts[1]})"
+
+
 def markdown(rows: list[Row]) -> str:
     lines = ["| " + " | ".join(c for c, _, _ in COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     for r in rows:
@@ -443,6 +452,15 @@ def markdown(rows: list[Row]) -> str:
         "(the node's _pose_width:=true would change the widths counted above).",
         "",
         "Backends: " + "; ".join(f"{r.name} = `{r.backend}`" for r in rows) + ".",
+        "",
+        f"Recall % per bag (found / people at least {MIN_VISIBLE:.0%} visible):",
+        "",
+        "| bag | " + " | ".join(r.name for r in rows) + " |",
+        "|" + "---|" * (len(rows) + 1),
+        *(
+            f"| {bag} | " + " | ".join(_recall_cell(r.recall_by_bag.get(bag)) for r in rows) + " |"
+            for bag in rows[0].recall_by_bag
+        ),
     ]
     return "\n".join(lines)
 
