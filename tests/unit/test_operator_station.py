@@ -176,6 +176,7 @@ def test_telemetry_reports_link_fps_and_ignores_replayed_stamps() -> None:
         ("token", "short"),
         ("host", ""),
         ("max_fps", "fast"),
+        ("call_max_fps", 0),
         ("webrtc", "yes"),
         ("ice_servers", "stun:example.org"),
         ("ice_servers", ["http://example.org"]),
@@ -448,9 +449,9 @@ async def _feed(frames: LatestFrame) -> None:
         await asyncio.sleep(0.02)
 
 
-def test_the_call_video_is_encoded_at_most_max_fps_a_second() -> None:
-    """Frames come at the detector's rate; the calls' encoder takes at most ~max_fps of
-    them (as the JPEG stream), whatever comes in."""
+def test_the_call_video_is_encoded_at_most_call_max_fps_a_second() -> None:
+    """Frames come at the detector's rate; the calls' encoder takes at most ~call_max_fps
+    of them, whatever comes in."""
 
     async def run() -> tuple[int, int, float]:
         frames = LatestFrame(asyncio.get_running_loop())

@@ -8,8 +8,7 @@ port: 8080
 # Access token. "" = a random one is generated and printed once at start, in the URL
 # to open (http://HOST:PORT/#token=...). Every data or command request needs it.
 token: ""
-# JPEG quality (1-100) of the video frames, and their highest rate, frames/s: per client
-# for the JPEG stream, for every call together for WebRTC.
+# JPEG quality (1-100) of the video frames, and their highest rate per client, frames/s.
 jpeg_quality: 70
 max_fps: 15.0
 # Manual driving: a held key commands these speeds (m/s forward, rad/s turning).
@@ -36,6 +35,9 @@ webrtc: true
 # {urls: [...], username: ..., credential: ...}. [] (the default) = host candidates only:
 # the robot calls out to nobody, which works on a LAN and between machines that route.
 ice_servers: []
+# The call's video: the highest rate the annotated view is encoded at, for every call
+# together, frames/s. 30 = the camera's; 15 halves what the calls cost the robot's CPU.
+call_max_fps: 30.0
 # The robot's microphone and speaker: ALSA device names, or a file path (starting with /
 # or .) standing in for either: a sound file played in a loop as the microphone, a WAV
 # written afresh by each call as the speaker. "" = none. audio_in "echo" sends the page's

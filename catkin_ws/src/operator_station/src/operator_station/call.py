@@ -98,14 +98,14 @@ class CallError(RuntimeError):
 @dataclass(frozen=True)
 class CallConfig:
     """What ``~webrtc``, ``~ice_servers``, ``~audio_in``, ``~audio_out``, ``~max_calls`` and
-    ``~max_fps`` (the video's highest rate, as the JPEG stream's) say."""
+    ``~call_max_fps`` (the video's highest rate) say."""
 
     enabled: bool
     ice_servers: tuple[dict, ...]  # each {"urls": [...], "username"?, "credential"?}
     audio_in: str  # ALSA device name, a file path (starts with / or .), "echo", "" for none
     audio_out: str
     max_calls: int
-    max_fps: float = 15.0
+    max_fps: float = 30.0
 
 
 def is_file(device: str) -> bool:
@@ -156,7 +156,8 @@ def _vp8(width: int, height: int, bitrate: int) -> av.video.codeccontext.VideoCo
     codec.thread_count = 1
     codec.options = {
         "bufsize": str(bitrate),
-        "cpu-used": "-6",
+        # libvpx's fastest realtime speed: the encoder shares two cores with the detector.
+        "cpu-used": "-16",
         "deadline": "realtime",
         "lag-in-frames": "0",
         "minrate": str(bitrate),  # minrate = maxrate = bit_rate: constant bitrate
@@ -182,14 +183,13 @@ def _sender_bitrate(sender: RTCRtpSender | None) -> int:
 class SharedVideo:
     """The annotated view encoded once for every call.
 
-    Each new frame, at most ``max_fps`` a second (as the JPEG stream: the detector's ~28
-    frames/s would cost the encoder, every call's packets and every page's decoder twice
-    the CPU for motion a telepresence view does not need), is encoded once (in the loop's
-    niced executor), and every call's track sends the same packets: a call adds
+    Each new frame, at most ``max_fps`` a second (the camera's rate by default; a lower one
+    spares the encoder, every call's packets and every page's decoder), is encoded once (in
+    the loop's niced executor), and every call's track sends the same packets: a call adds
     packetizing, not an encoder. The bitrate is the lowest any page asks for (REMB), so the
     slowest link sets it; a page that joins or loses a picture (PLI/FIR) gets a keyframe."""
 
-    def __init__(self, frames: LatestFrame, max_fps: float = 15.0) -> None:
+    def __init__(self, frames: LatestFrame, max_fps: float = 30.0) -> None:
         self._frames = frames
         # A frame this soon after the last one encoded waits for the next: 0.9 of the
         # period, so that 30 frames/s in give 15 out, not every third one.

@@ -78,21 +78,20 @@ def validate(given: dict[str, Any]) -> OperatorConfig:
     servers = raw["ice_servers"] or []
     if not isinstance(servers, list):
         raise ConfigError("~ice_servers must be a list")
-    max_fps = _number("max_fps", raw["max_fps"], 0.0, 60.0)
     call = CallConfig(
         enabled=raw["webrtc"],
         ice_servers=tuple(check_ice_server(s, "~ice_servers", ConfigError) for s in servers),
         audio_in=check_device("~audio_in", raw["audio_in"], ConfigError, must_exist=True),
         audio_out=check_device("~audio_out", raw["audio_out"], ConfigError, must_exist=False),
         max_calls=_integer("max_calls", raw["max_calls"], 1, 16),
-        max_fps=max_fps,
+        max_fps=_number("call_max_fps", raw["call_max_fps"], 0.0, 60.0),
     )
     cfg = OperatorConfig(
         host=raw["host"],
         port=_integer("port", raw["port"], 0, 65535),
         token=token,
         jpeg_quality=_integer("jpeg_quality", raw["jpeg_quality"], 1, 100),
-        max_fps=max_fps,
+        max_fps=_number("max_fps", raw["max_fps"], 0.0, 60.0),
         manual_max_linear_mps=_number(
             "manual_max_linear_mps", raw["manual_max_linear_mps"], 0.0, 0.6
         ),
