@@ -52,6 +52,17 @@ class Source:
     )  # cx cy rx ry
 
 
+# The man of basketball1.png: head, torso, legs, shoes (hand-placed GrabCut seeds).
+MAN_FOREGROUND = [
+    (68, 95, 25, 35),
+    (55, 150, 50, 100),
+    (50, 300, 25, 150),
+    (108, 340, 15, 40),
+    (112, 380, 14, 90),
+    (50, 455, 20, 12),
+    (118, 458, 18, 10),
+]
+
 SOURCES = [
     # The woman in the blue jacket; the dog's head touches her left boot.
     Source(
@@ -67,15 +78,7 @@ SOURCES = [
         "opencv-doc:basketball1.png",
         80,
         background_tlwh=[(118, 88, 70, 70), (101, 60, 12, 80), (88, 400, 12, 60)],
-        foreground_tlwh=[
-            (68, 95, 25, 35),
-            (55, 150, 50, 100),
-            (50, 300, 25, 150),
-            (108, 340, 15, 40),
-            (112, 380, 14, 90),
-            (50, 455, 20, 12),
-            (118, 458, 18, 10),
-        ],
+        foreground_tlwh=MAN_FOREGROUND,
     ),
     # The same man in the same photo with the ball he holds up before his chin: a real
     # person holding something up, for the ranging bags. The region reaches past his YOLO
@@ -90,15 +93,7 @@ SOURCES = [
             (88, 400, 12, 60),
             (188, 80, 10, 80),
         ],
-        foreground_tlwh=[
-            (68, 95, 25, 35),
-            (55, 150, 50, 100),
-            (50, 300, 25, 150),
-            (108, 340, 15, 40),
-            (112, 380, 14, 90),
-            (50, 455, 20, 12),
-            (118, 458, 18, 10),
-        ],
+        foreground_tlwh=MAN_FOREGROUND,
         region_tlwh=(10, 53, 180, 427),
         foreground_ellipses=[(151, 120, 27, 26)],  # the ball, traced by eye, inside its edge
     ),
