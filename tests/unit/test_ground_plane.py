@@ -136,9 +136,9 @@ def test_calibrate_measures_the_height_from_a_floor_mark(capsys, tmp_path):
 
 
 def person_mask(rows: tuple[int, int], cols: tuple[int, int]) -> np.ndarray:
-    """A 256 x 256 mask of logits: a person (+10) on ``rows`` x ``cols``, nobody (-10) else."""
-    mask = np.full((256, 256), -10.0, np.float32)
-    mask[rows[0] : rows[1], cols[0] : cols[1]] = 10.0
+    """A 256 x 256 mask of person probabilities: 1 on ``rows`` x ``cols``, 0 elsewhere."""
+    mask = np.zeros((256, 256), np.float32)
+    mask[rows[0] : rows[1], cols[0] : cols[1]] = 1.0
     return mask
 
 

@@ -92,17 +92,17 @@ def test_a_file_that_is_no_tflite_model_is_one_clear_error(tmp_path):
 
 
 def test_the_silhouette_width_is_the_masks_in_frame_pixels():
-    """A mask of a 40-column-wide body (logits +8 inside, -8 outside) in a crop shown at
-    2 frame px per input px: 80 px wide; one stray 100-column row does not set it (the
+    """A mask of a 40-column-wide body (probability 1 inside, 0 outside) in a crop shown
+    at 2 frame px per input px: 80 px wide; one stray 100-column row does not set it (the
     90th percentile of the rows), and rows outside the box do not count."""
-    mask = np.full((256, 256), -8.0, np.float32)
-    mask[60:200, 100:140] = 8.0
-    mask[70, 60:160] = 8.0  # one outstretched arm's row
-    mask[230:250, 0:256] = 8.0  # below the box
+    mask = np.zeros((256, 256), np.float32)
+    mask[60:200, 100:140] = 1.0
+    mask[70, 60:160] = 1.0  # one outstretched arm's row
+    mask[230:250, 0:256] = 1.0  # below the box
     to_frame = np.array([[2.0, 0.0, 10.0], [0.0, 2.0, 20.0]])  # frame = 2 * input + shift
     box = (10 + 2 * 100, 20 + 2 * 60, 80, 2 * 140)  # the body's own box
     assert silhouette_width_px(mask, to_frame, box) == pytest.approx(80.0, abs=2.0)
-    assert np.isnan(silhouette_width_px(np.full((256, 256), -8.0, np.float32), to_frame, box))
+    assert np.isnan(silhouette_width_px(np.zeros((256, 256), np.float32), to_frame, box))
 
 
 def test_the_woman_standing_has_a_silhouette_inside_her_box(landmarker):

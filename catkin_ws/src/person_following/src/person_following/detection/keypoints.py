@@ -19,7 +19,8 @@ What MediaPipe's graph does around the network is done here:
   * output: 39 landmarks x (x, y, z, visibility, presence), x and y in input pixels;
     visibility and presence are logits (a sigmoid here); the pose flag is a probability
     already (it gave 0.03-1.0 on the photos; a logit would go below 0);
-  * the same pass also gives a 256 x 256 person mask of the crop (logits), from which
+  * the same pass also gives a 256 x 256 person mask of the crop (logits: made
+    probabilities once), from which
     silhouette_width_px measures the person's width row by row, and mask_feet_row_px the
     row of their feet (BodyKeypoints).
 """
@@ -144,8 +145,8 @@ def roi_square(
 def silhouette_width_px(
     mask: np.ndarray, to_frame: np.ndarray, box_tlwh: tuple[float, float, float, float]
 ) -> float:
-    """The person's width (frame px) from the crop's mask (logits, input px; ``to_frame``
-    maps input px to frame px): the mask warped (bilinear: an edge falls between mask
+    """The person's width (frame px) from the crop's mask (person probability per input px;
+    ``to_frame`` maps input px to frame px): the mask warped (bilinear: an edge falls between mask
     pixels) onto the frame's pixels of the box, widened by SILHOUETTE_SIDE_MARGIN either
     side; per row, first to last person pixel; the SILHOUETTE_PERCENTILE-th of those
     widths. nan if no row has any."""
@@ -154,9 +155,8 @@ def silhouette_width_px(
     left, top = int(x - side), int(y)
     size = (max(1, int(math.ceil(w + 2 * side))), max(1, int(math.ceil(h))))
     to_region = to_frame - np.array([[0.0, 0.0, left], [0.0, 0.0, top]])
-    prob = _sigmoid(mask).astype(np.float32)
     region = cv2.warpAffine(
-        prob, to_region, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+        mask, to_region, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
         borderValue=0.0,
     )  # fmt: skip
     inside = region > 0.5
@@ -184,7 +184,7 @@ def _row_maxima(
     # Pixel (i, j) of the region is the frame's pixel (left + i, top + j).
     to_region = to_frame - np.array([[0.0, 0.0, left], [0.0, 0.0, top]])
     return cv2.warpAffine(
-        _sigmoid(mask).astype(np.float32), to_region, size, flags=cv2.INTER_LINEAR,
+        mask, to_region, size, flags=cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_CONSTANT, borderValue=0.0,
     ).max(axis=1)  # fmt: skip
 
@@ -203,7 +203,7 @@ def mask_feet_row_px(
     frame_height_px: int,
 ) -> float:
     """The row (frame px, the bottom edge of the lowest person pixel, sub-pixel) where the
-    crop's mask (logits; ``to_frame`` maps input px to frame px) ends below the box's
+    crop's mask (person probabilities; ``to_frame`` maps input px to frame px) ends below the box's
     middle, searched within FEET_SEARCH_PER_HEIGHT x the box's height of its bottom over the
     box's columns widened by SILHOUETTE_SIDE_MARGIN. inf where the person goes on below the
     frame (the image cuts the legs, whatever the box's bottom says); nan where the mask shows
@@ -291,7 +291,8 @@ class PoseLandmarker:
         self, frame_bgr: np.ndarray, roi: tuple[float, float, float]
     ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray]:
         """(39 x 2 landmarks in frame px, 39 scores, pose score, 256 x 256 person mask
-        logits, 2x3 affine input px -> frame px) for one square crop."""
+        probabilities (float32, from the network's logits once for every user), 2x3 affine
+        input px -> frame px) for one square crop."""
         rgb, to_frame = self.crop(frame_bgr, roi)
         try:
             self._interp.set_tensor(self._input, rgb[None])
@@ -305,7 +306,8 @@ class PoseLandmarker:
             raise DetectorError("pose model gave a non-finite pose score")
         xy = raw[:, :2] @ to_frame[:, :2].T + to_frame[:, 2]
         scores = _sigmoid(raw[:, 3]) * _sigmoid(raw[:, 4])
-        return xy, scores, min(max(flag, 0.0), 1.0), mask, to_frame
+        prob = _sigmoid(mask).astype(np.float32)
+        return xy, scores, min(max(flag, 0.0), 1.0), prob, to_frame
 
     def keypoints(
         self,
