@@ -10,7 +10,7 @@ from person_following.ranging.distance import Calibration, CalibrationError
 from person_following.ranging.ground import (
     CUT,
     FeetRow,
-    MaskRows,
+    FeetRows,
     feet_row_px,
     ground_distance_m,
     solve_height_m,
@@ -158,7 +158,7 @@ def test_the_mask_gives_the_feet_row_where_the_box_bottom_is_short():
 
 
 def test_mask_rows_are_carried_between_mask_frames():
-    rows = MaskRows(max_age_s=0.35)
+    rows = FeetRows(max_age_s=0.35)
     assert rows.update(0.0, None) is None  # nothing measured yet: the box's bottom
     assert rows.update(0.0, 400.0) == FeetRow(400.0, rows.measured_sigma_px)
     held = rows.update(0.1, None)

@@ -32,7 +32,7 @@ from person_following.control.safety import (
 )
 from person_following.control.search import SearchConfig, search_command
 from person_following.ranging.distance import Calibration, lateral_offset_m
-from person_following.ranging.ground import CUT, FeetRow, MaskRows
+from person_following.ranging.ground import CUT, FeetRow, FeetRows
 from person_following.ranging.learned import CALIBRATION_WIDTH, Range, Ranger
 from person_following.ranging.posewidth import SilhouetteWidth, TargetWidth
 from person_following.tracking.memory import TargetMemory
@@ -133,7 +133,7 @@ class Pipeline:
         self.target_width = target_width
         self.calibration = calibration
         self.ranger = Ranger(calibration)
-        self.target_feet = MaskRows()  # the target's mask feet rows, carried between
+        self.target_feet = FeetRows()  # the target's mask feet rows, carried between
         self.controller = controller
         # The paper's regions decide "middle" for auto-lock and annotation, whatever drives.
         self.regions = regions or (

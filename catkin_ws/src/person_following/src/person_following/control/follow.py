@@ -64,10 +64,11 @@ class DistanceFilterConfig:
         older ones than the window are kept to make up this number (up to 3 windows old).
     max_speed_samples: samples kept at most (bounds the history at any frame rate).
     max_lag_rate_mps: the low-pass lag is added back for range rates up to this (a walk).
-    pose_tolerance: the width's range and her head row's disagreeing by more than this
-        (relative) since the last frame they agreed is a pose change (arms out, a phone or
-        a ball held up) if her head row moved by less than head_still (relative) ...
-    max_pose_hold_s: ... and then, for up to this long, her head row ranges her (pose_guard_m).
+    pose_tolerance: the width reading her nearer than her recent head rows predict by more
+        than this (relative) is a pose change (arms out, a phone or a ball held up) if her
+        head row moved by less than head_still (relative) ...
+    max_pose_hold_s: ... and then, for up to this long, she is held where she stood
+        (pose_guard_m).
     min_pose_rise_px: the head row guards against a pose only this many rows or more above
         the horizon (a box top jitters by 2-4 px: 5 % of 60 px).
     """
@@ -244,7 +245,7 @@ class DistanceFilter:
         # The recent frames whose width and head row agreed: (stamp s, distance m, rise px).
         self._agreed: deque[tuple[float, float, float]] = deque(maxlen=POSE_AGREED_FRAMES)
         self._pose_since_s = math.nan
-        self.pose_held = False  # the last frame was ranged by her head row (a pose change)
+        self.pose_held = False  # the last frame held her where she stood (a pose change)
 
     def effective_width_px(
         self,

@@ -12,7 +12,7 @@ another (nearer) person's box covers ends where the occluder's body starts.
 
 For the target the pose network's person mask gives a sharper feet row than the box
 (detection.keypoints.mask_feet_row_px: within 1.5 px where the box's bottom was 0-28 px
-off); it runs every few frames, and MaskRows carries its row to the frames between.
+off); it runs every few frames, and FeetRows carries its row to the frames between.
 
 The calibrate CLI solves the same equation the other way (``solve_pitch_deg``,
 ``solve_height_m``) from a person at a known distance whose feet are in view, or a floor mark.
@@ -134,14 +134,14 @@ class FeetRow:
 CUT = FeetRow(math.inf, math.inf)
 
 
-class MaskRows:
-    """One of the target's mask rows (her feet, the top of her head: measured every few
-    frames) carried to every frame: on a frame the mask measured, its row; between, the row
-    extrapolated from the last two measured rows (a walker's feet move ~5 px a frame at 3 m,
-    15 fps), or the last one held where there is one only, each no older than ``max_age_s``.
-    A mask that shows her going on beyond the frame gives CUT until the next measurement
-    (the box's bottom may stop short of the image's and look like feet); one that finds no
-    row drops what was kept (the box's edge is used). reset() on a new target.
+class FeetRows:
+    """The target's feet row from her mask (measured every few frames) carried to every
+    frame: on a frame the mask measured, its row; between, the row extrapolated from the last
+    two measured rows (a walker's feet move ~5 px a frame at 3 m, 15 fps), or the last one
+    held where there is one only, each no older than ``max_age_s``. A mask that shows her
+    legs going on below the frame gives CUT until the next measurement (the box's bottom may
+    stop short of the image's and look like feet); one that finds no feet row drops what was
+    kept (the box's bottom is used). reset() on a new target.
 
     On walk, walk_in_man and walk_in_wide with the mask every third frame, the extrapolated
     rows ranged to 0.5-0.6 % median, 1.3-1.6 % p95 (the box's bottom: 2.7-4.4 %, 6.4-12.3 %).

@@ -7,7 +7,7 @@ view its ground-plane range (ground.py) is independent of its width, so each suc
 gives its width: box px x range / f. The median of the last ``window`` of them, with an
 outlier gate once ``min_views`` are in (a box that swallowed a raised arm, a feet row the
 detector drew short), is that track's width from then on, also when the feet leave the view.
-Widths from a sharp feet row (the target's mask, ground.MaskRows) are kept apart from those
+Widths from a sharp feet row (the target's mask, ground.FeetRows) are kept apart from those
 from a box's bottom, and once ``min_views`` of them are in, they alone give the width.
 
 Fusion: inverse-variance mean of the ground range and the width range. Where the two
@@ -193,7 +193,7 @@ class Ranger:
         given: FeetRow | None = None,
     ) -> FeetRow | None:
         """The row the feet range by, or None (feet not in view or hidden): the box decides
-        whether its feet are in view, unless ``given`` (the mask's, ground.MaskRows) is CUT
+        whether its feet are in view, unless ``given`` (the mask's, ground.FeetRows) is CUT
         (her legs go on below the frame); ``given``, where near the box's bottom, is the row,
         else the box's bottom."""
         row = feet_row_px(box_tlwh, image_height_px, others_tlwh)
