@@ -127,10 +127,11 @@ def test_a_sharp_feet_row_ranges_where_the_box_bottom_is_short_and_its_widths_wi
         assert sharp.cue == GROUND and sharp.distance_m == pytest.approx(3.0, rel=0.01)
     assert ranger.widths.width_m(1) == pytest.approx(0.5, rel=0.01)
     # A given row far from the box's bottom is not this box's feet: the box's bottom.
-    odd = ranger.ground_range(short, IMAGE[1], feet_row=FeetRow(true_row + 80.0, 1.5))
+    odd_row = ranger.feet_row(short, IMAGE[1], given=FeetRow(true_row + 80.0, 1.5))
+    odd = ranger.ground_range(odd_row, IMAGE[1])
     assert odd.distance_m == pytest.approx(rough.distance_m, rel=0.05)
     # The mask saying her legs go on below the frame: no feet row, whatever the box says.
-    assert ranger.ground_range(short, IMAGE[1], feet_row=CUT) is None
+    assert ranger.ground_range(ranger.feet_row(short, IMAGE[1], given=CUT), IMAGE[1]) is None
     # A width held from an earlier frame is not learned from.
     before = ranger.widths.width_m(1)
     for _ in range(10):

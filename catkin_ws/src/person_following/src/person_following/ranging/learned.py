@@ -207,19 +207,9 @@ class Ranger:
             return given
         return FeetRow(row, self.cfg.feet_row_sigma_px)
 
-    def ground_range(
-        self,
-        box_tlwh: Sequence[float],
-        image_height_px: int,
-        others_tlwh: Sequence[Sequence[float]] = (),
-        feet_row: FeetRow | None = None,
-    ) -> Range | None:
-        """The feet row's range, or None (no camera height, feet not in view or hidden,
-        feet too near the horizon or beyond max_ground_m); ``feet_row``: see feet_row."""
-        row = self.feet_row(box_tlwh, image_height_px, others_tlwh, feet_row)
-        return self._ground(row, image_height_px)
-
-    def _ground(self, row: FeetRow | None, image_height_px: int) -> Range | None:
+    def ground_range(self, row: FeetRow | None, image_height_px: int) -> Range | None:
+        """The range of feet on ``row`` (feet_row's), or None (no row, no camera height, feet
+        too near the horizon or beyond max_ground_m)."""
         cal = self.calibration
         if row is None or not cal.ground_plane:
             return None
@@ -254,7 +244,7 @@ class Ranger:
         width_px = float(box_tlwh[2]) if width_px is None else float(width_px)
         by_width = self.width_range(key, width_px)
         row = self.feet_row(box_tlwh, image_size_px[1], others_tlwh, feet_row)
-        ground = self._ground(row, image_size_px[1])
+        ground = self.ground_range(row, image_size_px[1])
         if ground is None:
             return by_width
         margin = self.cfg.edge_margin_px
