@@ -10,7 +10,13 @@ import cv2
 import numpy as np
 import pytest
 from person_following.detection import DetectorError, prepare
-from person_following.detection.keypoints import PoseLandmarker, roi_square, silhouette_width_px
+from person_following.detection.keypoints import (
+    Keypoint,
+    PoseLandmarker,
+    body_rows_px,
+    roi_square,
+    silhouette_width_px,
+)
 
 SET = Path(__file__).resolve().parents[1] / "data" / "closerange"
 PERSON_JPG = Path("/usr/share/darknet/data/person.jpg")
@@ -93,16 +99,57 @@ def test_a_file_that_is_no_tflite_model_is_one_clear_error(tmp_path):
 
 def test_the_silhouette_width_is_the_masks_in_frame_pixels():
     """A mask of a 40-column-wide body (probability 1 inside, 0 outside) in a crop shown
-    at 2 frame px per input px: 80 px wide; one stray 100-column row does not set it (the
-    90th percentile of the rows), and rows outside the box do not count."""
+    at 2 frame px per input px: 80 px wide; one stray 100-column row does not set it (a
+    percentile of the rows), and rows outside the box do not count."""
     mask = np.zeros((256, 256), np.float32)
     mask[60:200, 100:140] = 1.0
     mask[70, 60:160] = 1.0  # one outstretched arm's row
     mask[230:250, 0:256] = 1.0  # below the box
     to_frame = np.array([[2.0, 0.0, 10.0], [0.0, 2.0, 20.0]])  # frame = 2 * input + shift
     box = (10 + 2 * 100, 20 + 2 * 60, 80, 2 * 140)  # the body's own box
-    assert silhouette_width_px(mask, to_frame, box) == pytest.approx(80.0, abs=2.0)
+    assert silhouette_width_px(mask, to_frame, box) == pytest.approx(80.0, abs=0.5)
     assert np.isnan(silhouette_width_px(np.zeros((256, 256), np.float32), to_frame, box))
+
+
+def test_the_silhouette_is_the_body_from_the_shoulders_to_the_knees_not_what_is_beside_it():
+    """Frame px = input px. A 40 px body (rows 60-199) whose shoulders are on row 80:
+    - above the shoulders, a 120 px wide blob joined to the head (a roof the network took
+      for him) does not count once the rows start at the shoulders;
+    - a blob beside the body, 20 px or more (over 10 % of the box) away, is not the body;
+    - arms hanging 3 px from it are (the gap bridged);
+    - rows below the knees do not count: a wide skirt of mask at the feet does not set it;
+    - an edge counts to where the probability crosses 0.5 (a hard edge: half a pixel out)."""
+    mask = np.zeros((256, 256), np.float32)
+    mask[60:200, 100:140] = 1.0
+    mask[40:100, 60:180] = 1.0  # behind the head and shoulders
+    box = (60.0, 40.0, 120.0, 160.0)
+    identity = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    assert silhouette_width_px(mask, identity, box) == pytest.approx(120.0, abs=0.5)
+    assert silhouette_width_px(mask, identity, box, 100.0) == pytest.approx(40.0, abs=0.5)
+    mask[110:150, 40:70] = 1.0  # beside the body, 20 px from the arm below (30 from it)
+    assert silhouette_width_px(mask, identity, box, 100.0) == pytest.approx(40.0, abs=0.5)
+    mask[110:190, 90:97] = 1.0  # an arm hanging 3 px from the body
+    mask[110:190, 143:150] = 1.0  # and the other
+    assert silhouette_width_px(mask, identity, box, 100.0) == pytest.approx(60.0, abs=0.5)
+    mask[170:200, 60:180] = 1.0  # below the knees (row 170)
+    assert silhouette_width_px(mask, identity, box, 100.0, 170.0) == pytest.approx(60.0, abs=0.5)
+    soft = np.zeros((256, 256), np.float32)
+    soft[60:200, 100:140] = 1.0
+    soft[60:200, 140] = 0.75  # linear between pixel centres, 0.5 is crossed at 140 + 1/3
+    assert silhouette_width_px(soft, identity, box) == pytest.approx(40 + 5 / 6, abs=0.01)
+
+
+def test_the_body_rows_are_the_shoulders_to_one_torso_below_the_hips_when_confident():
+    def points(shoulder_y: float, hip_y: float, score: float = 0.9) -> dict:
+        rows = {"left_shoulder": shoulder_y, "right_shoulder": shoulder_y + 4.0}
+        rows |= {"left_hip": hip_y, "right_hip": hip_y}
+        return {name: Keypoint(0.0, y, score) for name, y in rows.items()}
+
+    box = (0.0, 100.0, 80.0, 300.0)
+    assert body_rows_px(points(150.0, 250.0), box) == (150.0, 350.0)  # hips 250 + (250 - 150)
+    assert body_rows_px(points(150.0, 250.0, score=0.3), box) == (None, None)
+    assert body_rows_px(points(300.0, 350.0), box) == (None, None)  # shoulders in the lower half
+    assert body_rows_px(points(150.0, 120.0), box) == (150.0, None)  # hips above: failed
 
 
 def test_the_woman_standing_has_a_silhouette_inside_her_box(landmarker):

@@ -45,12 +45,23 @@ VALUES_PER_LANDMARK = 5  # x, y, z, visibility, presence
 BODY_HEIGHT_PER_WIDTH = 3.3
 BODY_ROI_PER_HEIGHT = 1.45  # MediaPipe: 2 x 1.25 x (hips to above the head, ~0.58 x the height)
 CUT_MARGIN_PX = 4  # a box edge this near the frame's bottom is cut by it
-# The silhouette's width: of the mask's rows inside the box (columns up to this much of
-# the box's width beyond either side), the SILHOUETTE_PERCENTILE-th widest. Not the
-# widest: a stray blob or one outstretched arm's few rows do not set it; the shoulders,
-# or arms hanging beside the body, do. On distance_sweep it ranged to 0.04 m (worst
-# mean) where the box gave 0.09 m (`make compare`, the +silhouette row).
-SILHOUETTE_PERCENTILE = 90.0
+# The silhouette's width: of the mask's rows inside the box (columns up to
+# SILHOUETTE_SIDE_MARGIN of the box's width beyond either side) from the shoulders to the
+# knees (body_rows_px), each row's run of person pixels through the trunk's column (gaps up
+# to SILHOUETTE_GAP_PER_WIDTH of the box's width bridged: arms hanging beside the body
+# count), the SILHOUETTE_PERCENTILE-th widest. Not the widest: a stray blob or one
+# outstretched arm's few rows do not set it; and not what stands behind the head or beside
+# the body (the pose network took a roof's edge behind a man's head for an arm out:
+# walk_in_man at 2-3 m read 1.5x his width by first to last person pixel of every row,
+# 1.03x by this). Shoulders to knees is the body in view at every distance from 1 m to 6 m,
+# so near and far the same body is measured. distance_sweep: 0.041 m worst mean.
+SILHOUETTE_PERCENTILE = 70.0
+SILHOUETTE_GAP_PER_WIDTH = 0.1
+# The shoulders and hips bound the rows only where each is this confident and the shoulders
+# are in the box's upper half, above the hips (elsewhere the box's top and bottom).
+BODY_ROW_SCORE = 0.5
+# The knees: this many torso lengths (shoulders to hips) below the hips.
+KNEES_PER_TORSO = 1.0
 SILHOUETTE_SIDE_MARGIN = 0.3
 # The feet row: the mask's lowest person row within this share of the box's height of the
 # box's bottom (either way). A detector's box bottom is 0-28 px off the feet at 3-6 m on
@@ -143,30 +154,82 @@ def roi_square(
 
 
 def silhouette_width_px(
-    mask: np.ndarray, to_frame: np.ndarray, box_tlwh: tuple[float, float, float, float]
+    mask: np.ndarray,
+    to_frame: np.ndarray,
+    box_tlwh: tuple[float, float, float, float],
+    from_row_px: float | None = None,
+    to_row_px: float | None = None,
 ) -> float:
     """The person's width (frame px) from the crop's mask (person probability per input px;
-    ``to_frame`` maps input px to frame px): the mask warped (bilinear: an edge falls between mask
-    pixels) onto the frame's pixels of the box, widened by SILHOUETTE_SIDE_MARGIN either
-    side; per row, first to last person pixel; the SILHOUETTE_PERCENTILE-th of those
-    widths. nan if no row has any."""
+    ``to_frame`` maps input px to frame px): the mask warped (bilinear: an edge falls between
+    mask pixels) onto the frame's pixels of the box, widened by SILHOUETTE_SIDE_MARGIN either
+    side, between rows ``from_row_px`` and ``to_row_px`` (body_rows_px; None: the box's top,
+    its bottom); per row, the run of person pixels through the trunk's column (the one most
+    rows are person in), gaps of up to SILHOUETTE_GAP_PER_WIDTH of the box's width bridged,
+    its ends sub-pixel; the SILHOUETTE_PERCENTILE-th of those runs. nan if no row has one."""
     x, y, w, h = box_tlwh
     side = SILHOUETTE_SIDE_MARGIN * w
-    left, top = int(x - side), int(y)
-    size = (max(1, int(math.ceil(w + 2 * side))), max(1, int(math.ceil(h))))
+    left = int(x - side)
+    top = int(y) if from_row_px is None else int(max(y, min(from_row_px, y + h - 1)))
+    bottom = y + h if to_row_px is None else max(top + 1.0, min(to_row_px, y + h))
+    size = (max(1, int(math.ceil(w + 2 * side))), max(1, int(math.ceil(bottom)) - top))
     to_region = to_frame - np.array([[0.0, 0.0, left], [0.0, 0.0, top]])
     region = cv2.warpAffine(
         mask, to_region, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
         borderValue=0.0,
     )  # fmt: skip
-    inside = region > 0.5
-    hit = inside.any(axis=1)
-    if not hit.any():
+    inside = (region > 0.5).astype(np.uint8)
+    column_rows = np.convolve(inside.sum(axis=0, dtype=np.float64), np.ones(5), mode="same")
+    if column_rows.max() <= 0:
         return math.nan
-    inside = inside[hit]
-    first = inside.argmax(axis=1)
-    last = inside.shape[1] - 1 - inside[:, ::-1].argmax(axis=1)
-    return float(np.percentile(last - first + 1, SILHOUETTE_PERCENTILE))
+    trunk = int(np.argmax(column_rows))
+    # A closing by a row of gap + 1 px fills every gap of up to gap px between person pixels.
+    gap = max(1, int(round(SILHOUETTE_GAP_PER_WIDTH * w)))
+    bridged = cv2.morphologyEx(inside, cv2.MORPH_CLOSE, np.ones((1, gap + 1), np.uint8)) > 0
+    through = bridged[:, trunk]
+    if not through.any():
+        return math.nan
+    runs, prob = bridged[through], np.pad(region[through], ((0, 0), (1, 1)))  # 0 beyond
+    first = trunk + 1 - _to_first_gap(runs[:, trunk::-1])
+    last = trunk - 1 + _to_first_gap(runs[:, trunk:])
+    # Each end's pixel, and the sub-pixel rest out to where the probability crosses 0.5
+    # (a hard mask: half a pixel): at 3.3 m a person is 56 px wide, 1 px 1.8 % of the range.
+    i = np.arange(len(runs))
+    rest_l = _rest_to_half(prob[i, first + 1], prob[i, first])
+    rest_r = _rest_to_half(prob[i, last + 1], prob[i, last + 2])
+    return float(np.percentile(last - first + rest_l + rest_r, SILHOUETTE_PERCENTILE))
+
+
+def _to_first_gap(runs: np.ndarray) -> np.ndarray:
+    """Per row, the index of the first False (the row's length if none)."""
+    gaps = ~runs
+    return np.where(gaps.any(axis=1), gaps.argmax(axis=1), runs.shape[1])
+
+
+def _rest_to_half(inner: np.ndarray, outer: np.ndarray) -> np.ndarray:
+    """How far (px, 0-1) past the pixel ``inner`` (> 0.5) the probability crosses 0.5
+    towards its neighbour ``outer``."""
+    return np.clip((inner - 0.5) / np.maximum(inner - outer, 1e-6), 0.0, 1.0)
+
+
+def body_rows_px(
+    points: dict[str, Keypoint], box_tlwh: tuple[float, float, float, float]
+) -> tuple[float | None, float | None]:
+    """The rows (frame px) the silhouette is measured between: the higher shoulder's and
+    KNEES_PER_TORSO torso lengths below the hips'; None for one not known (a landmark under
+    BODY_ROW_SCORE, shoulders not in the box's upper half or not above the hips)."""
+    _, y, _, h = box_tlwh
+    shoulders = (points["left_shoulder"], points["right_shoulder"])
+    hips = (points["left_hip"], points["right_hip"])
+    if min(p.score for p in shoulders) < BODY_ROW_SCORE:
+        return None, None
+    top = min(p.y_px for p in shoulders)
+    if not y <= top <= y + h / 2.0:
+        return None, None
+    hip_row = sum(p.y_px for p in hips) / 2.0
+    if min(p.score for p in hips) < BODY_ROW_SCORE or hip_row <= top:
+        return top, None
+    return top, hip_row + KNEES_PER_TORSO * (hip_row - top)
 
 
 def _row_maxima(
@@ -329,6 +392,6 @@ class PoseLandmarker:
         return BodyKeypoints(
             points,
             flag,
-            silhouette_width_px(mask, to_frame, box_tlwh),
+            silhouette_width_px(mask, to_frame, box_tlwh, *body_rows_px(points, box_tlwh)),
             mask_feet_row_px(mask, to_frame, box_tlwh, frame_bgr.shape[0]),
         )
