@@ -48,7 +48,7 @@ def test_the_sweep_is_ranged_within_5_cm_a_distance_and_10_cm_a_frame(landmarker
     assert worst_mean <= 0.05 and worst_frame <= 0.10 and relative <= 0.015
 
 
-def test_between_network_frames_the_silhouette_holds_and_it_never_drops_below_min_keep():
+def test_between_network_frames_the_silhouette_carries_on_and_never_drops_below_min_keep():
     class Fixed:
         """A landmarker whose silhouette is always the same (or none), feet on row 400."""
 
@@ -63,8 +63,20 @@ def test_between_network_frames_the_silhouette_holds_and_it_never_drops_below_mi
     assert width.feet_row_px == 400.0
     assert width.width_px(None, (0, 0, 104, 200)) == pytest.approx(75.0)  # held, not the box
     assert width.feet_row_px is None  # the network did not run on this frame
+    # Two mask frames: between them the width follows their change (a walker coming
+    # nearer grows 3 px a frame here); a mask frame without a silhouette starts over.
+    width.landmarker = Fixed(66.0)
+    assert width.width_px(None, (0, 0, 104, 200)) == pytest.approx(82.5)  # 66 / 0.8
+    assert width.width_px(None, (0, 0, 104, 200)) == pytest.approx(82.5 + 3.75)
+    assert width.held
+    width.landmarker = Fixed(math.nan)
+    assert width.width_px(None, (0, 0, 104, 200)) == 104.0  # the box
+    assert width.width_px(None, (0, 0, 104, 200)) == 104.0  # and so between
+    width.landmarker = Fixed(66.0)
+    assert width.width_px(None, (0, 0, 104, 200)) == pytest.approx(82.5)
+    assert width.width_px(None, (0, 0, 104, 200)) == pytest.approx(82.5)  # one: held as is
     narrow = SilhouetteWidth(Fixed(20.0), 0.8)
-    assert narrow.width_px(None, (0, 0, 100, 200)) == pytest.approx(70.0)  # min_keep 0.7
+    assert narrow.width_px(None, (0, 0, 100, 200)) == pytest.approx(60.0)  # min_keep 0.6
     none = SilhouetteWidth(Fixed(math.nan), 0.8)
     assert none.width_px(None, (0, 0, 100, 200)) == 100.0
     assert none.last_reason == "box: no silhouette in the box"

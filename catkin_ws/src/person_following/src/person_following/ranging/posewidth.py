@@ -317,21 +317,24 @@ class SilhouetteWidth:
     """The target's silhouette width for Eq. 5: the pose network's person mask in her box
     (keypoints.silhouette_width_px) every ``every_n_frames`` frames, divided by the
     calibration's ``silhouette_per_box`` so that it is in the box widths Eq. 5 was
-    calibrated on. On the frames between, the last silhouette's width (the box's own
-    jitter, which the silhouette leaves out, would come back with a box-scaled one). It
+    calibrated on. On the frames between, the last two silhouettes' widths extrapolated (a
+    walker's silhouette held would lag her: walk_in_wide read 4-7 % too far at 2.2 m; the
+    box's own jitter, which the silhouette leaves out, would come back with a box-scaled one). It
     ranges by the body, not by the box's padding: on distance_sweep, 0.04 m worst mean
     error where the box gives 0.09 m (`make compare`, +silhouette).
 
     It errs near where it can: never less than ``min_keep`` x the box (a turned or
-    hunched body's narrow silhouette reads at most 1 / min_keep farther than the box).
+    hunched body's narrow silhouette reads at most 1 / min_keep farther than the box). Not
+    more than 0.6: a box takes in what stands beside the body (on walk_in_man SSDLite's box
+    is 1.6x the man's outline at 2-3 m: at 0.7 the box, not his body, ranged him, 15 % near).
     Where the network fails or finds no silhouette, the box width; ``last_reason`` says
     why. reset() on a new target.
 
     ``feet_row_px`` after each width_px: the mask's feet row in that frame
     (keypoints.mask_feet_row_px; inf: cut by the frame; nan: none found; None: the network
     did not run).
-    ``held``: that width is an earlier frame's silhouette (a walker's lags her by up to
-    ``every_n_frames`` - 1 frames: not one to learn her width from).
+    ``held``: that width is from earlier frames' silhouettes (extrapolated: not one to learn
+    her width from).
     """
 
     cue = "silhouette"  # the Person.range_cue of a distance from this width
@@ -341,7 +344,7 @@ class SilhouetteWidth:
         landmarker: PoseLandmarker,
         silhouette_per_box: float,
         every_n_frames: int = 1,
-        min_keep: float = 0.7,
+        min_keep: float = 0.6,
     ) -> None:
         checks.integer("every_n_frames", every_n_frames, 1, 100, PoseWidthError)
         checks.number(
@@ -356,6 +359,8 @@ class SilhouetteWidth:
 
     def reset(self) -> None:
         self._width_px = math.nan  # the last mask frame's silhouette, in box px
+        self._step_px = 0.0  # its change a frame (px), from the mask frame before
+        self._recent: deque[float] = deque(maxlen=2)  # the last mask frames' silhouettes
         self._frame = 0
         self.last_reason = ""
         self.feet_row_px: float | None = None
@@ -376,13 +381,22 @@ class SilhouetteWidth:
                 silhouette, reason = math.nan, f"box: keypoints failed: {exc}"
             if math.isfinite(silhouette) and silhouette > 0:
                 self._width_px = silhouette / self.silhouette_per_box
+                self._recent.append(self._width_px)
                 reason = "silhouette"
+            else:
+                self._recent.clear()
+            # Her width's change a frame, from the last two mask frames: a walker's held
+            # silhouette lags her (walk_in_wide: 4-7 % too far at 2.2 m, walking in).
+            self._step_px = 0.0
+            if len(self._recent) == 2:
+                self._step_px = (self._recent[1] - self._recent[0]) / self.every_n_frames
             self.last_reason = reason
-        self.held = self._frame % self.every_n_frames != 0 and math.isfinite(self._width_px)
+        since = self._frame % self.every_n_frames
+        self.held = since != 0 and math.isfinite(self._width_px)
         self._frame += 1
         if not math.isfinite(self._width_px):
             return box_w
-        return max(self._width_px, self.min_keep * box_w)
+        return max(self._width_px + since * self._step_px, self.min_keep * box_w)
 
 
 def width_source(target_width: TargetWidth | SilhouetteWidth | None) -> str:
