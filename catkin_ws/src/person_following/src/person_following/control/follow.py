@@ -41,7 +41,13 @@ import numpy as np
 
 from person_following.boxes import BOTTOM_CUT_PX, EDGE_MARGIN_PX, cut_by_side
 from person_following.ranging.distance import Calibration
-from person_following.ranging.learned import CALIBRATION_WIDTH, GROUND, POSE_HELD, Range
+from person_following.ranging.learned import (
+    CALIBRATION_WIDTH,
+    GROUND,
+    LEARNED_WIDTH,
+    POSE_HELD,
+    Range,
+)
 from person_following.tracking.tracker import TrackingError
 
 # At a low frame rate (a busy machine) the window may hold too few samples for a slope;
@@ -132,6 +138,16 @@ class SpeedEstimator:
         self._samples.clear()
         self._travel_m = 0.0
         self.speed_mps = math.nan
+
+    def rescale(self, factor: float) -> None:
+        """Scale the samples' distances by ``factor`` (they were ranged by a width off by
+        it); the travel part is kept. The speed is the new samples' slope."""
+        travel = self._travel_m
+        self._samples = deque(
+            ((t, (x - travel) * factor + travel) for t, x in self._samples),
+            maxlen=self._samples.maxlen,
+        )
+        self.speed_mps = self._slope()
 
     def update(self, stamp_s: float, distance_m: float, robot_speed_mps: float) -> float:
         """Add the distance (m) seen at ``stamp_s`` (s) while the robot drives forward at
@@ -246,6 +262,17 @@ class DistanceFilter:
         self._agreed: deque[tuple[float, float, float]] = deque(maxlen=POSE_AGREED_FRAMES)
         self._pose_since_s = math.nan
         self.pose_held = False  # the last frame held her where she stood (a pose change)
+
+    def rescale(self, factor: float) -> None:
+        """Scale the distance history by ``factor``: what ranged it was off by that much."""
+        if not (math.isfinite(factor) and factor > 0):
+            return
+        self.speed.rescale(factor)
+        self.rate.rescale(factor)
+        self._lowpass_m *= factor
+        self._agreed = deque(
+            ((t, d * factor, rise) for t, d, rise in self._agreed), maxlen=self._agreed.maxlen
+        )
 
     def effective_width_px(
         self,
@@ -386,11 +413,17 @@ class DistanceFilter:
             w = pose_width_px
         width = max(self.effective_width_px((x, y, w, h), image_height_px, legs_cut), 1.0)
         self.width_used_px = width
+        earlier_cue = self.cue
         if range_fn is None:
             by_width_m, self.cue = self.calibration.distance_m(width), CALIBRATION_WIDTH
         else:
             ranged = range_fn(width)
             by_width_m, self.cue = ranged.distance_m, ranged.cue
+        if earlier_cue == CALIBRATION_WIDTH and self.cue in (GROUND, LEARNED_WIDTH):
+            # Her first range by her own feet or width after the calibrated person's width:
+            # the distances before were off by the ratio of the two widths, not where she
+            # was (the low-pass carried walk_far_narrow's 20 % into her first ground frames).
+            self.rescale(by_width_m / self.calibration.distance_m(width))
         by_width_m = self.pose_guard_m(
             box_tlwh, by_width_m, (image_width_px, image_height_px), stamp_s, self.cue == GROUND
         )
