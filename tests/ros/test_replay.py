@@ -14,6 +14,7 @@ import time
 
 import pytest
 import rospy
+import yaml
 from conftest import ROOT, wait_for
 from geometry_msgs.msg import PointStamped, TwistStamped
 from rostools import MegaSim, truth_by_stamp
@@ -224,7 +225,10 @@ def test_distance_sweep_by_her_silhouette_through_the_node(ros):
         "_pose_every_n_frames:=1",
         "_distance_time_constant_s:=0.0",
     )
-    assert "(width from her silhouette, silhouette_per_box 0.8209)" in ros.log(
+    shipped = yaml.safe_load(
+        (ROOT / "catkin_ws/src/person_following/config/calibration_ssdlite.yaml").read_text()
+    )["silhouette_per_box"]
+    assert f"(width from her silhouette, silhouette_per_box {shipped:.4f})" in ros.log(
         "people_and_distance"
     )
     # The lock takes ~1 s of her standing in the middle (lock_time_s) first.
