@@ -156,6 +156,8 @@ class Sim:
             except AssertionError:
                 if attempt == 2:
                     raise
+        # The firmware has the reply no earlier than this (a status line's time may lag it).
+        self.synced_s = self.now_s()
         self.send(encode_frame(protocol.TOPIC_TIME, encode_time(1_700_000_000, 0)))
         self.wait(lambda: self.frames_on(TOPIC_SPEED))
 
@@ -532,7 +534,11 @@ def test_time_requests_repeat_and_a_silent_host_stops_the_motors(sim: Sim) -> No
     print(f"{sim.now_s() - t0:.1f} s simulated in {time.monotonic() - wall_start:.1f} s wall")
     requests = len(sim.frames_on(protocol.TOPIC_TIME)) - requests_before
     assert requests == int(host_timeout_s // period_s)
-    driving = [s for s in sim.status_since(t0 + 1.0) if s["t_s"] < t0 + host_timeout_s - 0.1]
+    # The watchdog counts from the reply, which the simulation (several times real time) may
+    # have had up to ~0.1 s before t0, once the first speed message came back.
+    driving = [
+        s for s in sim.status_since(t0 + 1.0) if s["t_s"] < sim.synced_s + host_timeout_s - 0.1
+    ]
     assert driving and all(s["left"]["pwm"] > 0 for s in driving)
     after = sim.status_since(t0 + host_timeout_s + 0.1)
     assert after and all(s["left"]["pwm"] == 0 and s["right"]["pwm"] == 0 for s in after)
