@@ -317,11 +317,11 @@ class SilhouetteWidth:
     """The target's silhouette width for Eq. 5: the pose network's person mask in her box
     (keypoints.silhouette_width_px) every ``every_n_frames`` frames, divided by the
     calibration's ``silhouette_per_box`` so that it is in the box widths Eq. 5 was
-    calibrated on. On the frames between, the last two silhouettes' widths extrapolated (a
-    walker's silhouette held would lag her: walk_in_wide read 4-7 % too far at 2.2 m; the
-    box's own jitter, which the silhouette leaves out, would come back with a box-scaled one). It
-    ranges by the body, not by the box's padding: on distance_sweep, 0.04 m worst mean
-    error where the box gives 0.09 m (`make compare`, +silhouette).
+    calibrated on. On the frames between, the last silhouette carried on at its change a
+    frame from the mask frame before (held, a walker's lagged her: walk_in_wide read 4-7 %
+    too far at 2.2 m; scaled by the box, the box's own jitter, which the silhouette leaves
+    out, would come back). It ranges by the body, not by the box's padding: on
+    distance_sweep, 0.04 m worst mean error where the box gives 0.09 m (`make compare`).
 
     It errs near where it can: never less than ``min_keep`` x the box (a turned or
     hunched body's narrow silhouette reads at most 1 / min_keep farther than the box). Not
