@@ -167,17 +167,10 @@ def silhouette_width_px(
     its bottom); per row, the run of person pixels through the trunk's column (the one most
     rows are person in), gaps of up to SILHOUETTE_GAP_PER_WIDTH of the box's width bridged,
     its ends sub-pixel; the SILHOUETTE_PERCENTILE-th of those runs. nan if no row has one."""
-    x, y, w, h = box_tlwh
-    side = SILHOUETTE_SIDE_MARGIN * w
-    left = int(x - side)
+    _, y, w, h = box_tlwh
     top = int(y) if from_row_px is None else int(max(y, min(from_row_px, y + h - 1)))
     bottom = y + h if to_row_px is None else max(top + 1.0, min(to_row_px, y + h))
-    size = (max(1, int(math.ceil(w + 2 * side))), max(1, int(math.ceil(bottom)) - top))
-    to_region = to_frame - np.array([[0.0, 0.0, left], [0.0, 0.0, top]])
-    region = cv2.warpAffine(
-        mask, to_region, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-        borderValue=0.0,
-    )  # fmt: skip
+    region = _box_region(mask, to_frame, box_tlwh, top, max(1, int(math.ceil(bottom)) - top))
     inside = (region > 0.5).astype(np.uint8)
     column_rows = np.convolve(inside.sum(axis=0, dtype=np.float64), np.ones(5), mode="same")
     if column_rows.max() <= 0:
@@ -195,8 +188,8 @@ def silhouette_width_px(
     # Each end's pixel, and the sub-pixel rest out to where the probability crosses 0.5
     # (a hard mask: half a pixel): at 3.3 m a person is 56 px wide, 1 px 1.8 % of the range.
     i = np.arange(len(runs))
-    rest_l = _rest_to_half(prob[i, first + 1], prob[i, first])
-    rest_r = _rest_to_half(prob[i, last + 1], prob[i, last + 2])
+    rest_l = _crossing(prob[i, first + 1], prob[i, first])
+    rest_r = _crossing(prob[i, last + 1], prob[i, last + 2])
     return float(np.percentile(last - first + rest_l + rest_r, SILHOUETTE_PERCENTILE))
 
 
@@ -204,12 +197,6 @@ def _to_first_gap(runs: np.ndarray) -> np.ndarray:
     """Per row, the index of the first False (the row's length if none)."""
     gaps = ~runs
     return np.where(gaps.any(axis=1), gaps.argmax(axis=1), runs.shape[1])
-
-
-def _rest_to_half(inner: np.ndarray, outer: np.ndarray) -> np.ndarray:
-    """How far (px, 0-1) past the pixel ``inner`` (> 0.5) the probability crosses 0.5
-    towards its neighbour ``outer``."""
-    return np.clip((inner - 0.5) / np.maximum(inner - outer, 1e-6), 0.0, 1.0)
 
 
 def body_rows_px(
@@ -232,15 +219,16 @@ def body_rows_px(
     return top, hip_row + KNEES_PER_TORSO * (hip_row - top)
 
 
-def _row_maxima(
+def _box_region(
     mask: np.ndarray,
     to_frame: np.ndarray,
     box_tlwh: tuple[float, float, float, float],
     top: int,
     rows: int,
 ) -> np.ndarray:
-    """Per frame row ``top`` .. ``top + rows - 1``: the mask's highest person probability
-    over the box's columns widened by SILHOUETTE_SIDE_MARGIN (bilinear)."""
+    """The crop's mask warped (bilinear: an edge falls between mask pixels) onto frame rows
+    ``top`` .. ``top + rows - 1`` over the box's columns widened by SILHOUETTE_SIDE_MARGIN
+    either side; 0 outside the crop."""
     x, _, w, _ = box_tlwh
     left = int(x - SILHOUETTE_SIDE_MARGIN * w)
     size = (max(1, int(math.ceil(w * (1.0 + 2 * SILHOUETTE_SIDE_MARGIN)))), rows)
@@ -249,14 +237,13 @@ def _row_maxima(
     return cv2.warpAffine(
         mask, to_region, size, flags=cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_CONSTANT, borderValue=0.0,
-    ).max(axis=1)  # fmt: skip
+    )  # fmt: skip
 
 
-def _crossing(prob: np.ndarray, inside: int, outside: int) -> float:
-    """Where ``prob`` crosses 0.5 between row ``inside`` (> 0.5) and its neighbour
-    ``outside`` (px from row ``inside``'s centre, towards ``outside``)."""
-    frac = (prob[inside] - 0.5) / max(prob[inside] - prob[outside], 1e-6)
-    return min(max(float(frac), 0.0), 1.0)
+def _crossing(inner: np.ndarray | float, outer: np.ndarray | float) -> np.ndarray:
+    """How far (px, 0-1) from the centre of a pixel of probability ``inner`` (> 0.5)
+    towards its neighbour of ``outer`` the probability, linear between them, crosses 0.5."""
+    return np.clip((inner - 0.5) / np.maximum(inner - outer, 1e-6), 0.0, 1.0)
 
 
 def mask_feet_row_px(
@@ -278,7 +265,7 @@ def mask_feet_row_px(
     rows = int(math.floor(bottom)) - top
     if rows < 2:
         return math.nan
-    prob = _row_maxima(mask, to_frame, box_tlwh, top, rows)
+    prob = _box_region(mask, to_frame, box_tlwh, top, rows).max(axis=1)
     hit = np.nonzero(prob > 0.5)[0]
     if len(hit) == 0:
         return math.nan
@@ -287,7 +274,7 @@ def mask_feet_row_px(
         # The person goes on below what may be searched: the frame's bottom, or the box's.
         return math.inf if bottom >= frame_height_px else math.nan
     # + 0.5 px from a pixel's centre to its bottom edge (a box's y + h).
-    row = top + last + 0.5 + _crossing(prob, last, last + 1)
+    row = top + last + 0.5 + float(_crossing(prob[last], prob[last + 1]))
     if row < y + h - reach:
         return math.nan  # the mask ends far above the box's bottom: not the feet
     if row > frame_height_px - CUT_MARGIN_PX:
