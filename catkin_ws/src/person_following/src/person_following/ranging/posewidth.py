@@ -358,9 +358,8 @@ class SilhouetteWidth:
         self.reset()
 
     def reset(self) -> None:
-        self._width_px = math.nan  # the last mask frame's silhouette, in box px
-        self._step_px = 0.0  # its change a frame (px), from the mask frame before
-        self._recent: deque[float] = deque(maxlen=2)  # the last mask frames' silhouettes
+        # The last two mask frames' silhouettes (box px); none since a frame without one.
+        self._recent: deque[float] = deque(maxlen=2)
         self._frame = 0
         self.last_reason = ""
         self.feet_row_px: float | None = None
@@ -371,7 +370,7 @@ class SilhouetteWidth:
         box_w = float(box_tlwh[2])
         self.feet_row_px = None
         if self._frame % self.every_n_frames == 0:
-            self._width_px = self.feet_row_px = math.nan
+            self.feet_row_px = math.nan
             try:
                 keypoints = self.landmarker.keypoints(frame_bgr, box_tlwh)
                 silhouette = keypoints.silhouette_width_px
@@ -380,23 +379,22 @@ class SilhouetteWidth:
             except DetectorError as exc:
                 silhouette, reason = math.nan, f"box: keypoints failed: {exc}"
             if math.isfinite(silhouette) and silhouette > 0:
-                self._width_px = silhouette / self.silhouette_per_box
-                self._recent.append(self._width_px)
+                self._recent.append(silhouette / self.silhouette_per_box)
                 reason = "silhouette"
             else:
                 self._recent.clear()
-            # Her width's change a frame, from the last two mask frames: a walker's held
-            # silhouette lags her (walk_in_wide: 4-7 % too far at 2.2 m, walking in).
-            self._step_px = 0.0
-            if len(self._recent) == 2:
-                self._step_px = (self._recent[1] - self._recent[0]) / self.every_n_frames
             self.last_reason = reason
         since = self._frame % self.every_n_frames
-        self.held = since != 0 and math.isfinite(self._width_px)
+        self.held = since != 0 and bool(self._recent)
         self._frame += 1
-        if not math.isfinite(self._width_px):
+        if not self._recent:
             return box_w
-        return max(self._width_px + since * self._step_px, self.min_keep * box_w)
+        width = self._recent[-1]
+        if since and len(self._recent) == 2:
+            # Her width's change a frame, from the last two mask frames: a walker's held
+            # silhouette lags her (walk_in_wide: 4-7 % too far at 2.2 m, walking in).
+            width += since * (self._recent[1] - self._recent[0]) / self.every_n_frames
+        return max(width, self.min_keep * box_w)
 
 
 def width_source(target_width: TargetWidth | SilhouetteWidth | None) -> str:
