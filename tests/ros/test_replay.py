@@ -14,9 +14,9 @@ import time
 
 import pytest
 import rospy
-import yaml
 from conftest import ROOT, wait_for
 from geometry_msgs.msg import PointStamped, TwistStamped
+from person_following import params
 from rostools import MegaSim, truth_by_stamp
 
 pytestmark = pytest.mark.ros
@@ -225,9 +225,7 @@ def test_distance_sweep_by_her_silhouette_through_the_node(ros):
         "_pose_every_n_frames:=1",
         "_distance_time_constant_s:=0.0",
     )
-    shipped = yaml.safe_load(
-        (ROOT / "catkin_ws/src/person_following/config/calibration_ssdlite.yaml").read_text()
-    )["silhouette_per_box"]
+    shipped = params.calibration(params.resolve({})).silhouette_per_box  # the default's
     assert f"(width from her silhouette, silhouette_per_box {shipped:.4f})" in ros.log(
         "people_and_distance"
     )
