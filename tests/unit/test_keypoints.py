@@ -150,6 +150,8 @@ def test_the_body_rows_are_the_shoulders_to_one_torso_below_the_hips_when_confid
     assert body_rows_px(points(150.0, 250.0, score=0.3), box) == (None, None)
     assert body_rows_px(points(300.0, 350.0), box) == (None, None)  # shoulders in the lower half
     assert body_rows_px(points(150.0, 120.0), box) == (150.0, None)  # hips above: failed
+    assert body_rows_px(points(150.0, float("nan")), box) == (150.0, None)
+    assert body_rows_px(points(float("nan"), 250.0), box) == (None, None)
 
 
 def test_the_woman_standing_has_a_silhouette_inside_her_box(landmarker):

@@ -214,7 +214,7 @@ def body_rows_px(
     if not y <= top <= y + h / 2.0:
         return None, None
     hip_row = sum(p.y_px for p in hips) / 2.0
-    if min(p.score for p in hips) < BODY_ROW_SCORE or hip_row <= top:
+    if min(p.score for p in hips) < BODY_ROW_SCORE or not hip_row > top:  # nan: not known
         return top, None
     return top, hip_row + KNEES_PER_TORSO * (hip_row - top)
 
