@@ -253,6 +253,21 @@ def test_the_zoom_square_is_around_the_candidate_and_inside_the_frame():
     assert zoom_square((0, 0, 640, 480), 480, 640) == (80, 0, 480)  # at most the frame, centred
 
 
+def test_the_crop_beside_a_found_person_is_narrow_and_inside_the_frame():
+    """The look at a weak box overlapping a found one: twice its width, 1.5x its height,
+    around it and inside the frame; what touches its inner sides was cut by it."""
+    from person_following.detection.ssdlite import _cut_by_crop, beside_crop
+
+    assert beside_crop((300, 197, 82, 279), 480, 640) == (259, 62, 164, 418)
+    assert beside_crop((600, 300, 60, 200), 480, 640) == (520, 180, 120, 300)  # kept inside
+    assert beside_crop((0, 0, 640, 480), 480, 640) == (0, 0, 640, 480)  # at most the frame
+    crop = (259, 62, 164, 418)
+    assert _cut_by_crop((259, 150, 60, 300), crop, 640)  # the nearer person, cut on the left
+    assert _cut_by_crop((380, 150, 43, 300), crop, 640)  # ... on the right
+    assert not _cut_by_crop((300, 197, 82, 279), crop, 640)  # the one looked at
+    assert not _cut_by_crop((0, 150, 60, 300), (0, 0, 164, 480), 640)  # the frame's own side
+
+
 def test_the_zoom_rescores_a_weak_box_and_adds_no_other():
     """A frame where the whole frame's pass scores man_grey below the threshold: with the
     zoom he is found, once, and everyone found without it is still found as before."""
@@ -340,16 +355,23 @@ def test_the_zoom_does_not_box_again_someone_the_whole_frame_found():
 
 def test_someone_half_behind_a_nearer_person_is_no_part_of_her():
     """bags/partly_hidden.bag: woman_blue walks in from 5 m behind woman_red, who stands at
-    1.7 m and hides 25-50 % of her. The zoom finds her, but 60-63 % of her box lies inside
-    woman_red's; she sticks out beside it, so she is somebody, not a part of woman_red
-    (before: found in 3 of the 66 frames she is >= 60 % visible in; now 51)."""
+    1.7 m and hides 25-50 % of her. Where she is nearer, the whole frame draws one box over
+    both (woman_red's, 80 % of woman_blue's inside it), scores her own 0.01-0.08, and the
+    square around it 0.26-0.46: the crop beside woman_red's box, which leaves woman_red
+    mostly out, finds her at 0.9 and more. She sticks out of woman_red's box, so she is
+    somebody, not a part of her (found in 3 of the 66 frames she is >= 60 % visible in
+    with the square alone and the part rule; 51 with the square alone; now all 66)."""
     from person_following.boxes import iou_tlwh
-    from person_following.detection.ssdlite import _part_of
+    from person_following.detection.ssdlite import _part_of, _sticks_out
     from person_following.io.bagio import read_frames
 
     red = (205.0, 180.0, 140.0, 300.0)
     assert not _part_of((299.0, 210.0, 67.0, 219.0), red)  # beside her, 63 % inside
     assert _part_of((215.0, 190.0, 120.0, 140.0), red)  # her upper body
+    merged = (203.0, 178.0, 163.0, 300.0)  # woman_red's box, drawn over both
+    blue = (300.0, 197.0, 82.0, 279.0)
+    assert _part_of(blue, merged) and _sticks_out(blue, merged)
+    assert not _sticks_out((215.0, 190.0, 120.0, 140.0), red)
     zoom = make_detector(
         DetectorConfig(
             detector="ssdlite",
@@ -367,4 +389,4 @@ def test_someone_half_behind_a_nearer_person_is_no_part_of_her():
         if blue["visible"] >= 0.6:
             seen += 1
             found += any(iou_tlwh(b, blue["box_tlwh"]) >= 0.3 for b in boxes)
-    assert seen == 66 and found >= 45 and strangers == 0, (found, strangers)
+    assert seen == 66 and found == 66 and strangers == 0, (found, strangers)

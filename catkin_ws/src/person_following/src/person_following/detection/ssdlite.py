@@ -13,7 +13,8 @@ run by onnxruntime. What the graph did around the network is done here:
 Beyond the graph, a second pass (~second_pass) that only adds, or rescores, people the
 whole-frame pass misses: "zoom" (the default), the best box too weak to start a track,
 standing and clear of the others, looked at again in a square around it at twice the
-pixels or more, and in the next frame again where it found someone so; "tiles", the
+pixels or more, or, where it overlaps a found person's box, in a narrow crop that leaves
+that person mostly out, and in the next frame again where it found someone so; "tiles", the
 frame's two overlapping halves in grey-scale, in the same batch; "grey", the whole frame
 in grey-scale, in the same batch; "none".
 """
@@ -27,7 +28,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..boxes import cut_by_side, inside_fraction_tlwh, iou_tlwh
+from ..boxes import cut_by_side, inside_fraction_tlwh, intersection_tlwh, iou_tlwh
 from .base import (
     Detection,
     DetectorConfig,
@@ -89,6 +90,15 @@ ZOOM_MATCH_IOU = 0.3  # a zoomed box this much on the candidate is the candidate
 ZOOM_LOOKS = 2  # squares looked at again in a frame, at most (one batch)
 ZOOM_SECOND_MIN = 0.1  # a new candidate's score to take a square beside a remembered
 # person's: the bags' background boxes score 0.03-0.06, the far people they hide 0.1-0.4
+# A weak box that overlaps a found person's box may be someone half behind that person,
+# whose box the network drew over both (bags/partly_hidden.bag: the woman behind scores
+# 0.01-0.08 in the whole frame, 0.26-0.46 in the square, 0.9 and more in the narrow crop):
+BESIDE_FLOOR = 0.01  # such a box down to this score is a candidate
+BESIDE_SIDE = 0.5  # its look: its columns and this much of its width on each side, and ...
+BESIDE_ROWS = 1.5  # ... this much of its height, stretched to 300x300 as the whole frame is
+BESIDE_IOU = 0.5  # what it finds there is somebody new if it overlaps each found box less
+BESIDE_STICKS_OUT = 0.05  # than this, and sticks out of its columns by this much of its
+# width (or is no part of it): the found box is too wide by the person it swallowed
 TILE_FRACTION = 0.55  # each tile's width, of the frame's: 352 of 640 px, 64 px shared mid-frame
 EDGE_PX = 3  # a box this near an image's side is a person that side cuts
 CONTAINED = 0.6  # a second-pass box this much inside a found one, and ...
@@ -134,6 +144,37 @@ def zoom_square(box: tuple, frame_h: int, frame_w: int) -> tuple[int, int, int]:
     return x0, y0, side
 
 
+def beside_crop(box: tuple, frame_h: int, frame_w: int) -> tuple[int, int, int, int]:
+    """(x0, y0, width, height) of the crop that looks at ``box`` beside a found person:
+    its columns widened by BESIDE_SIDE of its width each side, BESIDE_ROWS of its height,
+    around it and inside the frame."""
+    _, _, w, h = box
+    crop_w = min(round(w * (1 + 2 * BESIDE_SIDE)), frame_w)
+    crop_h = min(round(BESIDE_ROWS * h), frame_h)
+    x0 = round(min(max(box[0] + w / 2 - crop_w / 2, 0), frame_w - crop_w))
+    y0 = round(min(max(box[1] + h / 2 - crop_h / 2, 0), frame_h - crop_h))
+    return x0, y0, crop_w, crop_h
+
+
+def _overlaps_any(box: tuple, found: list[Detection]) -> bool:
+    return any(intersection_tlwh(box, d.box_tlwh) > 0 for d in found)
+
+
+def _sticks_out(box: tuple, of: tuple) -> bool:
+    """Whether BESIDE_STICKS_OUT of ``box``'s width or more lies outside ``of``'s columns."""
+    columns = max(0, min(box[0] + box[2], of[0] + of[2]) - max(box[0], of[0]))
+    return box[2] - columns >= BESIDE_STICKS_OUT * box[2]
+
+
+def _cut_by_crop(box: tuple, crop: tuple, frame_w: int) -> bool:
+    """Whether ``box`` touches a side of ``crop`` (x0, y0, w, h) inside the frame: the
+    crop cut a person there, such as the nearer one it leaves out."""
+    x0, _, crop_w, _ = crop
+    return (x0 > 0 and box[0] <= x0 + EDGE_PX) or (
+        x0 + crop_w < frame_w and box[0] + box[2] >= x0 + crop_w - EDGE_PX
+    )
+
+
 def _part_of(box: tuple, of: tuple) -> bool:
     """Whether ``box`` looks like a part of the person in ``of`` (CONTAINED, PART_COLUMNS)."""
     if inside_fraction_tlwh(box, of) < CONTAINED:
@@ -161,8 +202,9 @@ class SsdLite:
         self._anchors = anchors_cyxhw()
         # score = sigmoid(logit) > confidence  <=>  logit > logit(confidence)
         self._logit_min = score_logit(self.cfg.confidence)
-        self._zoom_logit_min = score_logit(min(ZOOM_FLOOR, self.cfg.confidence))
-        self._zoom_found: list[tuple] = []  # the boxes the zoom found in the last frame
+        self._zoom_logit_min = score_logit(min(BESIDE_FLOOR, ZOOM_FLOOR, self.cfg.confidence))
+        # the boxes the zoom found in the last frame, and whether beside a strong one
+        self._zoom_found: list[tuple[tuple, bool]] = []
 
     @property
     def backend(self) -> str:
@@ -225,57 +267,74 @@ class SsdLite:
         return sorted_by_score(found)
 
     def _zoomed(self, frame_bgr: np.ndarray) -> list[Detection]:
-        """The whole frame's boxes, and a second look, in a square at twice the pixels or
-        more, at (one batch of at most ZOOM_LOOKS):
+        """The whole frame's boxes, and a second look (one batch of at most ZOOM_LOOKS) at:
           * the people the zoom found in the last frame, where they were, unless the whole
             frame now finds them: a far person scores 0.03 or less there in some frames,
             too little to be a candidate again;
           * the best box too weak to start a track, standing (its bottom in the frame's
-            lower half) and clear of the strong ones and of those; beside a remembered
-            person only if it scores ZOOM_SECOND_MIN or more.
-        A box is rescored by what the network sees in its square, and remembered."""
+            lower half, taller than wide) and clear of the strong ones and of those; beside
+            a remembered person only if it scores ZOOM_SECOND_MIN or more.
+        A box apart from the strong ones is looked at in a square at twice the pixels or
+        more; one that overlaps a strong box (down to BESIDE_FLOOR, sticking out of it) in
+        a crop that leaves that box's person mostly out (beside_crop). A box is rescored by
+        what the network sees there, and remembered."""
         frame_h, frame_w = frame_bgr.shape[:2]
         ((codes, logits),) = self.heads([frame_bgr])
         boxes = self._decode(codes, logits, (frame_h, frame_w), logit_min=self._zoom_logit_min)
         kept = [d for d in boxes if d.score >= self.cfg.confidence]
         strong = [d for d in boxes if d.score >= self._strong]
         weak = [d for d in boxes if d.score < self._strong]
-        looks: list[tuple[tuple, Detection | None]] = []  # (box, the whole frame's on it)
-        for box in self._zoom_found:
+        looks: list[tuple[tuple, Detection | None, bool]] = []  # (box, the frame's on it, beside)
+        for box, beside in self._zoom_found:
             if all(iou_tlwh(box, d.box_tlwh) < self.cfg.nms for d in strong):
                 on_it = max(
                     (d for d in weak if iou_tlwh(d.box_tlwh, box) >= ZOOM_MATCH_IOU),
                     key=lambda d: d.score,
                     default=None,
                 )
-                looks.append((box if on_it is None else on_it.box_tlwh, on_it))
-        candidate = max(
-            (
-                d
-                for d in weak
-                if d.box_tlwh[1] + d.box_tlwh[3] >= ZOOM_FEET_BELOW * frame_h
-                and self._clear(d, strong)
-                and all(iou_tlwh(d.box_tlwh, box) < ZOOM_MATCH_IOU for box, _ in looks)
-            ),
-            key=lambda d: d.score,
-            default=None,
-        )
-        if candidate is not None and (not looks or candidate.score >= ZOOM_SECOND_MIN):
-            looks.append((candidate.box_tlwh, candidate))
+                if on_it is not None:
+                    box, beside = on_it.box_tlwh, _overlaps_any(on_it.box_tlwh, strong)
+                looks.append((box, on_it, beside))
+        candidates = []
+        for d in weak:
+            x, y, w, h = d.box_tlwh
+            if y + h < ZOOM_FEET_BELOW * frame_h or h < w:
+                continue
+            if any(iou_tlwh(d.box_tlwh, box) >= ZOOM_MATCH_IOU for box, _, _ in looks):
+                continue
+            beside = _overlaps_any(d.box_tlwh, strong)
+            if (
+                self._clear(d, strong, beside)
+                if beside
+                else (d.score >= ZOOM_FLOOR and self._clear(d, strong))
+            ):
+                candidates.append((d, beside))
+        if candidates:
+            candidate, beside = max(candidates, key=lambda c: c[0].score)
+            if not looks or candidate.score >= ZOOM_SECOND_MIN:
+                looks.append((candidate.box_tlwh, candidate, beside))
         looks = looks[:ZOOM_LOOKS]
         self._zoom_found = []
         if not looks:
             return kept
-        squares = [zoom_square(box, frame_h, frame_w) for box, _ in looks]
-        crops = [np.ascontiguousarray(frame_bgr[y : y + s, x : x + s]) for x, y, s in squares]
-        found, added = list(kept), []
-        for (box, on_it), (x0, y0, side), (codes, logits) in zip(
-            looks, squares, self.heads(crops), strict=True
+        crops = []
+        for box, _, beside in looks:
+            if beside:
+                crops.append(beside_crop(box, frame_h, frame_w))
+            else:
+                x0, y0, side = zoom_square(box, frame_h, frame_w)
+                crops.append((x0, y0, side, side))
+        images = [np.ascontiguousarray(frame_bgr[y : y + h, x : x + w]) for x, y, w, h in crops]
+        found: list[Detection] = list(kept)
+        added: list[tuple[Detection, bool]] = []
+        for (box, on_it, beside), crop, (codes, logits) in zip(
+            looks, crops, self.heads(images), strict=True
         ):
+            x0, y0, crop_w, crop_h = crop
             rescored = max(
                 (
                     d
-                    for d in self._decode(codes, logits, (side, side), (x0, y0))
+                    for d in self._decode(codes, logits, (crop_h, crop_w), (x0, y0))
                     if iou_tlwh(d.box_tlwh, box) >= ZOOM_MATCH_IOU
                 ),
                 key=lambda d: d.score,
@@ -283,24 +342,38 @@ class SsdLite:
             )
             if rescored is None or (on_it is not None and rescored.score <= on_it.score):
                 continue
-            others = [d for d in found if d is not on_it]
-            # Two squares may see one person, and a square round a weak box beside someone
+            others = [d for d in found if d is not on_it] + [d for d, _ in added]
+            # Two looks may see one person, and a square round a weak box beside someone
             # the whole frame found may find that person again: then it is nobody new (a
             # woman 1.1 m ahead got a second, overlapping box, that the look-alike rule
             # took for her twin: the robot stood still, "ambiguous").
-            if self._clear(rescored, added + others):
-                found = others
-                added.append(rescored)
+            if self._clear(rescored, others) or (
+                beside
+                and not _cut_by_crop(rescored.box_tlwh, crop, frame_w)
+                and self._clear(rescored, others, beside=True)
+            ):
+                found = [d for d in found if d is not on_it]
+                added.append((rescored, beside))
         # Not remembered: someone cut by the frame's side, stepping in or out of view (a
         # square can't centre on them, and the safety check takes a cut box's person to
         # step into the path: the follower stopped for a bystander 5 m off at the side).
         self._zoom_found = [
-            d.box_tlwh for d in added if not cut_by_side(d.box_tlwh, frame_w, EDGE_PX)
+            (d.box_tlwh, beside)
+            for d, beside in added
+            if not cut_by_side(d.box_tlwh, frame_w, EDGE_PX)
         ]
-        return found + added
+        return found + [d for d, _ in added]
 
-    def _clear(self, d: Detection, found: list[Detection]) -> bool:
-        """Whether ``d`` is nobody in ``found`` (nor a part of one of them)."""
+    def _clear(self, d: Detection, found: list[Detection], beside: bool = False) -> bool:
+        """Whether ``d`` is nobody in ``found`` (nor a part of one of them). ``beside``: ``d``
+        was looked at beside them, where a found box may have swallowed it (BESIDE_IOU,
+        BESIDE_STICKS_OUT)."""
+        if beside:
+            return all(
+                iou_tlwh(d.box_tlwh, c.box_tlwh) < BESIDE_IOU
+                and (_sticks_out(d.box_tlwh, c.box_tlwh) or not _part_of(d.box_tlwh, c.box_tlwh))
+                for c in found
+            )
         return all(
             iou_tlwh(d.box_tlwh, c.box_tlwh) < self.cfg.nms and not _part_of(d.box_tlwh, c.box_tlwh)
             for c in found
