@@ -84,6 +84,48 @@ def test_a_side_cut_box_without_a_learned_head_row_reads_eq5():
     assert len(f._head_rows) == 0
 
 
+def test_a_side_hidden_from_the_start_reads_no_farther_than_a_short_person():
+    """With the lens' height known, a box a nearer person's hides a side of from the start
+    is ranged no farther than her head row says for a person safety_person_height_m tall:
+    nearer, never farther. The image's side, from the start, still reads Eq. 5."""
+    cfg = DistanceFilterConfig(time_constant_s=0.0, camera_height_m=1.4, person_height_m=1.55)
+    x, y, w, h = near_box_at(1.5)  # her head 0.3 m above the lens: 1.7 m tall
+    half = (x + w / 2, y, w / 2, h)
+    nearer = [(x - 100.0, y - 40.0, 100.0 + w / 2 + 5.0, 480.0 - y + 40.0)]
+    f = DistanceFilter(CAL, cfg)
+    assert f.update(half, H, 0.0, 640, others_tlwh=nearer) == pytest.approx(1.5 * 0.15 / 0.3)
+    half_out = near_box_at(1.5, left_px=-75.0)
+    assert DistanceFilter(CAL, cfg).update(half_out, H, 0.0, 640) == pytest.approx(3.0)
+    # a lens as high as the person: no bound, Eq. 5
+    level = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0, camera_height_m=1.6))
+    assert level.update(half, H, 0.0, 640, others_tlwh=nearer) == pytest.approx(3.0)
+    with pytest.raises(TrackingError, match="camera_height_m must be >= 0"):
+        DistanceFilterConfig(camera_height_m=-1.0)
+
+
+def test_a_side_a_nearer_person_hides_is_cut_like_the_image_side():
+    """bags/partly_hidden.bag: a nearer person's box (ending lower, taller) covers her left
+    edge: her box is a part of her width, as if the image cut it there; a farther person's
+    box, or one beside hers, does not cut it."""
+    from person_following.boxes import side_hidden
+
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    for k in range(10):
+        assert f.update(near_box_at(2.0), H, k * 0.1, image_width_px=640) == pytest.approx(2.0)
+    x, y, w, h = near_box_at(2.0)
+    part = (x + w / 2, y, w / 2, h)  # her left half behind someone nearer
+    nearer = (x - 100.0, y - 40.0, 100.0 + w / 2 + 5.0, 480.0 - y + 40.0)
+    farther = (x - 60.0, y + 20.0, 60.0 + w / 2 + 5.0, 100.0)
+    assert side_hidden(part, [nearer]) and not side_hidden(part, [farther])
+    assert not side_hidden(part, [(x - 100.0, y - 40.0, 100.0, 480.0 - y + 40.0)])  # beside
+    assert not side_hidden(part, [])
+    assert CAL.distance_m(part[2]) == pytest.approx(4.0)  # what Eq. 5 alone says
+    got = f.update(part, H, 1.0, image_width_px=640, others_tlwh=[farther])
+    assert got == pytest.approx(4.0)  # a farther box hides nothing of hers
+    got = f.update(part, H, 1.1, image_width_px=640, others_tlwh=[nearer])
+    assert got == pytest.approx(2.0, rel=0.01)  # her head row, learned while whole
+
+
 def test_the_head_row_never_makes_her_farther():
     f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
     for k in range(10):

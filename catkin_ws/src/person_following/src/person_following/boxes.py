@@ -66,6 +66,21 @@ def cut_by_side(box_tlwh: tuple | list, image_width_px: float, margin_px: float)
     return x <= margin_px or x + w >= image_width_px - margin_px
 
 
+def side_hidden(
+    box_tlwh: tuple | list, others_tlwh: list, margin_px: float = EDGE_MARGIN_PX
+) -> bool:
+    """Whether a nearer person's box (ending as low or lower, and taller) covers this box's
+    left or right edge by more than ``margin_px``: the person goes on behind them, and the
+    box's width is a part of theirs (bags/partly_hidden.bag: read 55 % too far by it)."""
+    x, y, w, h = box_tlwh
+    for ox, oy, ow, oh in others_tlwh:
+        if oy + oh < y + h or oh <= h or oy >= y + h:
+            continue  # farther away (ends higher, or no taller), or wholly below
+        if ox < x < ox + ow - margin_px or ox + margin_px < x + w < ox + ow:
+            return True
+    return False
+
+
 def iou_matrix(boxes_a_tlwh: np.ndarray, boxes_b_tlwh: np.ndarray) -> np.ndarray:
     """(N, M) intersection over union of (N, 4) and (M, 4) tlwh boxes; (N, M) zeros if empty."""
     a = tlwh_to_tlbr(boxes_a_tlwh)

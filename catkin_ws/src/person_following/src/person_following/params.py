@@ -263,6 +263,8 @@ def tracking_config(p: dict[str, Any]) -> TrackingConfig:
             distance=DistanceFilterConfig(
                 time_constant_s=p["distance_time_constant_s"],
                 speed_window_s=p["target_speed_window_s"],
+                camera_height_m=p["camera_height_m"],
+                person_height_m=p["safety_person_height_m"],
             ),
             search=SearchConfig(turn_rps=p["search_turn_rps"], turn_time_s=p["search_time_s"]),
             lock_min_distance_m=p["lock_min_distance_m"],

@@ -388,6 +388,7 @@ class Pipeline:
                     pose_w,
                     range_fn,
                     legs_cut=feet is CUT,
+                    others_tlwh=others,
                 )
                 target = self._person(t.detection, d, width_px, t.track_id, self.distance.cue)
                 people.append(target)

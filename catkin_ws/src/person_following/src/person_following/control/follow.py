@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from person_following.boxes import BOTTOM_CUT_PX, EDGE_MARGIN_PX, cut_by_side
+from person_following.boxes import BOTTOM_CUT_PX, EDGE_MARGIN_PX, cut_by_side, side_hidden
 from person_following.ranging.distance import Calibration
 from person_following.ranging.learned import (
     CALIBRATION_WIDTH,
@@ -77,6 +77,10 @@ class DistanceFilterConfig:
         (pose_guard_m).
     min_pose_rise_px: the head row guards against a pose only this many rows or more above
         the horizon (a box top jitters by 2-4 px: 5 % of 60 px).
+    camera_height_m, person_height_m: before her head row is learned, a box a nearer
+        person's hides a side of is ranged no farther than her head row says for a person
+        this tall, seen by a lens this high (the safety check's; 0 = no such bound). A
+        taller person reads nearer.
     """
 
     time_constant_s: float = 0.3
@@ -94,6 +98,8 @@ class DistanceFilterConfig:
     head_still: float = 0.04
     max_pose_hold_s: float = 3.0
     min_pose_rise_px: float = 60.0
+    camera_height_m: float = 0.0
+    person_height_m: float = 1.55
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.time_constant_s) and self.time_constant_s >= 0):
@@ -115,6 +121,9 @@ class DistanceFilterConfig:
             raise TrackingError(f"max_pose_hold_s must be >= 0, got {self.max_pose_hold_s}")
         if not (math.isfinite(self.min_pose_rise_px) and self.min_pose_rise_px > 0):
             raise TrackingError(f"min_pose_rise_px must be > 0, got {self.min_pose_rise_px}")
+        for name in ("camera_height_m", "person_height_m"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise TrackingError(f"{name} must be >= 0, got {getattr(self, name)}")
 
 
 class SpeedEstimator:
@@ -306,23 +315,32 @@ class DistanceFilter:
         box_tlwh: tuple[float, float, float, float],
         width_distance_m: float,
         image_size_px: tuple[int, int],
+        others_tlwh: list | None = None,
     ) -> float:
         """``width_distance_m`` (Eq. 5 on the box), or nearer when the box is cut at the
-        image's left or right side and her learned head row says so; learns the head row
-        from boxes not cut at a side. image_size_px: (width, height); width 0 = never cut."""
+        image's left or right side, or a nearer person's box hides one of its sides
+        (boxes.side_hidden; ``others_tlwh``: the other people's boxes), and her learned head
+        row says so; learns the head row from boxes not cut at a side.
+        image_size_px: (width, height); width 0 = never cut."""
         y = box_tlwh[1]
         image_width_px, image_height_px = image_size_px
         margin = self.cfg.edge_margin_px
         rise_px = image_height_px / 2.0 - y
         if y <= margin or rise_px < self.cfg.min_head_rise_px:
             return width_distance_m  # head cut, or too near the horizon to range by
-        cut_side = image_width_px > 0 and cut_by_side(box_tlwh, image_width_px, margin)
+        hidden = side_hidden(box_tlwh, others_tlwh or [], margin)
+        cut_side = hidden or (image_width_px > 0 and cut_by_side(box_tlwh, image_width_px, margin))
         if not cut_side:
             self._head_rows.append(width_distance_m * rise_px)
             return width_distance_m
-        if len(self._head_rows) < self.cfg.min_aspect_views:
+        if len(self._head_rows) >= self.cfg.min_aspect_views:
+            return min(width_distance_m, float(np.median(self._head_rows)) / rise_px)
+        above_m = self.cfg.person_height_m - self.cfg.camera_height_m
+        if not hidden or self.cfg.camera_height_m <= 0 or above_m <= 0:
             return width_distance_m
-        return min(width_distance_m, float(np.median(self._head_rows)) / rise_px)
+        # Behind someone from the start (bags/partly_hidden.bag: a woman behind a nearer one,
+        # her box 64 % of her width, read 55 % too far): a person this tall, to err near.
+        return min(width_distance_m, self.calibration.focal_length_px * above_m / rise_px)
 
     def pose_guard_m(
         self,
@@ -396,6 +414,7 @@ class DistanceFilter:
         pose_width_px: float | None = None,
         range_fn: Callable[[float], Range] | None = None,
         legs_cut: bool = False,
+        others_tlwh: list | None = None,
     ) -> float:
         """Filtered distance (m) of the target whose box is ``box_tlwh`` (px) at ``stamp_s`` (s).
 
@@ -407,6 +426,8 @@ class DistanceFilter:
         range_fn: the range of the width used (px) by the ground plane and her learned width
             (learned.Ranger.range); None = Eq. 5 with the calibration's width.
         legs_cut: her mask shows her legs cut by the frame (effective_width_px).
+        others_tlwh: the other people's boxes: a nearer one may hide a side of hers
+            (side_cut_bound_m).
         """
         x, y, w, h = box_tlwh
         if pose_width_px is not None and math.isfinite(pose_width_px) and pose_width_px > 0:
@@ -429,7 +450,9 @@ class DistanceFilter:
         )
         if self.pose_held:
             self.cue = POSE_HELD
-        raw = self.side_cut_bound_m(box_tlwh, by_width_m, (image_width_px, image_height_px))
+        raw = self.side_cut_bound_m(
+            box_tlwh, by_width_m, (image_width_px, image_height_px), others_tlwh
+        )
         # The unfiltered distance: the regression is its own filter, and a low-pass in
         # front of it would only add lag.
         self.speed.update(stamp_s, raw, robot_speed_mps)
