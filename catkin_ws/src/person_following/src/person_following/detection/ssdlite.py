@@ -295,24 +295,22 @@ class SsdLite:
                 if on_it is not None:
                     box, beside = on_it.box_tlwh, _overlaps_any(on_it.box_tlwh, strong)
                 looks.append((box, on_it, beside))
-        candidates = []
-        for d in weak:
+        for d in sorted_by_score(weak):  # the best candidate: the first that qualifies
+            if looks and d.score < ZOOM_SECOND_MIN:
+                break
             x, y, w, h = d.box_tlwh
             if y + h < ZOOM_FEET_BELOW * frame_h or h < w:
                 continue
             if any(iou_tlwh(d.box_tlwh, box) >= ZOOM_MATCH_IOU for box, _, _ in looks):
                 continue
             beside = _overlaps_any(d.box_tlwh, strong)
-            if (
-                self._clear(d, strong, beside)
-                if beside
-                else (d.score >= ZOOM_FLOOR and self._clear(d, strong))
-            ):
-                candidates.append((d, beside))
-        if candidates:
-            candidate, beside = max(candidates, key=lambda c: c[0].score)
-            if not looks or candidate.score >= ZOOM_SECOND_MIN:
-                looks.append((candidate.box_tlwh, candidate, beside))
+            if beside:
+                qualifies = self._clear(d, strong, beside=True)
+            else:
+                qualifies = d.score >= ZOOM_FLOOR and self._clear(d, strong)
+            if qualifies:
+                looks.append((d.box_tlwh, d, beside))
+                break
         looks = looks[:ZOOM_LOOKS]
         self._zoom_found = []
         if not looks:
