@@ -268,6 +268,19 @@ def test_the_crop_beside_a_found_person_is_narrow_and_inside_the_frame():
     assert not _cut_by_crop((0, 150, 60, 300), (0, 0, 164, 480), 640)  # the frame's own side
 
 
+def test_only_a_shorter_box_is_someone_behind_a_found_person():
+    """A candidate for the crop beside someone found is farther than them: shorter. A box
+    round her, or wider about her, overlaps and sticks out too, but is her again."""
+    from person_following.detection.base import Detection
+    from person_following.detection.ssdlite import _behind
+
+    red = [Detection((203, 178, 163, 300), 0.96)]
+    assert _behind((318, 201, 61, 264), red)  # the woman half behind her (partly_hidden)
+    assert not _behind((100, 60, 236, 400), red)  # a box round her
+    assert not _behind((250, 170, 150, 310), red)  # shifted, as tall as she is
+    assert _behind((500, 100, 60, 400), red)  # overlaps nobody: nobody to be behind
+
+
 def test_the_zoom_rescores_a_weak_box_and_adds_no_other():
     """A frame where the whole frame's pass scores man_grey below the threshold: with the
     zoom he is found, once, and everyone found without it is still found as before."""

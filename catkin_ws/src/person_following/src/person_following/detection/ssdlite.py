@@ -160,6 +160,13 @@ def _overlaps_any(box: tuple, found: list[Detection]) -> bool:
     return any(intersection_tlwh(box, d.box_tlwh) > 0 for d in found)
 
 
+def _behind(box: tuple, found: list[Detection]) -> bool:
+    """Whether ``box`` is shorter than every box in ``found`` it overlaps: farther away, on a
+    flat floor (a box round a found person, or a wider one about her, is not someone behind
+    her: walk.bag gave 25 such looks in 180 frames, each finding her again)."""
+    return all(box[3] < d.box_tlwh[3] for d in found if intersection_tlwh(box, d.box_tlwh) > 0)
+
+
 def _sticks_out(box: tuple, of: tuple) -> bool:
     """Whether BESIDE_STICKS_OUT of ``box``'s width or more lies outside ``of``'s columns."""
     columns = max(0, min(box[0] + box[2], of[0] + of[2]) - max(box[0], of[0]))
@@ -275,9 +282,9 @@ class SsdLite:
             lower half, taller than wide) and clear of the strong ones and of those; beside
             a remembered person only if it scores ZOOM_SECOND_MIN or more.
         A box apart from the strong ones is looked at in a square at twice the pixels or
-        more; one that overlaps a strong box (down to BESIDE_FLOOR, sticking out of it) in
-        a crop that leaves that box's person mostly out (beside_crop). A box is rescored by
-        what the network sees there, and remembered."""
+        more; one that overlaps a strong box (down to BESIDE_FLOOR, shorter than it and
+        sticking out of it) in a crop that leaves that box's person mostly out
+        (beside_crop). A box is rescored by what the network sees there, and remembered."""
         frame_h, frame_w = frame_bgr.shape[:2]
         ((codes, logits),) = self.heads([frame_bgr])
         boxes = self._decode(codes, logits, (frame_h, frame_w), logit_min=self._zoom_logit_min)
@@ -305,7 +312,7 @@ class SsdLite:
                 continue
             beside = _overlaps_any(d.box_tlwh, strong)
             if beside:
-                qualifies = self._clear(d, strong, beside=True)
+                qualifies = _behind(d.box_tlwh, strong) and self._clear(d, strong, beside=True)
             else:
                 qualifies = d.score >= ZOOM_FLOOR and self._clear(d, strong)
             if qualifies:
