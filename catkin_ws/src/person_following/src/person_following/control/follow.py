@@ -41,6 +41,7 @@ import numpy as np
 
 from person_following.boxes import BOTTOM_CUT_PX, EDGE_MARGIN_PX, cut_by_side, side_hidden
 from person_following.ranging.distance import Calibration
+from person_following.ranging.ground import head_row_distance_m
 from person_following.ranging.learned import (
     CALIBRATION_WIDTH,
     GROUND,
@@ -335,12 +336,17 @@ class DistanceFilter:
             return width_distance_m
         if len(self._head_rows) >= self.cfg.min_aspect_views:
             return min(width_distance_m, float(np.median(self._head_rows)) / rise_px)
-        above_m = self.cfg.person_height_m - self.cfg.camera_height_m
-        if not hidden or self.cfg.camera_height_m <= 0 or above_m <= 0:
+        if not hidden or self.cfg.camera_height_m <= 0:
             return width_distance_m
         # Behind someone from the start (bags/partly_hidden.bag: a woman behind a nearer one,
         # her box 64 % of her width, read 55 % too far): a person this tall, to err near.
-        return min(width_distance_m, self.calibration.focal_length_px * above_m / rise_px)
+        head_m = head_row_distance_m(
+            rise_px,
+            self.calibration.focal_length_px,
+            self.cfg.person_height_m,
+            self.cfg.camera_height_m,
+        )
+        return min(width_distance_m, head_m)
 
     def pose_guard_m(
         self,

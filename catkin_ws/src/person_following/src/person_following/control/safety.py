@@ -11,6 +11,7 @@ from person_following.control.command import (
     check,
     label,
 )
+from person_following.ranging.ground import head_row_distance_m
 
 # --- everyone is an obstacle ----------------------------------------------------------
 #
@@ -163,10 +164,8 @@ def obstacle_distance_m(
     # person that near (0.3-0.7 m for 1.55-1.78 m tall) fills the frame, their box is a
     # side of them, and Eq. 5 read 1.0 m for woman_red 0.55 m away.
     rise_px = height_px / 2.0 - (y if y > margin else 0.0)
-    above_m = cfg.person_height_m - cfg.camera_height_m
-    if rise_px <= 0 or above_m <= 0:
-        return width_distance_m
-    return min(width_distance_m, focal_length_px * above_m / rise_px)
+    head_m = head_row_distance_m(rise_px, focal_length_px, cfg.person_height_m, cfg.camera_height_m)
+    return min(width_distance_m, head_m)
 
 
 def box_at_side(

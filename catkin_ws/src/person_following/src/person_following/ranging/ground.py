@@ -39,6 +39,18 @@ def _below_axis_rad(row_px: float, principal_row_px: float, focal_length_px: flo
     return math.atan2(row_px - principal_row_px, focal_length_px)
 
 
+def head_row_distance_m(
+    rise_px: float, focal_length_px: float, person_height_m: float, camera_height_m: float
+) -> float:
+    """A level camera's distance to a person ``person_height_m`` tall whose head is
+    ``rise_px`` rows above the horizon, seen from ``camera_height_m``: f * (H - h) / rise;
+    inf where the head is not above the horizon or the person no taller than the lens."""
+    above_m = person_height_m - camera_height_m
+    if rise_px <= 0 or above_m <= 0:
+        return math.inf
+    return focal_length_px * above_m / rise_px
+
+
 def ground_distance_m(
     feet_row_px: float,
     focal_length_px: float,
