@@ -305,7 +305,7 @@ class SsdLite:
         for d in sorted_by_score(weak):  # the best candidate: the first that qualifies
             if looks and d.score < ZOOM_SECOND_MIN:
                 break
-            x, y, w, h = d.box_tlwh
+            _, y, w, h = d.box_tlwh
             if y + h < ZOOM_FEET_BELOW * frame_h or h < w:
                 continue
             if any(iou_tlwh(d.box_tlwh, box) >= ZOOM_MATCH_IOU for box, _, _ in looks):
@@ -373,14 +373,13 @@ class SsdLite:
         """Whether ``d`` is nobody in ``found`` (nor a part of one of them). ``beside``: ``d``
         was looked at beside them, where a found box may have swallowed it (BESIDE_IOU,
         BESIDE_STICKS_OUT)."""
-        if beside:
-            return all(
-                iou_tlwh(d.box_tlwh, c.box_tlwh) < BESIDE_IOU
-                and (_sticks_out(d.box_tlwh, c.box_tlwh) or not _part_of(d.box_tlwh, c.box_tlwh))
-                for c in found
-            )
+        limit = BESIDE_IOU if beside else self.cfg.nms
         return all(
-            iou_tlwh(d.box_tlwh, c.box_tlwh) < self.cfg.nms and not _part_of(d.box_tlwh, c.box_tlwh)
+            iou_tlwh(d.box_tlwh, c.box_tlwh) < limit
+            and (
+                not _part_of(d.box_tlwh, c.box_tlwh)
+                or (beside and _sticks_out(d.box_tlwh, c.box_tlwh))
+            )
             for c in found
         )
 
