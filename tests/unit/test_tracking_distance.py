@@ -332,6 +332,20 @@ def test_a_walking_target_is_not_lagged_by_the_low_pass():
     assert d == pytest.approx(true_m, rel=0.01)
 
 
+def test_a_target_who_stops_after_a_walk_is_not_read_past_where_she_stands():
+    """Walking in at 1 m/s, then standing at 1.5 m: the slope of the walk stays in the
+    speed window for a while after she stops, and added back in full it read her nearer
+    than every raw distance did (walk_in_man: 7 % where the raw read 3.4 %)."""
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.3))
+    fps = 15.0
+    for k in range(31):  # 3.5 m -> 1.5 m
+        d = f.update(box_at(3.5 - 2.0 * k / 30), H, k / fps)
+    for k in range(31, 61):  # standing: every raw distance is 1.5 m
+        d = f.update(box_at(1.5), H, k / fps)
+        assert d >= 1.5 * (1 - 1e-9)
+    assert d == pytest.approx(1.5, rel=0.01)
+
+
 def widened(box: tuple, factor: float, top_shift_px: float = 0.0) -> tuple:
     """``box`` widened by ``factor`` about its centre, its top moved down by ``top_shift_px``."""
     x, y, w, h = box

@@ -19,7 +19,7 @@ The result is then low-pass filtered with a time constant, over frame stamps. A 
 lags a walking person by her rate of range change x the time constant (0.3 s at 1 m/s:
 0.3 m, 10 % at 3 m, most of walk.bag's error at 2-3.5 m), so that lag is added back: the
 slope of the raw distances over ``speed_window_s`` (at most ``max_lag_rate_mps``) x the
-time constant.
+time constant, but never past the newest raw distance (a walk's slope outlives the walk).
 
 The target's own speed along the camera axis (what a follower must match) comes from the
 same samples: the robot's forward travel, integrated from its speed, is added to each
@@ -474,5 +474,9 @@ class DistanceFilter:
         if math.isfinite(rate) and tau > 0:
             limit = self.cfg.max_lag_rate_mps
             lag_m = min(max(rate, -limit), limit) * tau
-        self.distance_m = max(self._lowpass_m + lag_m, 0.5 * self._lowpass_m)
+        # The lag added back carries the low-pass up to the newest raw distance, never past
+        # it: past it, the slope of a walk that just ended overshoots (walk_in_man stopping
+        # at 1.5 m read 7 % near where his raw distances read 3.4 %).
+        low, high = sorted((raw, self._lowpass_m))
+        self.distance_m = min(max(self._lowpass_m + lag_m, low), high)
         return self.distance_m
