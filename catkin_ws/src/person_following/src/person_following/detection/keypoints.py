@@ -53,8 +53,8 @@ CUT_MARGIN_PX = 4  # a box edge this near the frame's bottom is cut by it
 # outstretched arm's few rows do not set it; and not what stands behind the head or beside
 # the body (the pose network took a roof's edge behind a man's head for an arm out:
 # walk_in_man at 2-3 m read 1.5x his width by first to last person pixel of every row,
-# 1.03x by this). Shoulders to knees is the body in view at every distance from 1 m to 6 m,
-# so near and far the same body is measured. distance_sweep: 0.041 m worst mean.
+# 1.03x by this). Shoulders to knees is the same body near and far, until the frame's bottom
+# cuts it (the knees, nearer than ~1.7 m for a 1.4 m lens). distance_sweep: 0.041 m worst mean.
 SILHOUETTE_PERCENTILE = 70.0
 SILHOUETTE_GAP_PER_WIDTH = 0.1
 # The shoulders and hips bound the rows only where each is this confident and the shoulders
