@@ -87,6 +87,26 @@ def test_hidden_feet_fall_back_to_the_width_and_never_raise():
         assert ranger.range(2, odd, IMAGE).distance_m > 0
 
 
+def test_no_width_is_learned_from_a_box_whose_side_a_nearer_person_hides():
+    """Her feet in view, but a nearer person's box covers her left side: her box is the part
+    of her beside them, and her width learned from it would read her too far once her feet
+    leave the view."""
+    ranger = Ranger(CAL)
+    for d in (5.0, 4.5, 4.0, 3.5, 3.0):
+        x, y, w, h = box_at(d, 0.5)
+        seen = (x + 0.2 * w, y, 0.8 * w, h)  # her right 80 %
+        nx, ny, nw, nh = box_at(2.0, 0.5)
+        nearer = (seen[0] + 0.15 * seen[2] - nw, ny, nw, IMAGE[1] - ny)  # covers her side
+        r = ranger.range(5, seen, IMAGE, others_tlwh=[nearer])
+        assert r.cue == GROUND and r.distance_m == pytest.approx(d, rel=0.03)
+    assert ranger.widths.width_m(5) is None
+    # Alone, the same boxes teach her width.
+    for d in (5.0, 4.5, 4.0, 3.5, 3.0):
+        x, y, w, h = box_at(d, 0.5)
+        ranger.range(6, (x + 0.2 * w, y, 0.8 * w, h), IMAGE)
+    assert ranger.widths.width_m(6) == pytest.approx(0.4, rel=0.03)
+
+
 def test_without_a_camera_height_the_width_alone_as_today():
     ranger = Ranger(Calibration(focal_length_px=F_PX, person_width_m=0.5))
     r = ranger.range(1, box_at(4.0, 0.65), IMAGE)

@@ -23,7 +23,7 @@ from collections import OrderedDict, deque
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
 
-from person_following.boxes import EDGE_MARGIN_PX, cut_by_side
+from person_following.boxes import EDGE_MARGIN_PX, cut_by_side, side_hidden
 from person_following.ranging.distance import Calibration, CalibrationError, distance_m
 from person_following.ranging.ground import (
     CUT,
@@ -57,8 +57,9 @@ class RangingConfig:
         adults differ by +-25 % in width).
     agree_sigmas: the two cues disagreeing by more than this many sigmas: the nearer one.
     max_ground_m: farther ground ranges are not used (a px of box there is decimetres).
-    edge_margin_px: a box this near the image's left, right or top side is cut there (its
-        width is not the person's, so nothing is learned from it).
+    edge_margin_px: a box this near the image's left, right or top side is cut there, and a
+        nearer person's box covering its side by more hides it (boxes.side_hidden): its width
+        is not the person's, so nothing is learned from it.
     """
 
     window: int = 30
@@ -248,7 +249,13 @@ class Ranger:
         if ground is None:
             return by_width
         margin = self.cfg.edge_margin_px
-        whole = box_tlwh[1] > margin and not cut_by_side(box_tlwh, image_size_px[0], margin)
+        # A side cut by the image, or hidden by a nearer person, is no edge of the person: her
+        # width learned from it would be too narrow, and read her too far when her feet go.
+        whole = (
+            box_tlwh[1] > margin
+            and not cut_by_side(box_tlwh, image_size_px[0], margin)
+            and not side_hidden(box_tlwh, others_tlwh, margin)
+        )
         if key is not None and whole and learn:
             self.widths.learn(
                 key,
