@@ -3,6 +3,7 @@ photos, and its model file checked as every other model is."""
 
 from __future__ import annotations
 
+import math
 import shutil
 from pathlib import Path
 
@@ -15,6 +16,8 @@ from person_following.detection.keypoints import (
     PoseLandmarker,
     body_rows_px,
     roi_square,
+    silhouette_profile_px,
+    silhouette_rows_px,
     silhouette_width_px,
 )
 
@@ -109,6 +112,25 @@ def test_the_silhouette_width_is_the_masks_in_frame_pixels():
     box = (10 + 2 * 100, 20 + 2 * 60, 80, 2 * 140)  # the body's own box
     assert silhouette_width_px(mask, to_frame, box) == pytest.approx(80.0, abs=0.5)
     assert np.isnan(silhouette_width_px(np.zeros((256, 256), np.float32), to_frame, box))
+
+
+def test_the_profile_is_the_bands_width_bin_by_bin_and_none_for_a_bin_the_frame_cuts():
+    """Frame px = input px. Shoulders on row 100, knees on row 200: ten bins of 10 rows.
+    The chest (rows 100-149) is 60 px wide, below it 40 px; a bin reaching below the last
+    row in view (the frame's bottom at 175) is not measured (nan), nor the partial one."""
+    mask = np.zeros((256, 256), np.float32)
+    mask[100:150, 90:150] = 1.0
+    mask[150:210, 100:140] = 1.0
+    identity = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    box = (80.0, 90.0, 80.0, 130.0)
+    rows, widths = silhouette_rows_px(mask, identity, box, 100.0, 200.0)
+    assert rows[0] == 100 and rows[-1] == 199 and len(rows) == len(widths) == 100
+    whole = silhouette_profile_px(rows, widths, 100.0, 200.0, 220.0)
+    assert whole == pytest.approx([60.0] * 5 + [40.0] * 5, abs=0.5)
+    cut = silhouette_profile_px(rows, widths, 100.0, 200.0, 175.0)
+    assert cut[:7] == pytest.approx([60.0] * 5 + [40.0] * 2, abs=0.5)
+    assert all(math.isnan(v) for v in cut[7:])  # bin 7 (rows 170-179) reaches below 175
+    assert all(math.isnan(v) for v in silhouette_profile_px(rows, widths, 100.0, 100.0, 220.0))
 
 
 def test_the_silhouette_is_the_body_from_the_shoulders_to_the_knees_not_what_is_beside_it():

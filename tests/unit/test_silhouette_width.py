@@ -8,13 +8,14 @@ import math
 import statistics
 from pathlib import Path
 
+import numpy as np
 import pytest
 from person_following import params
 from person_following.detection import make_detector
 from person_following.detection.keypoints import BodyKeypoints, PoseLandmarker
 from person_following.io.bagio import read_frames
 from person_following.ranging.distance import Calibration, CalibrationError
-from person_following.ranging.posewidth import PoseWidthError, SilhouetteWidth
+from person_following.ranging.posewidth import BandShape, PoseWidthError, SilhouetteWidth
 
 BAGS = Path(__file__).resolve().parents[2] / "bags"
 
@@ -123,3 +124,60 @@ def test_auto_ranges_by_the_silhouette_where_the_calibration_has_it_and_yolo_by_
     assert params.target_width(off, params.calibration(off)) is None
     with pytest.raises(params.ParamError, match="auto, true or false"):
         params.validate(params.resolve({"silhouette_width": "sometimes"}))
+
+
+# A man's band, shoulders to knees, in ten bins (shares of the band's width): shoulders,
+# chest and arms, hips, then the legs (the trunk's run is one leg). Its percentile: 1.0.
+SHAPE = (1.2, 1.05, 1.0, 1.0, 1.0, 1.0, 1.0, 0.95, 0.45, 0.4)
+
+
+def profile(scale: float, cut_bins: int = 0, odd: dict[int, float] | None = None) -> tuple:
+    """SHAPE at ``scale`` px, its last ``cut_bins`` cut by the frame, ``odd`` bins scaled."""
+    bins = [scale * v * (odd or {}).get(i, 1.0) for i, v in enumerate(SHAPE)]
+    return tuple(bins[: len(bins) - cut_bins] + [math.nan] * cut_bins)
+
+
+def test_a_band_the_frame_cuts_is_measured_by_the_rows_still_in_view_as_when_whole():
+    """Near, the frame cuts the knees off: the percentile of the rows left is wider than the
+    whole band's (their narrow leg rows are gone: the man of walk_in_man read 2-3 % near).
+    Learned from whole bands at 80 px, a band of 160 px with its last three bins cut is
+    160 px, whatever the percentile of its rows in view says (170)."""
+    shape = BandShape(min_views=5)
+    for k in range(4):
+        assert shape.width_px(80.0 + k, profile(80.0 + k)) == 80.0 + k  # not yet learned
+    assert shape.width_px(80.0, profile(80.0)) == pytest.approx(80.0)
+    assert shape.learned
+    assert shape.width_px(170.0, profile(160.0, cut_bins=3)) == pytest.approx(160.0)
+    # A few odd bins (a roof taken into the shoulders', a ball before the chest) are outvoted.
+    roof = profile(100.0, odd={0: 1.6, 1: 1.9, 2: 1.3})
+    assert shape.width_px(112.0, roof) == pytest.approx(100.0, rel=0.01)
+    # No bin in view, or no profile: the percentile as measured.
+    assert shape.width_px(90.0, (math.nan,) * len(SHAPE)) == 90.0
+    assert shape.width_px(90.0, ()) == 90.0
+    assert math.isnan(shape.width_px(math.nan, ()))
+    shape.clear()
+    assert not shape.learned and shape.width_px(170.0, profile(160.0, cut_bins=3)) == 170.0
+
+
+def test_the_target_silhouette_of_a_cut_band_is_learned_from_her_whole_ones():
+    """Through SilhouetteWidth: a landmarker whose mask gives the band and its profile; the
+    shape is the target's and is forgotten with her (reset)."""
+
+    class Walker:
+        def __init__(self) -> None:
+            self.scale, self.cut = 80.0, 0
+
+        def keypoints(self, frame, box):  # noqa: ANN001, ANN201
+            band = self.scale * (1.06 if self.cut else 1.0)  # the rows left: wider
+            return BodyKeypoints({}, 1.0, band, 400.0, profile(self.scale, self.cut))
+
+    frame = np.zeros((480, 640, 3), np.uint8)
+    walker = Walker()
+    width = SilhouetteWidth(walker, 1.0)
+    box = (200.0, 100.0, 120.0, 300.0)
+    for _ in range(5):
+        assert width.width_px(frame, box) == pytest.approx(80.0)
+    walker.scale, walker.cut = 150.0, 3
+    assert width.width_px(frame, box) == pytest.approx(150.0)
+    width.reset()
+    assert width.width_px(frame, box) == pytest.approx(150.0 * 1.06)

@@ -54,7 +54,8 @@ CUT_MARGIN_PX = 4  # a box edge this near the frame's bottom is cut by it
 # the body (the pose network took a roof's edge behind a man's head for an arm out:
 # walk_in_man at 2-3 m read 1.5x his width by first to last person pixel of every row,
 # 1.03x by this). Shoulders to knees is the same body near and far, until the frame's bottom
-# cuts it (the knees, nearer than ~1.7 m for a 1.4 m lens). distance_sweep: 0.041 m worst mean.
+# cuts it (the knees, nearer than ~1.7 m for a 1.4 m lens; PROFILE_BINS below). distance_sweep:
+# 0.041 m worst mean.
 SILHOUETTE_PERCENTILE = 70.0
 SILHOUETTE_GAP_PER_WIDTH = 0.1
 # The shoulders and hips bound the rows only where each is this confident and the shoulders
@@ -63,6 +64,11 @@ BODY_ROW_SCORE = 0.5
 # The knees: this many torso lengths (shoulders to hips) below the hips.
 KNEES_PER_TORSO = 1.0
 SILHOUETTE_SIDE_MARGIN = 0.3
+# The silhouette's profile (silhouette_profile_px): the shoulders-to-knees band in this many
+# bins. The frame's bottom cuts the band's lower bins nearer than ~1.7 m, and without their
+# narrow rows the percentile above grows (the man of walk_in_man: ~2 %); a profile lets the
+# rows still in view be set against the same rows seen whole (posewidth.BandShape).
+PROFILE_BINS = 10
 # The feet row: the mask's lowest person row within this share of the box's height of the
 # box's bottom (either way). A detector's box bottom is 0-28 px off the feet at 3-6 m on
 # the bags; the mask's was within 1 px at 2.8-6 m (walk, walk_in_man, walk_in_wide).
@@ -102,6 +108,8 @@ class BodyKeypoints:
     pose_score: float
     silhouette_width_px: float = math.nan  # see SILHOUETTE_PERCENTILE; nan: no mask rows
     feet_row_px: float = math.nan  # mask_feet_row_px; inf: cut by the frame; nan: none
+    # silhouette_profile_px: PROFILE_BINS widths; () where the band's rows are not known
+    silhouette_profile_px: tuple[float, ...] = ()
 
     def _pair_width_px(self, left: str, right: str) -> float:
         a, b = self.points[left], self.points[right]
@@ -153,35 +161,37 @@ def roi_square(
     return x + w / 2.0, y + body_h / 2.0, BODY_ROI_PER_HEIGHT * max(body_h, w)
 
 
-def silhouette_width_px(
+def silhouette_rows_px(
     mask: np.ndarray,
     to_frame: np.ndarray,
     box_tlwh: tuple[float, float, float, float],
     from_row_px: float | None = None,
     to_row_px: float | None = None,
-) -> float:
-    """The person's width (frame px) from the crop's mask (person probability per input px;
-    ``to_frame`` maps input px to frame px): the mask warped (bilinear: an edge falls between
-    mask pixels) onto the frame's pixels of the box, widened by SILHOUETTE_SIDE_MARGIN either
-    side, between rows ``from_row_px`` and ``to_row_px`` (body_rows_px; None: the box's top,
-    its bottom); per row, the run of person pixels through the trunk's column (the one most
-    rows are person in), gaps of up to SILHOUETTE_GAP_PER_WIDTH of the box's width bridged,
-    its ends sub-pixel; the SILHOUETTE_PERCENTILE-th of those runs. nan if no row has one."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, widths) in frame px of the person's silhouette from the crop's mask (person
+    probability per input px; ``to_frame`` maps input px to frame px): the mask warped
+    (bilinear: an edge falls between mask pixels) onto the frame's pixels of the box,
+    widened by SILHOUETTE_SIDE_MARGIN either side, between rows ``from_row_px`` and
+    ``to_row_px`` (body_rows_px; None: the box's top, its bottom); per row, the run of
+    person pixels through the trunk's column (the one most rows are person in), gaps of up
+    to SILHOUETTE_GAP_PER_WIDTH of the box's width bridged, its ends sub-pixel. Rows
+    without one are left out (both empty if none has one)."""
     _, y, w, h = box_tlwh
     top = int(y) if from_row_px is None else int(max(y, min(from_row_px, y + h - 1)))
     bottom = y + h if to_row_px is None else max(top + 1.0, min(to_row_px, y + h))
     region = _box_region(mask, to_frame, box_tlwh, top, max(1, int(math.ceil(bottom)) - top))
     inside = (region > 0.5).astype(np.uint8)
     column_rows = np.convolve(inside.sum(axis=0, dtype=np.float64), np.ones(5), mode="same")
+    none = np.zeros(0), np.zeros(0)
     if column_rows.max() <= 0:
-        return math.nan
+        return none
     trunk = int(np.argmax(column_rows))
     # A closing by a row of gap + 1 px fills every gap of up to gap px between person pixels.
     gap = max(1, int(round(SILHOUETTE_GAP_PER_WIDTH * w)))
     bridged = cv2.morphologyEx(inside, cv2.MORPH_CLOSE, np.ones((1, gap + 1), np.uint8)) > 0
     through = bridged[:, trunk]
     if not through.any():
-        return math.nan
+        return none
     runs, prob = bridged[through], np.pad(region[through], ((0, 0), (1, 1)))  # 0 beyond
     first = trunk + 1 - _to_first_gap(runs[:, trunk::-1])
     last = trunk - 1 + _to_first_gap(runs[:, trunk:])
@@ -190,7 +200,47 @@ def silhouette_width_px(
     i = np.arange(len(runs))
     rest_l = _crossing(prob[i, first + 1], prob[i, first])
     rest_r = _crossing(prob[i, last + 1], prob[i, last + 2])
-    return float(np.percentile(last - first + rest_l + rest_r, SILHOUETTE_PERCENTILE))
+    rows = np.arange(top, top + inside.shape[0], dtype=np.float64)[through]
+    return rows, (last - first + rest_l + rest_r).astype(np.float64)
+
+
+def silhouette_width_px(
+    mask: np.ndarray,
+    to_frame: np.ndarray,
+    box_tlwh: tuple[float, float, float, float],
+    from_row_px: float | None = None,
+    to_row_px: float | None = None,
+) -> float:
+    """The person's width (frame px): the SILHOUETTE_PERCENTILE-th of silhouette_rows_px's
+    widths; nan if no row has one."""
+    return _band_width_px(silhouette_rows_px(mask, to_frame, box_tlwh, from_row_px, to_row_px)[1])
+
+
+def _band_width_px(widths_px: np.ndarray) -> float:
+    return float(np.percentile(widths_px, SILHOUETTE_PERCENTILE)) if len(widths_px) else math.nan
+
+
+def silhouette_profile_px(
+    rows_px: np.ndarray,
+    widths_px: np.ndarray,
+    from_row_px: float,
+    to_row_px: float,
+    last_row_px: float,
+) -> tuple[float, ...]:
+    """The silhouette's width down the body: the band from ``from_row_px`` (the shoulders)
+    to ``to_row_px`` (the knees) in PROFILE_BINS equal bins, each the median of its rows'
+    widths (silhouette_rows_px); nan for a bin that reaches below ``last_row_px`` (the
+    frame's or the box's bottom cut it) or holds fewer than 2 rows."""
+    span = (to_row_px - from_row_px) / PROFILE_BINS
+    if not (math.isfinite(span) and span > 0):
+        return (math.nan,) * PROFILE_BINS
+    which = np.floor((rows_px - from_row_px) / span)
+    out = []
+    for b in range(PROFILE_BINS):
+        sel = widths_px[which == b]
+        whole = from_row_px + (b + 1) * span <= last_row_px
+        out.append(float(np.median(sel)) if whole and len(sel) >= 2 else math.nan)
+    return tuple(out)
 
 
 def _to_first_gap(runs: np.ndarray) -> np.ndarray:
@@ -376,9 +426,16 @@ class PoseLandmarker:
             name: Keypoint(float(xy[i, 0]), float(xy[i, 1]), float(score[i]))
             for name, i in LANDMARKS.items()
         }
+        top, knees = body_rows_px(points, box_tlwh)
+        rows, widths = silhouette_rows_px(mask, to_frame, box_tlwh, top, knees)
+        profile: tuple[float, ...] = ()
+        if top is not None and knees is not None:
+            last_row = min(box_tlwh[1] + box_tlwh[3], frame_bgr.shape[0] - CUT_MARGIN_PX)
+            profile = silhouette_profile_px(rows, widths, top, knees, last_row)
         return BodyKeypoints(
             points,
             flag,
-            silhouette_width_px(mask, to_frame, box_tlwh, *body_rows_px(points, box_tlwh)),
+            _band_width_px(widths),
             mask_feet_row_px(mask, to_frame, box_tlwh, frame_bgr.shape[0]),
+            profile,
         )

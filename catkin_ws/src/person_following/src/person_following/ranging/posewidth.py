@@ -313,15 +313,61 @@ class TargetWidth:
         return width
 
 
+class BandShape:
+    """Her silhouette's profile (keypoints.silhouette_profile_px), each bin as a share of
+    the band's width (keypoints.SILHOUETTE_PERCENTILE), learned from the frames whose band
+    is all in view: per bin, the median of the last ``window``, once ``min_views`` are in.
+
+    Then ``width_px`` gives every frame's band width from the bins in view: each bin's width
+    over its share is a scale; the median of the scales within ``agree`` of their median.
+    - A frame whose knees the frame's bottom cuts is measured by the same rows as when they
+      were in view, not by the widest of what is left (the man of walk_in_man at 1.5-2 m:
+      the percentile of the rows in view read him 2-3 % near).
+    - A few odd bins are outvoted: a roof the network took into his shoulders' (+40-100 %),
+      a ball before his chest, his legs seen as one or apart (-55 %). A clean frame's bins
+      scatter by up to ~8 %.
+    Before, and where no profile is given, the band's percentile as measured. clear() on a
+    new target."""
+
+    def __init__(self, window: int = 30, min_views: int = 5, agree: float = 0.15) -> None:
+        self.min_views = min_views
+        self.agree = agree
+        self._views: deque[np.ndarray] = deque(maxlen=window)
+
+    def clear(self) -> None:
+        self._views.clear()
+
+    @property
+    def learned(self) -> bool:
+        return len(self._views) >= self.min_views
+
+    def width_px(self, band_px: float, profile_px: tuple[float, ...]) -> float:
+        """The band's width (px) of a frame whose band percentile is ``band_px`` and whose
+        profile is ``profile_px`` (nan bins: not in view; (): not known); learns the shares
+        from a whole profile. nan if neither gives one."""
+        profile = np.asarray(profile_px, dtype=np.float64)
+        seen = np.isfinite(profile) & (profile > 0)
+        if profile.size and seen.all() and math.isfinite(band_px) and band_px > 0:
+            self._views.append(profile / band_px)
+        if not (self.learned and profile.size and seen.any()):
+            return band_px
+        shares = np.median(np.stack(self._views), axis=0)
+        scales = profile[seen] / shares[seen]
+        first = np.median(scales)
+        agree = scales[np.abs(scales / first - 1.0) <= self.agree]
+        return float(np.median(agree if agree.size else scales))
+
+
 class SilhouetteWidth:
     """The target's silhouette width for Eq. 5: the pose network's person mask in her box
-    (keypoints.silhouette_width_px) every ``every_n_frames`` frames, divided by the
-    calibration's ``silhouette_per_box`` so that it is in the box widths Eq. 5 was
-    calibrated on. On the frames between, the last silhouette carried on at its change a
-    frame from the mask frame before (held, a walker's lagged her: walk_in_wide read 4-7 %
-    too far at 2.2 m; scaled by the box, the box's own jitter, which the silhouette leaves
-    out, would come back). It ranges by the body, not by the box's padding: on
-    distance_sweep, 0.04 m worst mean error where the box gives 0.09 m (`make compare`).
+    (keypoints.silhouette_width_px; once her band's shape is learned, BandShape's) every
+    ``every_n_frames`` frames, divided by the calibration's ``silhouette_per_box`` so that
+    it is in the box widths Eq. 5 was calibrated on. On the frames between, the last
+    silhouette carried on at its change a frame from the mask frame before (held, a
+    walker's lagged her: walk_in_wide read 4-7 % too far at 2.2 m; scaled by the box, the
+    box's own jitter, which the silhouette leaves out, would come back). It ranges by the
+    body, not by the box's padding: on distance_sweep, 0.04 m worst mean error where the box
+    gives 0.09 m (`make compare`).
 
     It errs near where it can: never less than ``min_keep`` x the box (a turned or
     hunched body's narrow silhouette reads at most 1 / min_keep farther than the box). Not
@@ -355,9 +401,11 @@ class SilhouetteWidth:
         self.silhouette_per_box = silhouette_per_box
         self.every_n_frames = every_n_frames
         self.min_keep = min_keep
+        self.shape = BandShape()
         self.reset()
 
     def reset(self) -> None:
+        self.shape.clear()
         # The last two mask frames' silhouettes (box px); none since a frame without one.
         self._recent: deque[float] = deque(maxlen=2)
         self._frame = 0
@@ -373,7 +421,9 @@ class SilhouetteWidth:
             self.feet_row_px = math.nan
             try:
                 keypoints = self.landmarker.keypoints(frame_bgr, box_tlwh)
-                silhouette = keypoints.silhouette_width_px
+                silhouette = self.shape.width_px(
+                    keypoints.silhouette_width_px, keypoints.silhouette_profile_px
+                )
                 self.feet_row_px = keypoints.feet_row_px
                 reason = "box: no silhouette in the box"
             except DetectorError as exc:
