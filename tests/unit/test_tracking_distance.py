@@ -381,6 +381,21 @@ def test_a_phone_held_up_moves_her_distance_by_less_than_5_percent_and_never_far
     assert d == pytest.approx(1.5 / 0.8) and not f.pose_held
 
 
+def test_a_walker_whose_box_top_stays_put_is_not_held_where_she_was():
+    """hold_up, walking in at 1.2 m/s: SSDLite's box top stayed within a few rows, and a few
+    width readings 5-9 % near flattened the walk, so the ball he raised at 2.1 m looked like
+    a pose of one who stood. Held where he had been, he read 10 % far. The raw distance's
+    rate tells a walk from a stand."""
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))
+    top = 150.0  # her box's top, 70-90 rows above the horizon, does not follow her in
+    fps, speed = 15.0, 0.75
+    for k in range(31):  # a ball raised before his chest from frame 15: the box 10 % wider
+        true_m = 4.0 - speed * k / fps
+        w = 450.0 * 0.5 * (1.1 if k >= 15 else 1.0) / true_m
+        d = f.update((320 - w / 2, top, w, 480 - top), H, k / fps, image_width_px=640)
+        assert d <= true_m * (1 + 1e-9) and not f.pose_held
+
+
 def test_a_head_that_moves_lets_the_width_range_her():
     # She crouches: her head row drops by a third, her width stays: the width ranges her.
     f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.0))

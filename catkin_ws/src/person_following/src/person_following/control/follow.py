@@ -365,7 +365,8 @@ class DistanceFilter:
         ~0.5 s). Where the width's distance is nearer than the one their head rows predict
         (d x rise is a constant of her height on a level camera: median(d x rise) / rise)
         by more than pose_tolerance, her head row is within head_still of theirs and their
-        distances within twice pose_tolerance of each other (she stood, not walked), she is
+        distances within twice pose_tolerance of each other, and the raw distance's rate
+        over the speed window no more than that either (she stood, not walked), she is
         taken to stand where she stood: their median distance, half the tolerance nearer at
         most, for at most max_pose_hold_s. A head that moved (she walks, bends, sits,
         crouches) lets the width range her; so does a head cut by the image's top or fewer
@@ -396,7 +397,13 @@ class DistanceFilter:
             off = width_distance_m / head_m - 1.0
             rise_ref = float(np.median([r for _, _, r in agreed]))
             ds = [d for _, d, _ in agreed]
-            stood = max(ds) / min(ds) - 1.0 < 2 * cfg.pose_tolerance  # not walking then
+            # Not walking then: their spread, and the raw distance's rate over the speed
+            # window (hold_up at 2.1 m: readings a few frames near flattened his walk-in at
+            # 1.2 m/s to 11 %; held there, he read 10 % far). A rate not known yet: the spread.
+            moved_m = abs(self.rate.speed_mps) * cfg.speed_window_s
+            stood = max(ds) / min(ds) - 1.0 < 2 * cfg.pose_tolerance and not (
+                moved_m > 2 * cfg.pose_tolerance * min(ds)
+            )
             still = abs(rise_px / rise_ref - 1.0) < cfg.head_still
             if off < -cfg.pose_tolerance and still and stood:
                 if not math.isfinite(self._pose_since_s):
