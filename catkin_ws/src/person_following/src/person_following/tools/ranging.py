@@ -121,22 +121,25 @@ def errors(bag: Path, p: dict, detector, cal: Calibration) -> list[Row]:  # noqa
 def held_up(rows: list[Row]) -> str | None:
     """How far holding something up moves the distance: each held-up frame against the
     median of the frames without it at the same true distance (the bag stands her still
-    for both); None if the rows have no held-up frames."""
+    for both), and how far those frames spread among themselves (max / min - 1: a frame's
+    own noise); None if the rows have no held-up frames."""
     held = [r for r in rows if r.name in HELD_UP]
     if not held:
         return None
-    moved = []
+    moved, spread = [], 0.0
     for r in held:
         plain = [q.distance_m for q in rows if q.name == HELD_UP[r.name] and q.true_m == r.true_m]
         if plain:
             moved.append(100.0 * (r.distance_m / statistics.median(plain) - 1.0))
+            spread = max(spread, 100.0 * (max(plain) / min(plain) - 1.0))
     if not moved:
         return None
     return (
         f"held up: {len(moved)} frames move the distance by median "
         f"{statistics.median(moved):+.1f} %, "
         f"{min(moved):+.1f} % at the nearest, {max(moved):+.1f} % at the farthest "
-        f"(target: within {TARGET_HELD_UP_PCT:g} %, never farther)"
+        f"(target: within {TARGET_HELD_UP_PCT:g} %, never farther); the frames without it "
+        f"spread by {spread:.1f} % among themselves"
     )
 
 
