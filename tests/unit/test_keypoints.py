@@ -14,12 +14,18 @@ from person_following.detection import DetectorError, prepare
 from person_following.detection.keypoints import (
     Keypoint,
     PoseLandmarker,
+    band_width_px,
     body_rows_px,
     roi_square,
     silhouette_profile_px,
     silhouette_rows_px,
-    silhouette_width_px,
 )
+
+
+def silhouette_width_px(mask, to_frame, box, *rows):  # noqa: ANN001, ANN201
+    """The band's width, as PoseLandmarker.keypoints measures it."""
+    return band_width_px(silhouette_rows_px(mask, to_frame, box, *rows)[1])
+
 
 SET = Path(__file__).resolve().parents[1] / "data" / "closerange"
 PERSON_JPG = Path("/usr/share/darknet/data/person.jpg")

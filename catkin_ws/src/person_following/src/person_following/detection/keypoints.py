@@ -21,8 +21,8 @@ What MediaPipe's graph does around the network is done here:
     already (it gave 0.03-1.0 on the photos; a logit would go below 0);
   * the same pass also gives a 256 x 256 person mask of the crop (logits: made
     probabilities once), from which
-    silhouette_width_px measures the person's width row by row, and mask_feet_row_px the
-    row of their feet (BodyKeypoints).
+    silhouette_rows_px measures the person's width row by row (band_width_px: its
+    percentile), and mask_feet_row_px the row of their feet (BodyKeypoints).
 """
 
 from __future__ import annotations
@@ -204,19 +204,9 @@ def silhouette_rows_px(
     return rows, (last - first + rest_l + rest_r).astype(np.float64)
 
 
-def silhouette_width_px(
-    mask: np.ndarray,
-    to_frame: np.ndarray,
-    box_tlwh: tuple[float, float, float, float],
-    from_row_px: float | None = None,
-    to_row_px: float | None = None,
-) -> float:
+def band_width_px(widths_px: np.ndarray) -> float:
     """The person's width (frame px): the SILHOUETTE_PERCENTILE-th of silhouette_rows_px's
     widths; nan if no row has one."""
-    return _band_width_px(silhouette_rows_px(mask, to_frame, box_tlwh, from_row_px, to_row_px)[1])
-
-
-def _band_width_px(widths_px: np.ndarray) -> float:
     return float(np.percentile(widths_px, SILHOUETTE_PERCENTILE)) if len(widths_px) else math.nan
 
 
@@ -435,7 +425,7 @@ class PoseLandmarker:
         return BodyKeypoints(
             points,
             flag,
-            _band_width_px(widths),
+            band_width_px(widths),
             mask_feet_row_px(mask, to_frame, box_tlwh, frame_bgr.shape[0]),
             profile,
         )

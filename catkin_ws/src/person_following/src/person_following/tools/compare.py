@@ -18,7 +18,7 @@ Per detector (each at the node's ~confidence and ~nms, 2 threads):
     arms or a held object widen it (and for how many others it changes at all);
     "+pose" rows take the width from posewidth (the box and MediaPipe's keypoints),
     "+silhouette" rows from the person mask of the same network's pass (the
-    keypoints module's silhouette_width_px), calibrated and swept on that width;
+    BodyKeypoints.silhouette_width_px), calibrated and swept on that width;
   * ms per frame: detect() on the sweep's frames, median and p95.
 
 Writes compare.md (a Markdown table) and compare.png into the output folder and,
