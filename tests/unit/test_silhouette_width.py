@@ -76,10 +76,15 @@ def test_between_network_frames_the_silhouette_carries_on_and_never_drops_below_
     width.landmarker = Fixed(66.0)
     assert width.width_px(None, (0, 0, 104, 200)) == pytest.approx(82.5)
     assert width.width_px(None, (0, 0, 104, 200)) == pytest.approx(82.5)  # one: held as is
-    narrow = SilhouetteWidth(Fixed(20.0), 0.8)
+    assert width.measured_px == pytest.approx(82.5)  # not raised: as used
+    narrow = SilhouetteWidth(Fixed(20.0), 0.8, every_n_frames=2)
     assert narrow.width_px(None, (0, 0, 100, 200)) == pytest.approx(60.0)  # min_keep 0.6
+    assert narrow.measured_px == pytest.approx(25.0)  # the body's, before the floor
+    assert narrow.width_px(None, (0, 0, 100, 200)) == pytest.approx(60.0)
+    assert narrow.measured_px == pytest.approx(25.0)  # held, and raised again
     none = SilhouetteWidth(Fixed(math.nan), 0.8)
     assert none.width_px(None, (0, 0, 100, 200)) == 100.0
+    assert math.isnan(none.measured_px)  # the box: nothing measured
     assert none.last_reason == "box: no silhouette in the box"
     with pytest.raises(PoseWidthError, match="silhouette_per_box"):
         SilhouetteWidth(Fixed(60.0), 0.0)

@@ -169,3 +169,31 @@ def test_sharp_and_rough_views_are_gated_apart():
         assert learner.learn(1, 0.50, sharp=True)
     assert learner.width_m(1) == pytest.approx(0.50)
     assert not learner.learn(1, 0.70, sharp=True)  # 40 % off the sharp median: refused
+
+
+def test_a_width_the_floor_raised_above_the_body_does_not_outvote_her_feet():
+    """walk_in_man at 3-3.7 m: the box took in a roof, the silhouette's floor of the box
+    raised his width 9-11 % above his body's, and the nearer cue (the width) was taken
+    although his feet row agreed with his body. A raised width is a bound: its sigma grows
+    by the raise, and the feet row ranges him. A width as measured still errs near."""
+    ranger = Ranger(CAL)
+    for d in (5.0, 4.6, 4.2, 3.8, 3.4):
+        x, y, w, h = box_at(d, 0.5)
+        ranger.range(1, (x, y, w, h), IMAGE, feet_row=FeetRow(y + h, 1.5))
+    assert ranger.widths.width_m(1) == pytest.approx(0.5, rel=0.01)
+    x, y, w, h = box_at(3.0, 0.5)
+    row = FeetRow(y + h, 1.5)
+    body_px, raised_px = w, 1.2 * w  # the floor: 20 % wider than his body
+    as_measured = ranger.range(1, (x, y, w, h), IMAGE, raised_px, feet_row=row, learn=False)
+    assert as_measured.cue == LEARNED_WIDTH and as_measured.distance_m < 2.6  # the nearer
+    raised = ranger.range(
+        1, (x, y, w, h), IMAGE, raised_px, feet_row=row, learn=False, measured_px=body_px
+    )
+    assert raised.cue == GROUND and raised.distance_m == pytest.approx(3.0, rel=0.01)
+    by_width = ranger.width_range(1, raised_px, body_px)
+    assert by_width.sigma_m / by_width.distance_m == pytest.approx(math.hypot(0.05, 0.2))
+    # A measured width wider than the one used (not raised) adds nothing.
+    assert ranger.width_range(1, w, 2 * w).sigma_m == ranger.width_range(1, w).sigma_m
+    # A feet row drawn far (hidden feet) still loses to a width as measured.
+    far_row = FeetRow(y + h - 25.0, 1.5)
+    assert ranger.range(1, (x, y, w, h), IMAGE, w, feet_row=far_row, learn=False).distance_m < 3.1

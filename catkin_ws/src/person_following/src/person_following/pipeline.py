@@ -359,11 +359,12 @@ class Pipeline:
             box = t.detection.box_tlwh
             others = [b for b in boxes if b is not box]
             if status.track is t:
-                pose_w, feet, fresh = None, None, True
+                pose_w, feet, fresh, measured = None, None, True, math.nan
                 if self.target_width is not None:
                     pose_w = self.target_width.width_px(frame_bgr, box)
                     feet = self.target_feet.update(stamp_s, self.target_width.feet_row_px)
                     fresh = not self.target_width.held
+                    measured = self.target_width.measured_px
 
                 # Her silhouette's width is in the box widths Eq. 5 was calibrated on
                 # (silhouette_per_box), so it shares the width learned from her box before
@@ -375,9 +376,12 @@ class Pipeline:
                     others: list = others,
                     feet: FeetRow | None = feet,
                     fresh: bool = fresh,
+                    measured: float = measured,
                 ) -> Range:
                     size = (width_px, height_px)
-                    return self.ranger.range(key, box, size, width, others, feet, learn=fresh)
+                    return self.ranger.range(
+                        key, box, size, width, others, feet, learn=fresh, measured_px=measured
+                    )
 
                 d = self.distance.update(
                     box,

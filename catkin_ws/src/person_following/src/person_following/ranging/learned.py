@@ -12,7 +12,10 @@ from a box's bottom, and once ``min_views`` of them are in, they alone give the 
 
 Fusion: inverse-variance mean of the ground range and the width range. Where the two
 disagree by more than ``agree_sigmas`` of their combined sigma, one of them is wrong and
-which is not known: the nearer one is taken (a follower that stops short is safe).
+which is not known: the nearer one is taken (a follower that stops short is safe). A width
+raised above the body's measured one (the silhouette's floor of the box) is a bound, not a
+measure: the raise adds to its sigma, so a feet row that agrees with the body is not
+outvoted by the box.
 """
 
 from __future__ import annotations
@@ -176,15 +179,22 @@ class Ranger:
         self.cfg = cfg or RangingConfig()
         self.widths = WidthLearner(self.cfg)
 
-    def width_range(self, key: Hashable, width_px: float) -> Range:
-        """Eq. 5 with ``key``'s learned width, or the calibration's (cue says which)."""
+    def width_range(self, key: Hashable, width_px: float, measured_px: float = math.nan) -> Range:
+        """Eq. 5 with ``key``'s learned width, or the calibration's (cue says which).
+        ``measured_px``: the body's width as measured, where ``width_px`` was raised above it
+        (a floor of the box, the aspect's): the raise is a bound, not a measure, and adds to
+        the sigma."""
         cal = self.calibration
         learned = self.widths.width_m(key) if key is not None else None
         width_m = learned if learned is not None else cal.person_width_m
         d = distance_m(max(width_px, 1.0), cal.focal_length_px, width_m)
         if learned is None:
-            return Range(d, d * self.cfg.calibration_width_sigma, CALIBRATION_WIDTH)
-        return Range(d, d * self.cfg.learned_width_sigma, LEARNED_WIDTH)
+            rel, cue = self.cfg.calibration_width_sigma, CALIBRATION_WIDTH
+        else:
+            rel, cue = self.cfg.learned_width_sigma, LEARNED_WIDTH
+        if math.isfinite(measured_px) and 0 < measured_px < width_px:
+            rel = math.hypot(rel, width_px / measured_px - 1.0)
+        return Range(d, d * rel, cue)
 
     def feet_row(
         self,
@@ -235,15 +245,17 @@ class Ranger:
         others_tlwh: Sequence[Sequence[float]] = (),
         feet_row: FeetRow | None = None,
         learn: bool = True,
+        measured_px: float = math.nan,
     ) -> Range:
         """The range of the person ``key`` (a track) whose box is ``box_tlwh`` in an image of
         ``image_size_px`` (width, height), ranged by ``width_px`` (default: the box's);
         ``others_tlwh``: the other people's boxes (a nearer one may hide the feet);
-        ``feet_row``: a sharper feet row than the box's bottom (see feet_row).
+        ``feet_row``: a sharper feet row than the box's bottom (see feet_row);
+        ``measured_px``: the body's width where ``width_px`` was raised above it (width_range).
         Learns the width where the feet give a range (unless not ``learn``: a width held
         from an earlier frame); never raises for a hidden foot."""
         width_px = float(box_tlwh[2]) if width_px is None else float(width_px)
-        by_width = self.width_range(key, width_px)
+        by_width = self.width_range(key, width_px, measured_px)
         row = self.feet_row(box_tlwh, image_size_px[1], others_tlwh, feet_row)
         ground = self.ground_range(row, image_size_px[1])
         if ground is None:

@@ -290,6 +290,7 @@ class TargetWidth:
         self._frame = 0
         self.feet_row_px: float | None = None  # see SilhouetteWidth.feet_row_px
         self.held = False  # see SilhouetteWidth.held: this width follows the box each frame
+        self.measured_px = math.nan  # see SilhouetteWidth.measured_px: not told apart here
 
     def reset(self) -> None:
         self.state.reset()
@@ -381,6 +382,10 @@ class SilhouetteWidth:
     did not run).
     ``held``: that width is from earlier frames' silhouettes (extrapolated: not one to learn
     her width from).
+    ``measured_px``: that width before the floor of the box (nan: the box's width). Where
+    the floor raised it, the width is a bound, not a measure (learned.Ranger.width_range):
+    on walk_in_man SSDLite's box took in a roof at 3-3.7 m, its floor read him 9-10 % near
+    and, disagreeing with his feet row, was taken as the nearer cue.
     """
 
     cue = "silhouette"  # the Person.range_cue of a distance from this width
@@ -412,11 +417,13 @@ class SilhouetteWidth:
         self.last_reason = ""
         self.feet_row_px: float | None = None
         self.held = False
+        self.measured_px = math.nan
 
     def width_px(self, frame_bgr: np.ndarray, box_tlwh: tuple[float, float, float, float]) -> float:
         """The width (px) Eq. 5 should use for the target's box in this frame."""
         box_w = float(box_tlwh[2])
         self.feet_row_px = None
+        self.measured_px = math.nan
         if self._frame % self.every_n_frames == 0:
             self.feet_row_px = math.nan
             try:
@@ -444,6 +451,7 @@ class SilhouetteWidth:
             # Her width's change a frame, from the last two mask frames: a walker's held
             # silhouette lags her (walk_in_wide: 4-7 % too far at 2.2 m, walking in).
             width += since * (self._recent[1] - self._recent[0]) / self.every_n_frames
+        self.measured_px = width
         return max(width, self.min_keep * box_w)
 
 
