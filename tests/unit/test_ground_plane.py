@@ -12,6 +12,7 @@ from person_following.ranging.ground import (
     FeetRow,
     FeetRows,
     feet_row_px,
+    feet_row_rate_px_s,
     ground_distance_m,
     solve_height_m,
     solve_pitch_deg,
@@ -172,3 +173,35 @@ def test_mask_rows_are_carried_between_mask_frames():
     assert rows.update(1.2, math.nan) is None  # the mask found no row: the box's bottom
     rows.update(2.0, 420.0)
     assert rows.update(1.0, None) is None  # time went back: a replay started over
+
+
+@pytest.mark.parametrize("pitch_deg", [0.0, 8.0])
+def test_the_feet_rows_rate_is_the_range_rates_through_the_ground_plane(pitch_deg):
+    """Walking away at 1.2 m/s from 3 m, her feet row rises as the ground plane says."""
+
+    def row(d_m):  # the row ground_distance_m ranges to d_m
+        return CY_PX + F_PX * math.tan(math.atan2(H_M, d_m) - math.radians(pitch_deg))
+
+    rate = feet_row_rate_px_s(3.0, 1.2, F_PX, H_M, pitch_deg)
+    assert ground_distance_m(row(3.0), F_PX, CY_PX, H_M, pitch_deg) == pytest.approx(3.0)
+    assert rate == pytest.approx((row(3.0 + 1.2e-4) - row(3.0)) / 1e-4, rel=1e-3)
+    assert rate < 0  # up the image
+    for unknown in ((math.nan, 1.2), (3.0, math.nan), (0.0, 1.2)):
+        assert math.isnan(feet_row_rate_px_s(*unknown, F_PX, H_M, pitch_deg))
+
+
+def test_a_single_mask_row_is_carried_at_her_ranges_rate():
+    """walk_in_man walking away: his feet came into view on one mask frame, and the row held
+    there read him 3.5-6.3 % near on the two frames after. Carried at the rate his range
+    changes, the row stays with him; without a rate, it is held as before."""
+    rows = FeetRows(max_age_s=0.35)
+    rows.update(0.0, math.inf)  # legs below the frame
+    assert rows.update(0.1, 455.0) == FeetRow(455.0, rows.measured_sigma_px)
+    carried = rows.update(0.2, None, rows_per_s=-90.0)
+    assert carried.row_px == pytest.approx(446.0)
+    assert carried.sigma_px == rows.extrapolated_sigma_px
+    held = rows.update(0.2, None)
+    assert held == FeetRow(455.0, rows.held_sigma_px)
+    # Two measured rows: their own slope, whatever the rate says.
+    rows.update(0.3, 437.0)
+    assert rows.update(0.4, None, rows_per_s=0.0).row_px == pytest.approx(428.0)

@@ -32,7 +32,7 @@ from person_following.control.safety import (
 )
 from person_following.control.search import SearchConfig, search_command
 from person_following.ranging.distance import Calibration, lateral_offset_m
-from person_following.ranging.ground import CUT, FeetRow, FeetRows
+from person_following.ranging.ground import CUT, FeetRow, FeetRows, feet_row_rate_px_s
 from person_following.ranging.learned import CALIBRATION_WIDTH, Range, Ranger
 from person_following.ranging.posewidth import SilhouetteWidth, TargetWidth
 from person_following.tracking.memory import TargetMemory
@@ -362,7 +362,18 @@ class Pipeline:
                 pose_w, feet, fresh, measured = None, None, True, math.nan
                 if self.target_width is not None:
                     pose_w = self.target_width.width_px(frame_bgr, box)
-                    feet = self.target_feet.update(stamp_s, self.target_width.feet_row_px)
+                    cal, rows_per_s = self.calibration, math.nan
+                    if cal.ground_plane:  # her feet row moves at her range's rate
+                        rows_per_s = feet_row_rate_px_s(
+                            self.distance.distance_m,
+                            self.distance.rate.speed_mps,
+                            cal.focal_length_px,
+                            cal.camera_height_m,
+                            cal.camera_pitch_deg,
+                        )
+                    feet = self.target_feet.update(
+                        stamp_s, self.target_width.feet_row_px, rows_per_s
+                    )
                     fresh = not self.target_width.held
                     measured = self.target_width.measured_px
 

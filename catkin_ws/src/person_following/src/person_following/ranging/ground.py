@@ -68,6 +68,23 @@ def ground_distance_m(
     return camera_height_m / math.tan(below_rad)
 
 
+def feet_row_rate_px_s(
+    distance_m: float,
+    rate_mps: float,
+    focal_length_px: float,
+    camera_height_m: float,
+    camera_pitch_deg: float = 0.0,
+) -> float:
+    """How fast (px/s, down positive) the feet row of a person ``distance_m`` away, whose
+    range changes by ``rate_mps``, moves: the derivative of v = c_y + f tan(atan(h / d) -
+    pitch); NaN where either is not known."""
+    if not (math.isfinite(distance_m) and distance_m > 0 and math.isfinite(rate_mps)):
+        return math.nan
+    below_rad = math.atan2(camera_height_m, distance_m) - math.radians(camera_pitch_deg)
+    d_below = -camera_height_m / (distance_m**2 + camera_height_m**2)
+    return focal_length_px * d_below * rate_mps / math.cos(below_rad) ** 2
+
+
 def ground_sigma_m(
     distance_m: float, focal_length_px: float, camera_height_m: float, row_sigma_px: float
 ) -> float:
@@ -149,8 +166,10 @@ CUT = FeetRow(math.inf, math.inf)
 class FeetRows:
     """The target's feet row from her mask (measured every few frames) carried to every
     frame: on a frame the mask measured, its row; between, the row extrapolated from the last
-    two measured rows (a walker's feet move ~5 px a frame at 3 m, 15 fps), or the last one
-    held where there is one only, each no older than ``max_age_s``. A mask that shows her
+    two measured rows (a walker's feet move ~5 px a frame at 3 m, 15 fps), or from the last
+    one where there is one only, at the rate her range changes (walk_in_man's feet coming
+    into view walking away, held, read him 3.5-6.3 % near), or held where that rate is not
+    known, each no older than ``max_age_s``. A mask that shows her
     legs going on below the frame gives CUT until the next measurement (the box's bottom may
     stop short of the image's and look like feet); one that finds no feet row drops what was
     kept (the box's bottom is used). reset() on a new target.
@@ -176,10 +195,14 @@ class FeetRows:
         self._rows: deque[tuple[float, float]] = deque(maxlen=2)  # (stamp s, row px)
         self._cut_s = math.nan  # when the mask last showed the legs cut by the frame
 
-    def update(self, stamp_s: float, measured_px: float | None) -> FeetRow | None:
+    def update(
+        self, stamp_s: float, measured_px: float | None, rows_per_s: float = math.nan
+    ) -> FeetRow | None:
         """The feet row at ``stamp_s`` (s), CUT, or None (use the box's bottom).
         ``measured_px``: the mask's row this frame (inf: cut by the frame; nan: the mask ran
-        and found none; None: it did not run)."""
+        and found none; None: it did not run).
+        ``rows_per_s``: how fast her feet row moves by her range's rate (feet_row_rate_px_s;
+        NaN: not known), for carrying a single measured row."""
         last_s = self._rows[-1][0] if self._rows else self._cut_s
         if math.isfinite(last_s) and stamp_s < last_s:
             self.reset()  # time went back: a replay started over
@@ -202,4 +225,7 @@ class FeetRows:
             (t0, r0), (t1, r1) = fresh
             row = r1 + (r1 - r0) / (t1 - t0) * (stamp_s - t1)
             return FeetRow(row, self.extrapolated_sigma_px)
-        return FeetRow(fresh[-1][1], self.held_sigma_px)
+        t1, r1 = fresh[-1]
+        if math.isfinite(rows_per_s):
+            return FeetRow(r1 + rows_per_s * (stamp_s - t1), self.extrapolated_sigma_px)
+        return FeetRow(r1, self.held_sigma_px)
