@@ -121,25 +121,34 @@ def errors(bag: Path, p: dict, detector, cal: Calibration) -> list[Row]:  # noqa
 def held_up(rows: list[Row]) -> str | None:
     """How far holding something up moves the distance: each held-up frame against the
     median of the frames without it at the same true distance (the bag stands her still
-    for both), and how far those frames spread among themselves (max / min - 1: a frame's
-    own noise); None if the rows have no held-up frames."""
+    for both), beside how far those frames themselves lie from the same medians (a frame's
+    own noise: "never farther" is read against their farthest); None if the rows have no
+    held-up frames."""
     held = [r for r in rows if r.name in HELD_UP]
     if not held:
         return None
-    moved, spread = [], 0.0
-    for r in held:
-        plain = [q.distance_m for q in rows if q.name == HELD_UP[r.name] and q.true_m == r.true_m]
-        if plain:
-            moved.append(100.0 * (r.distance_m / statistics.median(plain) - 1.0))
-            spread = max(spread, 100.0 * (max(plain) / min(plain) - 1.0))
+    moved, plain_off = [], []
+    for true_m in sorted({r.true_m for r in held}):
+        for name in {r.name for r in held if r.true_m == true_m}:
+            plain = [q.distance_m for q in rows if q.name == HELD_UP[name] and q.true_m == true_m]
+            if not plain:
+                continue
+            median = statistics.median(plain)
+            moved += [
+                100.0 * (r.distance_m / median - 1.0)
+                for r in held
+                if r.name == name and r.true_m == true_m
+            ]
+            plain_off += [100.0 * (d / median - 1.0) for d in plain]
     if not moved:
         return None
     return (
         f"held up: {len(moved)} frames move the distance by median "
         f"{statistics.median(moved):+.1f} %, "
         f"{min(moved):+.1f} % at the nearest, {max(moved):+.1f} % at the farthest "
-        f"(target: within {TARGET_HELD_UP_PCT:g} %, never farther); the frames without it "
-        f"spread by {spread:.1f} % among themselves"
+        f"(target: within {TARGET_HELD_UP_PCT:g} %, never farther); the {len(plain_off)} "
+        f"frames without it lie {min(plain_off):+.1f} to {max(plain_off):+.1f} % from the "
+        "same medians"
     )
 
 
