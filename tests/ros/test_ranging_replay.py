@@ -17,8 +17,8 @@ from rostools import truth_by_stamp
 from test_replay import replay
 
 BAGS = ROOT / "bags"
-# Measured offline on this bag (python -m person_following.tools.ranging): 1.5-2 m median
-# 2.4 %, p95 4.1 %; by the shipped calibration's width alone 19.9 % near.
+# Measured offline on this bag (make ranging): 1.5-2 m median 1.4 %, p95 2.6 %; by the
+# shipped calibration's width alone 17.0 % near. A replay may drop frames: some margin.
 NEAR_MEDIAN_PCT = 3.0
 NEAR_P95_PCT = 5.0
 
