@@ -221,11 +221,10 @@ class FeetRows:
         fresh = [(t, r) for t, r in self._rows if stamp_s - t <= self.max_age_s]
         if not fresh:
             return None
-        if len(fresh) == 2 and fresh[1][0] > fresh[0][0]:
-            (t0, r0), (t1, r1) = fresh
-            row = r1 + (r1 - r0) / (t1 - t0) * (stamp_s - t1)
-            return FeetRow(row, self.extrapolated_sigma_px)
         t1, r1 = fresh[-1]
-        if math.isfinite(rows_per_s):
-            return FeetRow(r1 + rows_per_s * (stamp_s - t1), self.extrapolated_sigma_px)
+        slope = rows_per_s
+        if len(fresh) == 2 and t1 > fresh[0][0]:
+            slope = (r1 - fresh[0][1]) / (t1 - fresh[0][0])  # two measured: their own
+        if math.isfinite(slope):
+            return FeetRow(r1 + slope * (stamp_s - t1), self.extrapolated_sigma_px)
         return FeetRow(r1, self.held_sigma_px)

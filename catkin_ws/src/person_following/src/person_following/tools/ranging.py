@@ -127,19 +127,18 @@ def held_up(rows: list[Row]) -> str | None:
     held = [r for r in rows if r.name in HELD_UP]
     if not held:
         return None
-    moved, plain_off = [], []
-    for true_m in sorted({r.true_m for r in held}):
-        for name in {r.name for r in held if r.true_m == true_m}:
-            plain = [q.distance_m for q in rows if q.name == HELD_UP[name] and q.true_m == true_m]
-            if not plain:
-                continue
-            median = statistics.median(plain)
-            moved += [
-                100.0 * (r.distance_m / median - 1.0)
-                for r in held
-                if r.name == name and r.true_m == true_m
-            ]
-            plain_off += [100.0 * (d / median - 1.0) for d in plain]
+    # (her name, true m) -> the frames without it there: their median and distances.
+    plain = {}
+    for name, true_m in {(r.name, r.true_m) for r in held}:
+        ds = [q.distance_m for q in rows if q.name == HELD_UP[name] and q.true_m == true_m]
+        if ds:
+            plain[name, true_m] = statistics.median(ds), ds
+    moved = [
+        100.0 * (r.distance_m / plain[r.name, r.true_m][0] - 1.0)
+        for r in held
+        if (r.name, r.true_m) in plain
+    ]
+    plain_off = [100.0 * (d / median - 1.0) for median, ds in plain.values() for d in ds]
     if not moved:
         return None
     return (
