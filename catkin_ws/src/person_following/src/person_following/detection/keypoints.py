@@ -22,7 +22,8 @@ What MediaPipe's graph does around the network is done here:
   * the same pass also gives a 256 x 256 person mask of the crop (logits: made
     probabilities once), from which
     silhouette_rows_px measures the person's width row by row (band_width_px: its
-    percentile), and mask_feet_row_px the row of their feet (BodyKeypoints).
+    percentile), and mask_feet_row_px the row of their feet, checked against the foot landmarks
+    (feet_row_px; BodyKeypoints).
 """
 
 from __future__ import annotations
@@ -88,7 +89,21 @@ LANDMARKS = {
     "right_wrist": 16,
     "left_hip": 23,
     "right_hip": 24,
+    "left_heel": 29,
+    "right_heel": 30,
+    "left_foot_index": 31,
+    "right_foot_index": 32,
 }
+FOOT_LANDMARKS = ("left_heel", "right_heel", "left_foot_index", "right_foot_index")
+# The feet row where the mask ends short of the feet: a dark shoe on a dark floor, a coat's
+# hem. The lowest foot landmark (heels, toes) this confident and this far below the mask's
+# end (this share of the box's height, at least the px) is the row instead. On walk and
+# walk_in_man at 2.8-6 m the lowest foot landmark was 10 px above to 4 px below the feet
+# (median -0.5 px), the mask's 0.6 px below; with the shoes painted the floor's colour, the
+# mask ended 8-18 px short, the landmark -10 to +4 px.
+FOOT_SCORE = 0.3
+FOOT_BELOW_MASK_PER_HEIGHT = 0.03
+FOOT_BELOW_MASK_PX = 4.0
 
 
 @dataclass(frozen=True)
@@ -107,7 +122,7 @@ class BodyKeypoints:
     points: dict[str, Keypoint]
     pose_score: float
     silhouette_width_px: float = math.nan  # see SILHOUETTE_PERCENTILE; nan: no mask rows
-    feet_row_px: float = math.nan  # mask_feet_row_px; inf: cut by the frame; nan: none
+    feet_row_px: float = math.nan  # feet_row_px; inf: cut by the frame; nan: none
     # silhouette_profile_px: PROFILE_BINS widths; () where the band's rows are not known
     silhouette_profile_px: tuple[float, ...] = ()
 
@@ -322,6 +337,33 @@ def mask_feet_row_px(
     return float(row)
 
 
+def feet_row_px(
+    mask_row_px: float,
+    points: dict[str, Keypoint],
+    box_tlwh: tuple[float, float, float, float],
+    frame_height_px: int,
+) -> float:
+    """The feet row: the mask's (mask_feet_row_px), or the lowest foot landmark of
+    FOOT_SCORE or more where that is FOOT_BELOW_MASK_PER_HEIGHT of the box's height (at least
+    FOOT_BELOW_MASK_PX) or more below it (the mask ended short of the feet: the lower row
+    ranges nearer). A landmark below the mask's search
+    (FEET_SEARCH_PER_HEIGHT past the box's bottom) or in the frame's bottom CUT_MARGIN_PX
+    is not taken; an inf or nan mask row is kept as it is."""
+    if not math.isfinite(mask_row_px):
+        return mask_row_px
+    _, y, _, h = box_tlwh
+    lowest = min(y + h * (1.0 + FEET_SEARCH_PER_HEIGHT), frame_height_px - CUT_MARGIN_PX)
+    rows = [
+        points[n].y_px
+        for n in FOOT_LANDMARKS
+        if n in points and points[n].score >= FOOT_SCORE and points[n].y_px <= lowest
+    ]
+    gap_px = max(FOOT_BELOW_MASK_PX, FOOT_BELOW_MASK_PER_HEIGHT * h)
+    if rows and max(rows) >= mask_row_px + gap_px:
+        return float(max(rows))
+    return mask_row_px
+
+
 def _sigmoid(v: np.ndarray) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-np.clip(v, -60.0, 60.0)))
 
@@ -426,6 +468,11 @@ class PoseLandmarker:
             points,
             flag,
             band_width_px(widths),
-            mask_feet_row_px(mask, to_frame, box_tlwh, frame_bgr.shape[0]),
+            feet_row_px(
+                mask_feet_row_px(mask, to_frame, box_tlwh, frame_bgr.shape[0]),
+                points,
+                box_tlwh,
+                frame_bgr.shape[0],
+            ),
             profile,
         )
