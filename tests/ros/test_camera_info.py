@@ -149,8 +149,9 @@ def test_the_camera_node_publishes_camera_info_beside_its_frames(ros, calibrated
         images.close()
 
 
-def test_the_follower_ranges_with_the_calibrated_focal_length(ros, calibrated):
-    fx = yaml.safe_load(calibrated.read_text())["camera_matrix"]["data"][0]
+def test_the_follower_ranges_her_feet_row_with_the_calibrated_lens(ros, calibrated):
+    k = yaml.safe_load(calibrated.read_text())["camera_matrix"]["data"]
+    fx, fy, cy = k[0], k[4], k[5]
     width_m = yaml.safe_load(SSDLITE_CALIBRATION.read_text())["person_width_m"]
     raw = start_follower(ros, f"_camera_info_url:={calibrated}", "_silhouette_width:=false")
     people = Recorder("/people_and_distance/people", People)
@@ -162,9 +163,16 @@ def test_the_follower_ranges_with_the_calibrated_focal_length(ros, calibrated):
         msg = wait_for(lambda: [m for m in people.since(0) if m.people], 20)[-1]
         person = msg.people[0]
         eq5_m = width_m * fx / person.box_tlwh[2]
-        print(f"f {fx:.1f} px: Eq. 5 {eq5_m:.3f} m, the node {person.distance_m:.3f} m")
-        assert person.range_cue == "calibration_width"
-        assert person.distance_m == pytest.approx(eq5_m, rel=0.03)
+        # Her feet are in view: the lens's fy and cy and the default mount (1.4 m, level)
+        # range her feet row (within a box's bottom's few px of the mask's).
+        feet_row = person.box_tlwh[1] + person.box_tlwh[3]
+        ground_m = 1.4 * fy / (feet_row - cy)
+        print(
+            f"f {fx:.1f} px: Eq. 5 {eq5_m:.3f} m, ground {ground_m:.3f} m, "
+            f"the node {person.distance_m:.3f} m by {person.range_cue}"
+        )
+        assert person.range_cue in ("ground", "learned_width")
+        assert person.distance_m == pytest.approx(ground_m, rel=0.05)
         assert f"f={fx:.1f} px (camera_info {calibrated})" in ros.log("people_and_distance")
     finally:
         people.close()
@@ -195,3 +203,29 @@ def test_a_bad_camera_info_stops_the_node_naming_the_file(ros, calibrated, tmp_p
         assert stops and all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in stops)
     finally:
         cmd.close()
+
+
+def test_frames_of_another_size_than_the_camera_info_stop_the_robot_naming_it(ros, calibrated):
+    """A camera streaming 1280x720 where camera_info was calibrated at 640x480: its focal
+    length and principal row are in the wrong pixels, so nothing is ranged by them."""
+    raw = start_follower(ros, f"_camera_info_url:={calibrated}")
+    cmd = Recorder("/cmd_vel", Twist)
+    people = Recorder("/people_and_distance/people", People)
+    try:
+        wait_for(lambda: cmd.sub.get_num_connections() > 0, 20)
+        big = cv2.resize(frame_with_person_at(320), (1280, 720))
+        for _ in range(5):
+            raw.publish(image_msg(big, rospy.Time.now()))
+            rospy.sleep(0.3)
+        log = wait_for(
+            lambda: "1280x720" in ros.log("people_and_distance") and ros.log("people_and_distance"),
+            20,
+        )
+        assert "~camera_info_url" in log and "640x480" in log and "Traceback" not in log
+        stops = cmd.since(0)
+        assert stops and all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in stops)
+        assert not [m for m in people.since(0) if m.people]  # nobody ranged by it
+    finally:
+        cmd.close()
+        people.close()
+        raw.unregister()

@@ -12,7 +12,7 @@ import rospy
 from conftest import ROOT
 from person_following import params
 from person_following.msg import TargetState
-from person_following.tools.ranging import bag_camera_calibration
+from person_following.tools.ranging import floor_mark_calibration
 from rostools import truth_by_stamp
 from test_replay import replay
 
@@ -25,7 +25,7 @@ NEAR_P95_PCT = 5.0
 
 def test_a_wider_person_walking_in_is_ranged_near_by_her_learned_width(ros, tmp_path):
     cal_path = tmp_path / "calibration_ground.yaml"
-    bag_camera_calibration(params.calibration(params.resolve({}))).save(cal_path)
+    floor_mark_calibration(params.calibration(params.resolve({}))).save(cal_path)
     truth = truth_by_stamp(BAGS / "walk_in_wide.bag")
     cues: dict[int, str] = {}
     lock = threading.Lock()

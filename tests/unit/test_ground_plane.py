@@ -5,18 +5,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from person_following import params
 from person_following.detection.keypoints import mask_feet_row_px
 from person_following.ranging.distance import Calibration, CalibrationError
 from person_following.ranging.ground import (
     CUT,
     FeetRow,
     FeetRows,
+    GroundCamera,
     feet_row_px,
     feet_row_rate_px_s,
     ground_distance_m,
-    solve_height_m,
-    solve_pitch_deg,
+    solve_focal_length_px,
 )
+from person_following.ranging.learned import GROUND, Ranger
+from sensor_msgs.msg import CameraInfo
 
 F_PX, CY_PX, H_M = 450.0, 240.0, 1.4
 
@@ -28,21 +31,23 @@ def test_level_camera_feet_row_gives_f_h_over_drop(d_m):
 
 
 @pytest.mark.parametrize("pitch_deg", [-10.0, 5.0, 20.0])
-def test_pitched_camera_round_trips_through_the_solvers(pitch_deg):
+def test_pitched_camera_round_trips_through_the_solver(pitch_deg):
     d_m = 3.0
     # The floor point 3 m ahead is atan(1.4 / 3) below the horizon, pitch of it below the axis.
     below_axis = math.atan2(H_M, d_m) - math.radians(pitch_deg)
     row = CY_PX + F_PX * math.tan(below_axis)
+    camera = GroundCamera(F_PX, CY_PX, H_M, pitch_deg)
     assert ground_distance_m(row, F_PX, CY_PX, H_M, pitch_deg) == pytest.approx(d_m)
-    assert solve_pitch_deg(row, d_m, F_PX, CY_PX, H_M) == pytest.approx(pitch_deg)
-    assert solve_height_m(row, d_m, F_PX, CY_PX, pitch_deg) == pytest.approx(H_M)
+    assert camera.distance_m(row) == pytest.approx(d_m)
+    assert camera.feet_row_px(d_m) == pytest.approx(row)
+    assert solve_focal_length_px(row, d_m, CY_PX, H_M, pitch_deg) == pytest.approx(F_PX)
 
 
 def test_feet_at_or_near_the_horizon_give_no_range():
     assert math.isnan(ground_distance_m(CY_PX, F_PX, CY_PX, H_M))
     assert math.isnan(ground_distance_m(CY_PX - 30, F_PX, CY_PX, H_M))
-    with pytest.raises(CalibrationError, match="horizon"):
-        solve_height_m(CY_PX - 5, 3.0, F_PX, CY_PX)
+    with pytest.raises(CalibrationError, match="does not fit"):
+        solve_focal_length_px(CY_PX - 5, 3.0, CY_PX, H_M)
 
 
 def test_a_box_cut_by_the_image_bottom_is_not_a_feet_row():
@@ -59,42 +64,74 @@ def test_feet_hidden_by_a_nearer_person_are_not_a_feet_row():
     assert feet_row_px(far, 480, [behind, beside]) == 360
 
 
-def test_a_calibration_without_the_camera_keeps_the_width_alone(tmp_path):
+def test_a_calibration_without_the_lens_keeps_the_width_alone(tmp_path):
     cal = Calibration(focal_length_px=450.0)
-    assert not cal.ground_plane
     path = tmp_path / "c.yaml"
     cal.save(path)
-    assert "\ncamera_height_m:" not in path.read_text()
+    assert "\nlens_focal_length_px:" not in path.read_text()
     assert Calibration.load(path) == cal
+    assert params.calibration({**params.defaults(), "calibration": str(path)}).ground is None
 
 
-def test_a_calibration_with_the_camera_round_trips(tmp_path):
-    cal = Calibration(focal_length_px=450.0, camera_height_m=1.4, camera_pitch_deg=3.0)
+def test_the_lens_round_trips_and_rides_on_the_mount(tmp_path):
     path = tmp_path / "c.yaml"
-    cal.save(path)
-    back = Calibration.load(path)
-    assert back.ground_plane and back.camera_height_m == 1.4 and back.camera_pitch_deg == 3.0
+    Calibration(focal_length_px=420.0, lens_focal_length_px=455.5).save(path)
+    assert Calibration.load(path).lens_focal_length_px == 455.5
+    p = {**params.defaults(), "calibration": str(path), "camera_height_m": 1.2}
+    p["camera_pitch_deg"] = 4.0
+    assert params.calibration(p).ground == GroundCamera(455.5, 240.0, 1.2, 4.0)
+
+
+def test_a_calibration_that_carries_the_mount_is_refused_by_name(tmp_path):
+    """The mount is in one place, the node's parameters the TF publishes."""
+    path = tmp_path / "old.yaml"
+    path.write_text("focal_length_px: 450.0\ncamera_height_m: 1.3\ncamera_pitch_deg: 0.0\n")
+    with pytest.raises(CalibrationError, match="camera_height_m.*~camera_height_m"):
+        Calibration.load(path)
 
 
 @pytest.mark.parametrize(
     ("fields", "named"),
     [
-        ({"camera_height_m": 0.0}, "camera_height_m"),
-        ({"camera_height_m": -1.4}, "camera_height_m"),
-        ({"camera_height_m": math.nan}, "camera_height_m"),
-        ({"camera_height_m": 1.4, "camera_pitch_deg": 45.5}, "camera_pitch_deg"),
-        ({"camera_height_m": 1.4, "camera_pitch_deg": -60.0}, "camera_pitch_deg"),
-        ({"camera_pitch_deg": 90.0}, "camera_pitch_deg"),
+        ({"height_m": 0.0}, "camera_height_m"),
+        ({"height_m": -1.4}, "camera_height_m"),
+        ({"height_m": math.nan}, "camera_height_m"),
+        ({"pitch_deg": 45.5}, "camera_pitch_deg"),
+        ({"pitch_deg": -60.0}, "camera_pitch_deg"),
+        ({"focal_length_px": 0.0}, "focal_length_px"),
+        ({"principal_row_px": math.nan}, "principal_row_px"),
     ],
 )
-def test_bad_camera_values_are_refused_by_name(tmp_path, fields, named):
+def test_bad_camera_values_are_refused_by_name(fields, named):
+    good = {"focal_length_px": F_PX, "principal_row_px": CY_PX, "height_m": H_M}
     with pytest.raises(CalibrationError, match=named):
-        Calibration(focal_length_px=450.0, **fields)
-    path = tmp_path / "bad.yaml"
-    lines = "".join(f"{k}: {v}\n" for k, v in fields.items())
-    path.write_text(f"focal_length_px: 450.0\n{lines}")
-    with pytest.raises(CalibrationError, match=named):
-        Calibration.load(path)
+        GroundCamera(**{**good, **fields})
+
+
+@pytest.mark.parametrize("height_m", [0.0, -0.5, 3.5])
+def test_a_mount_height_out_of_range_stops_the_node_by_name(height_m):
+    with pytest.raises(params.ParamError, match="~camera_height_m"):
+        params.validate({**params.defaults(), "camera_height_m": height_m})
+
+
+def camera_info(fx: float, fy: float, cx: float, cy: float, size=(640, 480)) -> CameraInfo:
+    info = CameraInfo(width=size[0], height=size[1])
+    info.K = [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]
+    return info
+
+
+@pytest.mark.parametrize("pitch_deg", [0.0, 6.0])
+def test_camera_infos_lens_and_the_mount_range_a_known_feet_row_exactly(pitch_deg):
+    """fy and cy are camera_info's (not Eq. 4's box f, not the image's middle row), height
+    and pitch the mount's: a floor point 3.2 m ahead ranges 3.2 m."""
+    p = {**params.defaults(), "camera_height_m": 1.1, "camera_pitch_deg": pitch_deg}
+    cal = params.calibration(p, camera_info(512.0, 506.0, 318.0, 251.5))
+    assert cal.ground == GroundCamera(506.0, 251.5, 1.1, pitch_deg)
+    row = 251.5 + 506.0 * math.tan(math.atan2(1.1, 3.2) - math.radians(pitch_deg))
+    ranger = Ranger(cal)
+    got = ranger.range(None, (300.0, 100.0, 60.0, row - 100.0), (640, 480))
+    assert got.cue == GROUND or got.distance_m == pytest.approx(3.2, rel=1e-9)
+    assert ranger.ground_range(FeetRow(row, 1.5)).distance_m == pytest.approx(3.2, rel=1e-12)
 
 
 CAL_FRAMES = sorted(
@@ -124,16 +161,66 @@ def test_calibrate_refuses_bad_camera_values_in_one_line(capsys, extra, named):
     assert named in out.err and "Traceback" not in out.err
 
 
-def test_calibrate_measures_the_height_from_a_floor_mark(capsys, tmp_path):
-    # A mark 6 m ahead on row 345 (regions.bag's feet at 6 m): f*h = 6 * (345 - 240).
+def test_calibrate_measures_the_lens_from_a_floor_mark(capsys, tmp_path):
+    # A mark 6 m ahead on row 345 (regions.bag's feet at 6 m), the lens 1.4 m up:
+    # f = 6 * (345 - 240) / 1.4 = 450 px, the bags' lens.
     out_path = tmp_path / "cal.yaml"
     rc, out = _calibrate(
         capsys, "--floor-mark-row", "345", "--floor-mark-distance", "6", "-o", str(out_path)
     )
     assert rc == 0, out.err
-    cal = Calibration.load(out_path)
-    assert cal.camera_height_m * cal.focal_length_px == pytest.approx(6.0 * 105.0, rel=1e-4)
-    assert cal.camera_pitch_deg == 0.0
+    assert Calibration.load(out_path).lens_focal_length_px == pytest.approx(450.0, rel=1e-4)
+
+
+GROUND_FRAMES = sorted(
+    str(p)
+    for p in (Path(__file__).resolve().parents[2] / "bags" / "calibration" / "ground").glob("*.jpg")
+)
+
+
+def test_calibrate_ground_measures_the_lens_by_the_feet_row_the_node_ranges_by(capsys, tmp_path):
+    """README step 5 on a man standing 3.3 m away: his mask's feet row, not his box's
+    bottom, gives the bags' lens within 1 %, with the spread over the frames printed."""
+    from person_following.tools.cli import _run, calibrate
+
+    out_path = tmp_path / "cal.yaml"
+    argv = [
+        "--ground",
+        "--distance",
+        "3.3",
+        "--width",
+        "0.455",
+        *GROUND_FRAMES,
+        "-o",
+        str(out_path),
+    ]
+    rc = _run(calibrate, argv)
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    print(out.out)
+    assert "spread" in out.out and "the mask's" in out.out
+    assert Calibration.load(out_path).lens_focal_length_px == pytest.approx(450.0, rel=0.01)
+
+
+def test_calibrate_ground_refuses_a_frame_whose_feet_row_disagrees(capsys, tmp_path):
+    """The same frames said to be 3.3 m away, and one of them shown at another distance:
+    its feet row is refused, by name, and the others give the lens."""
+    from person_following.tools.cli import _run, calibrate
+
+    frames = [*GROUND_FRAMES, *CAL_FRAMES[:1]]  # her legs cut at 1.143 m: not in view
+    rc = _run(calibrate, ["--ground", "--distance", "3.3", *frames])
+    assert rc == 2 and "feet are not in view" in capsys.readouterr().err
+    shifted = tmp_path / "shifted.jpg"
+    import cv2
+
+    image = cv2.imread(GROUND_FRAMES[0])
+    cv2.imwrite(str(shifted), np.vstack([image[12:], image[-12:]]))  # 12 px higher: farther
+    rc = _run(calibrate, ["--ground", "--distance", "3.3", *GROUND_FRAMES, str(shifted)])
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    assert f"{shifted}: refused" in out.out
+    rc = _run(calibrate, ["--ground", "--distance", "3.3", GROUND_FRAMES[0], str(shifted)])
+    assert rc == 2 and "disagree" in capsys.readouterr().err
 
 
 def person_mask(rows: tuple[int, int], cols: tuple[int, int]) -> np.ndarray:

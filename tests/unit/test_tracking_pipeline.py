@@ -12,6 +12,7 @@ from person_following.control.safety import SafetyConfig
 from person_following.detection import Detection
 from person_following.pipeline import Pipeline, TrackingConfig
 from person_following.ranging.distance import Calibration
+from person_following.ranging.ground import GroundCamera
 from person_following.sim.scene import Camera, Cutout, Person, SceneRenderer
 from person_following.tracking.target import TargetConfig
 
@@ -277,7 +278,9 @@ def test_others_are_ranged_by_their_own_width_once_their_feet_were_seen(scene):
     ranged by his feet, then, near, by the width learned from them (no narrower-person
     ratio: his own width); appearing at 2 m, feet never seen, he is still ranged by the
     calibration's width, which the safety check takes as a narrower person's."""
-    ground_cal = Calibration(focal_length_px=450.0, person_width_m=0.5, camera_height_m=1.4)
+    ground_cal = Calibration(
+        focal_length_px=450.0, person_width_m=0.5, ground=GroundCamera(450.0, 240.0, 1.4)
+    )
     target = ("woman_blue", -0.3, 3.0, 1)
     walk_in = [[target, ("man_grey", 0.6, 4.5 - 3.25 * k / 30, 3)] for k in range(31)]
     frames = [[target]] * 20 + walk_in + [[target, ("man_grey", 0.6, 1.25, 3)]] * 5

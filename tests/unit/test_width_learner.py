@@ -5,7 +5,7 @@ import math
 
 import pytest
 from person_following.ranging.distance import Calibration, CalibrationError
-from person_following.ranging.ground import CUT, FeetRow
+from person_following.ranging.ground import CUT, FeetRow, GroundCamera
 from person_following.ranging.learned import (
     CALIBRATION_WIDTH,
     GROUND,
@@ -18,7 +18,9 @@ from person_following.ranging.learned import (
 )
 
 F_PX, H_M, IMAGE = 450.0, 1.4, (640, 480)
-CAL = Calibration(focal_length_px=F_PX, person_width_m=0.5, camera_height_m=H_M)
+CAL = Calibration(
+    focal_length_px=F_PX, person_width_m=0.5, ground=GroundCamera(F_PX, IMAGE[1] / 2.0, H_M)
+)
 
 
 def box_at(d_m: float, width_m: float, height_m: float = 1.7) -> tuple[float, ...]:
@@ -148,10 +150,10 @@ def test_a_sharp_feet_row_ranges_where_the_box_bottom_is_short_and_its_widths_wi
     assert ranger.widths.width_m(1) == pytest.approx(0.5, rel=0.01)
     # A given row far from the box's bottom is not this box's feet: the box's bottom.
     odd_row = ranger.feet_row(short, IMAGE[1], given=FeetRow(true_row + 80.0, 1.5))
-    odd = ranger.ground_range(odd_row, IMAGE[1])
+    odd = ranger.ground_range(odd_row)
     assert odd.distance_m == pytest.approx(rough.distance_m, rel=0.05)
     # The mask saying her legs go on below the frame: no feet row, whatever the box says.
-    assert ranger.ground_range(ranger.feet_row(short, IMAGE[1], given=CUT), IMAGE[1]) is None
+    assert ranger.ground_range(ranger.feet_row(short, IMAGE[1], given=CUT)) is None
     # A width held from an earlier frame is not learned from.
     before = ranger.widths.width_m(1)
     for _ in range(10):
@@ -197,3 +199,81 @@ def test_a_width_the_floor_raised_above_the_body_does_not_outvote_her_feet():
     # A feet row drawn far (hidden feet) still loses to a width as measured.
     far_row = FeetRow(y + h - 25.0, 1.5)
     assert ranger.range(1, (x, y, w, h), IMAGE, w, feet_row=far_row, learn=False).distance_m < 3.1
+
+
+def walk_in(ranger: Ranger, key: int, width_m: float, d_m: float, frames: int) -> float:
+    """``frames`` frames at 10 fps of ``key`` standing at ``d_m``, feet in view (sharp rows);
+    the stamp (s) of the last."""
+    for i in range(frames):
+        box = box_at(d_m, width_m)
+        ranger.range(key, box, IMAGE, feet_row=FeetRow(box[1] + box[3], 1.5), stamp_s=i * 0.1)
+    return (frames - 1) * 0.1
+
+
+def test_a_feet_row_30_px_short_is_refused_and_does_not_move_the_range_farther():
+    ranger = Ranger(CAL)
+    t = walk_in(ranger, 5, 0.5, 3.0, 10)  # standing at 3 m: her width learned (0.5 m)
+    learned = ranger.widths.width_m(5)
+    box = box_at(3.0, 0.5)
+    short = FeetRow(box[1] + box[3] - 30.0, 1.5)  # a dark shoe, a coat's hem: 3.5 m
+    assert CAL.ground.distance_m(short.row_px) == pytest.approx(3.5, rel=0.01)
+    for i in range(1, 6):  # half a second of it
+        r = ranger.range(5, box, IMAGE, feet_row=short, stamp_s=t + 0.1 * i)
+        assert r.cue == LEARNED_WIDTH and r.distance_m <= 3.0 * 1.001
+    assert ranger.widths.width_m(5) == learned  # nothing learned from the refused rows
+    # Without stamps (no history to gate by) the row is taken as before: the gate did it.
+    assert Ranger(CAL).range(5, box, IMAGE, feet_row=short).distance_m > 3.4
+
+
+def test_feet_that_come_into_view_farther_than_a_near_width_are_trusted_after_a_while():
+    """A wide person ranged near by the calibrated width (no feet in view) whose feet then
+    come into view: the nearer until the feet rows have moved as a walker's for a second."""
+    ranger, width_m = Ranger(CAL), 0.6  # 20 % wider: the calibrated width reads her near
+    near = box_at(1.6, width_m)
+    for i in range(5):
+        ranger.range(6, near, IMAGE, stamp_s=0.1 * i)
+    cues = []
+    for i in range(5, 25):  # she stepped back to 3 m, feet in view
+        box = box_at(3.0, width_m)
+        r = ranger.range(6, box, IMAGE, feet_row=FeetRow(box[1] + box[3], 1.5), stamp_s=0.1 * i)
+        assert r.distance_m <= 3.0 * 1.03  # never farther than she is
+        cues.append(r.cue)
+    assert cues[0] == CALIBRATION_WIDTH and cues[-1] == GROUND
+    assert cues.index(GROUND) >= 9  # refused for about trust_after_s
+
+
+def test_a_box_width_learned_far_does_not_range_her_silhouette_farther():
+    """Box widths (padding, a stride, a coat's hem) are wider than the body's silhouette:
+    a width learned from one is not used for the other. A person whose box width was
+    learned from 5.5 m on, whose silhouette is measured only from 3.5 m on, is ranged by her
+    box until her silhouette's own width is learned, then by that."""
+    ranger, box_m, body_m = Ranger(CAL), 0.65, 0.45
+    t = 0.0
+    for i, d in enumerate((5.5, 5.2, 4.9, 4.6, 4.3, 4.0, 3.8)):  # box only, feet in view
+        t = 0.1 * i
+        box = box_at(d, box_m)
+        ranger.range(8, box, IMAGE, feet_row=FeetRow(box[1] + box[3], 1.5), stamp_s=t)
+    assert ranger.widths.width_m(8) == pytest.approx(box_m, rel=0.01)
+    near = box_at(1.6, box_m)
+    body_px = F_PX * body_m / 1.6
+    # The silhouette of the near frame, before any of hers was learned: the box's width.
+    r = ranger.range(8, near, IMAGE, body_px, stamp_s=t + 0.1, kind="silhouette", learn=False)
+    assert r.cue == LEARNED_WIDTH and r.distance_m == pytest.approx(1.6, rel=0.01)
+    # Ranged by the box's learned width, her silhouette alone would read her 44 % far:
+    assert distance_m_of(body_px, box_m) > 1.6 * 1.4
+    # Her silhouette's width, learned while her feet range her, then ranges her near.
+    for d in (3.5, 3.3, 3.1, 2.9, 2.7, 2.5, 2.3, 2.1, 2.0, 1.9):
+        t += 0.1
+        box = box_at(d, box_m)
+        ranger.range(
+            8, box, IMAGE, F_PX * body_m / d, feet_row=FeetRow(box[1] + box[3], 1.5),
+            stamp_s=t, kind="silhouette",
+        )  # fmt: skip
+    r = ranger.range(8, near, IMAGE, body_px, stamp_s=t + 0.1, kind="silhouette")
+    assert r.cue == LEARNED_WIDTH and r.distance_m == pytest.approx(1.6, rel=0.01)
+    assert ranger.widths.width_m(8) == pytest.approx(box_m, rel=0.01)  # the box's apart
+
+
+def distance_m_of(width_px: float, width_m: float) -> float:
+    """Eq. 5 on the test camera."""
+    return F_PX * width_m / width_px

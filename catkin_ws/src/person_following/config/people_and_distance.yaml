@@ -44,13 +44,15 @@ second_pass: zoom           # ssdlite only: a second look that only adds (or res
 # --- distance: d* = w*f/Bx (paper Eq. 5) ---
 calibration: ""             # calibration YAML written by `calibrate`; "" = the detector's own:
                             # config/calibration.yaml (yolo), config/calibration_<detector>.yaml.
-                            # One with camera_height_m/camera_pitch_deg (`calibrate --ground` or
-                            # --floor-mark-row) also ranges people by their feet row and learns
-                            # each one's width from it (docs/calibration-and-ranging.md)
+                            # One with lens_focal_length_px (`calibrate --ground` or
+                            # --floor-mark-row), or a camera_info_url, also ranges people by their
+                            # feet row, on the mount below (camera_height_m, camera_pitch_deg), and
+                            # learns each one's width from it (docs/calibration-and-ranging.md)
 focal_length_px: 0.0        # > 0 overrides the calibration file's value (and camera_info_url's)
 camera_info_url: ""         # the camera_info YAML cameracalibrator.py writes (file:///path or a path):
                             # its fx replaces the calibration file's focal length (the person width
-                            # stays the calibration's); with camera set, its CameraInfo also goes out
+                            # stays the calibration's), and its fy, cy range feet rows on the mount
+                            # (camera_height_m, camera_pitch_deg); with camera set, its CameraInfo goes out
                             # beside the republished frames. "" = the calibration's (Eq. 4).
                             # Missing, unreadable or no focal length: the node stops, naming the file
 person_width_m: 0.0         # > 0 overrides the calibration file's person width
@@ -107,7 +109,8 @@ safety_lookahead_s: 1.0     # the path and every person's motion are predicted t
 turn_clearance_m: 0.35
 give_way_mps: 0.15          # while following, someone in the path nearer than personal_space_m makes the
                             # robot back straight away this fast until they are not (0 = stop only)
-camera_height_m: 1.4        # lens above the floor; with safety_person_height_m, a box cut by the image's
+camera_height_m: 1.4        # lens above the floor (0-3 m), the mount's one number: the TF's, the feet
+                            # row's range's, and, with safety_person_height_m, a box cut by the image's
 safety_person_height_m: 1.55  # side (Eq. 5 reads it too far) also gets a distance from its top row; the
                             # nearer one counts (a taller person reads nearer: the safe side)
 safety_reaction_s: 0.5      # frame to wheels (detector, serial, motor PID): the robot drives on this long

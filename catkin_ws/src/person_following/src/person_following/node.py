@@ -64,7 +64,7 @@ from person_following.control.arbitration import (
 from person_following.control.command import STOP, Command
 from person_following.control.follow import RobotTravel
 from person_following.io.camera_node import JpegPublisher
-from person_following.io.frames import FrameError, decode_compressed, decode_raw
+from person_following.io.frames import FrameError, check_size, decode_compressed, decode_raw
 from person_following.io.mount import camera_transforms
 from person_following.io.source import CameraSource, SourceError
 from person_following.io.staleness import FrameDelay
@@ -324,6 +324,10 @@ class PeopleAndDistance:
             return
         try:
             frame = self.decode(raw)
+            if self.camera_info is not None:
+                info = self.camera_info
+                calibrated = f"~camera_info_url's camera_info ({self.p['camera_info_url']})"
+                check_size(frame, info.width, info.height, calibrated)
             result = self.pipeline.process(
                 frame, stamp.to_sec(), robot_speed_mps=self.robot_speed_mps(stamp.to_sec())
             )

@@ -22,6 +22,7 @@ from person_following.control.search import SearchConfig
 from person_following.io import camera_info as camera_info_file
 from person_following.io.mount import CameraMount
 from person_following.ranging.distance import Calibration, CalibrationError
+from person_following.ranging.ground import GroundCamera
 from person_following.ranging.posewidth import PoseWidthError, SilhouetteWidth, TargetWidth
 from person_following.tracking.target import TargetConfig
 from person_following.tracking.tracker import TrackerConfig, TrackingError
@@ -58,6 +59,8 @@ MAX_CAMERA_FORWARD_M = 2.0
 """A lens farther than this from the wheel axle is a typo, not a robot."""
 MAX_CAMERA_PITCH_DEG = 60.0
 """A camera tipped more than this sees the floor or the ceiling, not people."""
+MAX_CAMERA_HEIGHT_M = 3.0
+"""A lens higher than this is a typo (or a ceiling camera), not a telepresence robot."""
 
 
 def _named(exc: Exception) -> ParamError:
@@ -173,7 +176,9 @@ def camera_mount(p: dict[str, Any]) -> CameraMount:
 def calibration(p: dict[str, Any], info: CameraInfo | None = None) -> Calibration:
     """The calibration file's Eq. 4 calibration; with ``info`` (~camera_info_url), its
     focal length and image size in place of the file's; ~focal_length_px and
-    ~person_width_m over both."""
+    ~person_width_m over both. Its ground camera (ranging.ground.GroundCamera) is the lens,
+    camera_info's fy and cy or else the file's lens_focal_length_px, on the mount
+    (~camera_height_m, ~camera_pitch_deg); None (the width alone) without either lens."""
     path = Path(p["calibration"]) if p["calibration"] else default_calibration(p["detector"])
     try:
         cal = Calibration.load(path)
@@ -192,7 +197,17 @@ def calibration(p: dict[str, Any], info: CameraInfo | None = None) -> Calibratio
             )
     except CalibrationError as exc:
         raise ParamError(f"~calibration: {exc}") from None
-    return cal
+    if info is not None:
+        lens = float(info.K[4]), float(info.K[5])
+    elif cal.lens_focal_length_px:
+        lens = cal.lens_focal_length_px, cal.image_height_px / 2.0
+    else:
+        return cal
+    try:
+        camera = GroundCamera(*lens, p["camera_height_m"], p["camera_pitch_deg"])
+    except CalibrationError as exc:
+        raise ParamError(f"parameter ~{exc}") from None
+    return replace(cal, ground=camera)
 
 
 def region_config(p: dict[str, Any], image_width_px: int) -> RegionConfig:
@@ -427,6 +442,11 @@ def validate(p: dict[str, Any]) -> None:
         raise ParamError(
             f"parameter ~camera_forward_m must be within +-{MAX_CAMERA_FORWARD_M:g} m, "
             f"got {p['camera_forward_m']}"
+        )
+    if not 0 < p["camera_height_m"] <= MAX_CAMERA_HEIGHT_M:
+        raise ParamError(
+            f"parameter ~camera_height_m (the lens above the floor) must be in "
+            f"(0, {MAX_CAMERA_HEIGHT_M:g}] m, got {p['camera_height_m']}"
         )
     if abs(p["camera_pitch_deg"]) > MAX_CAMERA_PITCH_DEG:
         raise ParamError(

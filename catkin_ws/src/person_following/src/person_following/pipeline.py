@@ -32,7 +32,7 @@ from person_following.control.safety import (
 )
 from person_following.control.search import SearchConfig, search_command
 from person_following.ranging.distance import Calibration, lateral_offset_m
-from person_following.ranging.ground import CUT, FeetRow, FeetRows, feet_row_rate_px_s
+from person_following.ranging.ground import CUT, FeetRow, FeetRows
 from person_following.ranging.learned import CALIBRATION_WIDTH, Range, Ranger
 from person_following.ranging.posewidth import SilhouetteWidth, TargetWidth
 from person_following.tracking.memory import TargetMemory
@@ -359,23 +359,21 @@ class Pipeline:
             box = t.detection.box_tlwh
             others = [b for b in boxes if b is not box]
             if status.track is t:
-                pose_w, feet, fresh, measured = None, None, True, math.nan
+                pose_w, feet, fresh, measured, kind = None, None, True, math.nan, ""
                 if self.target_width is not None:
                     pose_w = self.target_width.width_px(frame_bgr, box)
-                    cal, rows_per_s = self.calibration, math.nan
-                    if cal.ground_plane:  # her feet row moves at her range's rate
-                        rows_per_s = feet_row_rate_px_s(
-                            self.distance.distance_m,
-                            self.distance.rate.speed_mps,
-                            cal.focal_length_px,
-                            cal.camera_height_m,
-                            cal.camera_pitch_deg,
+                    camera, rows_per_s = self.calibration.ground, math.nan
+                    if camera is not None:  # her feet row moves at her range's rate
+                        rows_per_s = camera.row_rate_px_s(
+                            self.distance.distance_m, self.distance.rate.speed_mps
                         )
                     feet = self.target_feet.update(
                         stamp_s, self.target_width.feet_row_px, rows_per_s
                     )
                     fresh = not self.target_width.held
                     measured = self.target_width.measured_px
+                    if isinstance(self.target_width, SilhouetteWidth) and math.isfinite(measured):
+                        kind = SilhouetteWidth.cue  # learned apart from her box's widths
 
                 # Her silhouette's width is in the box widths Eq. 5 was calibrated on
                 # (silhouette_per_box), so it shares the width learned from her box before
@@ -388,10 +386,11 @@ class Pipeline:
                     feet: FeetRow | None = feet,
                     fresh: bool = fresh,
                     measured: float = measured,
+                    kind: str = kind,
                 ) -> Range:
                     size = (width_px, height_px)
                     return self.ranger.range(
-                        key, box, size, width, others, feet, learn=fresh, measured_px=measured
+                        key, box, size, width, others, feet, fresh, measured, stamp_s, kind
                     )
 
                 d = self.distance.update(
@@ -408,7 +407,9 @@ class Pipeline:
                 target = self._person(t.detection, d, width_px, t.track_id, self.distance.cue)
                 people.append(target)
             else:
-                r = self.ranger.range(t.track_id, box, (width_px, height_px), None, others)
+                r = self.ranger.range(
+                    t.track_id, box, (width_px, height_px), None, others, stamp_s=stamp_s
+                )
                 people.append(self._person(t.detection, r.distance_m, width_px, t.track_id, r.cue))
         people.sort(key=lambda p: p is not target)  # the followed person first
         return people, target

@@ -52,6 +52,18 @@ def decode_compressed(data: bytes) -> np.ndarray:
     return frame
 
 
+def check_size(frame: np.ndarray, width_px: int, height_px: int, calibrated: str) -> None:
+    """FrameError unless ``frame`` is ``width_px`` x ``height_px``, the size ``calibrated``
+    (what measured the lens, named as the user set it) was made at: its focal length and
+    principal point are in that size's pixels."""
+    h, w = frame.shape[:2]
+    if (w, h) != (width_px, height_px):
+        raise FrameError(
+            f"the frame is {w}x{h} px, {calibrated} is {width_px}x{height_px}: calibrate the "
+            "camera at the size it streams, or set the camera to that size"
+        )
+
+
 def encode_jpeg(frame: np.ndarray, quality: int) -> bytes:
     """HxWx3 BGR uint8 -> JPEG bytes at ``quality`` (1..100), for sensor_msgs/CompressedImage."""
     ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])

@@ -14,8 +14,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import yaml
+
+if TYPE_CHECKING:
+    from person_following.ranging.ground import GroundCamera
 
 # The paper's reference measurement (section 2.3).
 PAPER_REFERENCE_DISTANCE_M = 1.143
@@ -88,6 +92,12 @@ class Calibration:
     keypoints.silhouette_width_px) over her box width, in the same reference images
     (``calibrate --silhouette``); a silhouette width divided by it is the box width Eq. 5
     was calibrated on. 0 = not measured.
+    lens_focal_length_px: the lens's vertical focal length as ``calibrate --ground`` measured
+    it from a feet row at the mount's height (0 = not measured; camera_info's fy, where
+    given, is the lens's instead).
+    ground: the camera the ground plane ranges feet rows by (ranging.ground.GroundCamera:
+    the lens and the mount), composed by params.calibration; None = the width alone. Not
+    in the file: the mount is the node's ~camera_height_m / ~camera_pitch_deg.
     """
 
     focal_length_px: float
@@ -96,29 +106,16 @@ class Calibration:
     image_width_px: int = 640
     image_height_px: int = 480
     silhouette_per_box: float = 0.0
-    camera_height_m: float | None = None
-    camera_pitch_deg: float = 0.0
+    lens_focal_length_px: float = 0.0
+    ground: GroundCamera | None = None
 
     def __post_init__(self) -> None:
         _positive("focal_length_px", self.focal_length_px)
         _positive("person_width_m", self.person_width_m)
         _positive("reference_distance_m", self.reference_distance_m)
-        if self.silhouette_per_box != 0.0:
-            _positive("silhouette_per_box", self.silhouette_per_box)
-        if self.camera_height_m is not None:
-            check_camera(self.camera_height_m, self.camera_pitch_deg)
-        elif self.camera_pitch_deg != 0.0:
-            check_camera(1.0, self.camera_pitch_deg)  # names a bad pitch even without a height
-
-    @property
-    def ground_plane(self) -> bool:
-        """Whether the camera's height (and pitch) are known: the feet row gives a range."""
-        return self.camera_height_m is not None
-
-    @property
-    def principal_row_px(self) -> float:
-        """The optical axis' row (px): the image's middle row."""
-        return self.image_height_px / 2.0
+        for name in ("silhouette_per_box", "lens_focal_length_px"):
+            if getattr(self, name) != 0.0:
+                _positive(name, getattr(self, name))
 
     def distance_m(self, box_width_px: float) -> float:
         return distance_m(box_width_px, self.focal_length_px, self.person_width_m)
@@ -138,9 +135,8 @@ class Calibration:
         }
         if self.silhouette_per_box:
             data["silhouette_per_box"] = round(self.silhouette_per_box, 4)
-        if self.camera_height_m is not None:
-            data["camera_height_m"] = round(float(self.camera_height_m), 4)
-            data["camera_pitch_deg"] = round(float(self.camera_pitch_deg), 3)
+        if self.lens_focal_length_px:
+            data["lens_focal_length_px"] = round(float(self.lens_focal_length_px), 2)
         if box_widths_px:
             data["reference_box_widths_px"] = [round(float(w), 1) for w in box_widths_px]
         if silhouette_widths_px:
@@ -150,8 +146,9 @@ class Calibration:
         header = (
             "# Written by `rosrun person_following calibrate`: f = a*d/h (paper Eq. 4)\n"
             "# with a = median reference box width (px), d = reference distance,\n"
-            "# h = the person's real width. camera_height_m / camera_pitch_deg (down\n"
-            "# positive), if present, range people by their feet row (ranging/ground.py).\n"
+            "# h = the person's real width: it scales box widths only. lens_focal_length_px,\n"
+            "# if present, is the lens's vertical focal length: with the node's\n"
+            "# ~camera_height_m / ~camera_pitch_deg it ranges feet rows (ranging/ground.py).\n"
             "# Read by people_and_distance _calibration:=\n"
         )
         Path(path).write_text(header + yaml.safe_dump(data, sort_keys=False))
@@ -164,6 +161,12 @@ class Calibration:
             raise CalibrationError(f"cannot read calibration {path}: {exc}") from None
         if not isinstance(data, dict) or "focal_length_px" not in data:
             raise CalibrationError(f"calibration {path} has no focal_length_px")
+        if "camera_height_m" in data or "camera_pitch_deg" in data:
+            raise CalibrationError(
+                f"calibration {path}: camera_height_m / camera_pitch_deg are the mount's, set "
+                "as the node's ~camera_height_m / ~camera_pitch_deg (the TF's numbers); "
+                "run `calibrate --ground` again for the lens_focal_length_px it now writes"
+            )
         keys = (
             "focal_length_px",
             "person_width_m",
@@ -171,8 +174,7 @@ class Calibration:
             "image_width_px",
             "image_height_px",
             "silhouette_per_box",
-            "camera_height_m",
-            "camera_pitch_deg",
+            "lens_focal_length_px",
         )
         try:
             return cls(**{k: data[k] for k in keys if k in data})

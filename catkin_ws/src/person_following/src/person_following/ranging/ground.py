@@ -5,7 +5,11 @@ sees a floor point at forward distance d on the image row v where
 
     d = h / tan(pitch + atan((v - c_y) / f))     (level camera: d = f * h / (v - c_y))
 
-whatever the person's width or pose (MPF ranges by the ankles the same way). The row is
+whatever the person's width or pose (MPF ranges by the ankles the same way). f and c_y are
+the lens's (camera_info's fy and cy, or the vertical focal length ``calibrate --ground``
+measured), h and the pitch the mount's (the ~camera_* parameters the TF publishes):
+GroundCamera, one model of the camera. Eq. 4's f is a box scale and ranges widths only.
+The row is
 the bottom of the person's box, but only where that bottom is the feet (``feet_row_px``):
 a box cut by the image's bottom ends at the image, not at the feet, and a box whose bottom
 another (nearer) person's box covers ends where the occluder's body starts.
@@ -14,8 +18,8 @@ For the target the pose network's person mask gives a sharper feet row than the 
 (detection.keypoints.mask_feet_row_px: within 1.5 px where the box's bottom was 0-28 px
 off); it runs every few frames, and FeetRows carries its row to the frames between.
 
-The calibrate CLI solves the same equation the other way (``solve_pitch_deg``,
-``solve_height_m``) from a person at a known distance whose feet are in view, or a floor mark.
+The calibrate CLI solves the same equation the other way (``solve_focal_length_px``) from a
+person at a known distance whose feet are in view, or a floor mark, at the mount's height.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from person_following.boxes import BOTTOM_CUT_PX
-from person_following.ranging.distance import CalibrationError
+from person_following.ranging.distance import CalibrationError, check_camera
 
 # A feet row this few px below the horizon gives no range: at the horizon d goes to
 # infinity and one px of box error is metres (450 px lens 1.4 m up: 10 px = 63 m).
@@ -93,39 +97,63 @@ def ground_sigma_m(
     return distance_m * distance_m / (focal_length_px * camera_height_m) * row_sigma_px
 
 
-def solve_pitch_deg(
+def solve_focal_length_px(
     feet_row_px: float,
     distance_m: float,
-    focal_length_px: float,
     principal_row_px: float,
     camera_height_m: float,
-) -> float:
-    """The pitch (deg, down positive) that puts a floor point ``distance_m`` away on
-    ``feet_row_px``, for a lens ``camera_height_m`` up."""
-    rad = math.atan2(camera_height_m, distance_m) - _below_axis_rad(
-        feet_row_px, principal_row_px, focal_length_px
-    )
-    return math.degrees(rad)
-
-
-def solve_height_m(
-    feet_row_px: float,
-    distance_m: float,
-    focal_length_px: float,
-    principal_row_px: float,
     camera_pitch_deg: float = 0.0,
 ) -> float:
-    """The lens height (m) that puts a floor point ``distance_m`` away on ``feet_row_px``
-    at ``camera_pitch_deg``; CalibrationError if that row is at or above the horizon."""
-    below_rad = math.radians(camera_pitch_deg) + _below_axis_rad(
-        feet_row_px, principal_row_px, focal_length_px
-    )
-    if below_rad <= 0:
+    """The lens's vertical focal length (px) that puts a floor point ``distance_m`` ahead on
+    ``feet_row_px``, seen from ``camera_height_m`` at ``camera_pitch_deg``: (v - c_y) /
+    tan(atan(h / d) - pitch); CalibrationError where that point is not below the axis's
+    row the same way the row is (no focal length fits)."""
+    below_axis_rad = math.atan2(camera_height_m, distance_m) - math.radians(camera_pitch_deg)
+    drop_px = feet_row_px - principal_row_px
+    if abs(below_axis_rad) < 1e-6 or drop_px * below_axis_rad <= 0:
         raise CalibrationError(
-            f"the feet row {feet_row_px:.0f} px is at or above the horizon: no camera height "
-            "from it (feet in view? camera_pitch_deg right?)"
+            f"the feet row {feet_row_px:.1f} px does not fit a floor point {distance_m:g} m "
+            f"ahead of a lens {camera_height_m:g} m up at {camera_pitch_deg:g} deg (feet in "
+            "view? --camera-height and --camera-pitch as mounted?)"
         )
-    return distance_m * math.tan(below_rad)
+    return drop_px / math.tan(below_axis_rad)
+
+
+@dataclass(frozen=True)
+class GroundCamera:
+    """The camera as the ground plane needs it: the lens's vertical focal length and
+    principal row (px) and the mount's lens height (m) and pitch (deg, down positive)."""
+
+    focal_length_px: float
+    principal_row_px: float
+    height_m: float
+    pitch_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_camera(self.height_m, self.pitch_deg)
+        for name in ("focal_length_px", "principal_row_px"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise CalibrationError(f"the lens's {name} must be > 0, got {value!r}")
+
+    def distance_m(self, feet_row_px: float) -> float:
+        """ground_distance_m of a feet row (NaN: too near the horizon)."""
+        return ground_distance_m(
+            feet_row_px, self.focal_length_px, self.principal_row_px, self.height_m, self.pitch_deg
+        )
+
+    def feet_row_px(self, distance_m: float) -> float:
+        """The row (px) of a floor point ``distance_m`` ahead (ground_distance_m inverted)."""
+        below_axis_rad = math.atan2(self.height_m, distance_m) - math.radians(self.pitch_deg)
+        return self.principal_row_px + self.focal_length_px * math.tan(below_axis_rad)
+
+    def sigma_m(self, distance_m: float, row_sigma_px: float) -> float:
+        return ground_sigma_m(distance_m, self.focal_length_px, self.height_m, row_sigma_px)
+
+    def row_rate_px_s(self, distance_m: float, rate_mps: float) -> float:
+        return feet_row_rate_px_s(
+            distance_m, rate_mps, self.focal_length_px, self.height_m, self.pitch_deg
+        )
 
 
 def feet_row_px(

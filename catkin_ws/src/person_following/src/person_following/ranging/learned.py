@@ -10,6 +10,13 @@ detector drew short), is that track's width from then on, also when the feet lea
 Widths from a sharp feet row (the target's mask, ground.FeetRows) are kept apart from those
 from a box's bottom, and once ``min_views`` of them are in, they alone give the width.
 
+A feet row is not trusted where it reads the person farther than she can have walked since
+her last range (max_walk_mps, and a few sigmas of the row): a mask ending at a coat's hem
+or a dark shoe, feet coming into view. Such a row is refused (nothing is learned from it)
+and the nearer of the two cues ranges her, until its ranges have moved as a walker's on
+their own for ``trust_after_s`` (a wide person ranged near by the calibrated width, whose
+feet then come into view, is not kept near for ever).
+
 Fusion: inverse-variance mean of the ground range and the width range. Where the two
 disagree by more than ``agree_sigmas`` of their combined sigma, one of them is wrong and
 which is not known: the nearer one is taken (a follower that stops short is safe). A width
@@ -32,8 +39,6 @@ from person_following.ranging.ground import (
     CUT,
     FeetRow,
     feet_row_px,
-    ground_distance_m,
-    ground_sigma_m,
 )
 
 GROUND = "ground"
@@ -63,6 +68,12 @@ class RangingConfig:
     edge_margin_px: a box this near the image's left, right or top side is cut there, and a
         nearer person's box covering its side by more hides it (boxes.side_hidden): its width
         is not the person's, so nothing is learned from it.
+    max_walk_mps: a feet row reading the person farther than her last range plus this speed
+        (a walk away and the robot backing off) times the time since, and jump_sigmas of
+        the row, is refused; ...
+    max_gap_s: ... where her last range is no older than this;
+    trust_after_s: refused rows whose own ranges moved as a walker's for this long are
+        trusted again.
     """
 
     window: int = 30
@@ -77,6 +88,10 @@ class RangingConfig:
     agree_sigmas: float = 2.0
     max_ground_m: float = 8.0
     edge_margin_px: float = EDGE_MARGIN_PX
+    max_walk_mps: float = 2.0
+    jump_sigmas: float = 3.0
+    max_gap_s: float = 1.0
+    trust_after_s: float = 1.0
 
     def __post_init__(self) -> None:
         if not 1 <= self.min_views <= self.window <= 1000:
@@ -94,6 +109,10 @@ class RangingConfig:
             "calibration_width_sigma",
             "agree_sigmas",
             "max_ground_m",
+            "max_walk_mps",
+            "jump_sigmas",
+            "max_gap_s",
+            "trust_after_s",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -150,6 +169,11 @@ class WidthLearner:
         return len(self._views)
 
 
+def _kind_key(key: Hashable, kind: str) -> Hashable:
+    """The WidthLearner key of ``key``'s widths measured by ``kind`` ("": the box's)."""
+    return (key, kind) if kind else key
+
+
 @dataclass(frozen=True)
 class Range:
     """A range (m), its one-sigma error (m), and which cue gave it (RANGE_CUES)."""
@@ -170,22 +194,115 @@ def fuse(a: Range, b: Range, agree_sigmas: float) -> Range:
     return Range(d, 1.0 / math.sqrt(wa + wb), a.cue if wa >= wb else b.cue)
 
 
+@dataclass
+class _Walk:
+    """One track's last range and last trusted feet row's range (stamp s, m), and the feet
+    rows refused since (the first's stamp, the last's stamp and range)."""
+
+    stamp_s: float
+    distance_m: float
+    ground_s: float = math.nan
+    ground_m: float = math.nan
+    refused_since_s: float = math.nan
+    refused_s: float = math.nan
+    refused_m: float = math.nan
+
+
+class WalkGate:
+    """Whether a track's feet row is to be trusted against where she was: not farther than
+    a walk away from her last trusted feet row's range, or, without a recent one, from her
+    last range (RangingConfig's max_walk_mps ... trust_after_s)."""
+
+    def __init__(self, cfg: RangingConfig) -> None:
+        self.cfg = cfg
+        self._walks: OrderedDict[Hashable, _Walk] = OrderedDict()
+
+    def _near(self, dt_s: float, step_m: float, sigma_m: float) -> bool:
+        """A step (m, away positive) in ``dt_s`` a walk makes (NaN/negative dt: no)."""
+        cfg = self.cfg
+        return 0 <= dt_s <= cfg.max_gap_s and (
+            step_m <= cfg.max_walk_mps * dt_s + cfg.jump_sigmas * sigma_m
+        )
+
+    def trusted(self, key: Hashable, ground: Range, stamp_s: float) -> bool:
+        """False where ``ground`` reads ``key`` farther than a walk from where she was
+        (remembered by ranged); True without a recent range (or a stamp)."""
+        walk = self._walks.get(key)
+        if walk is None or not math.isfinite(stamp_s):
+            return True
+        if 0 <= stamp_s - walk.ground_s <= self.cfg.max_gap_s:
+            ref_s, ref_m = walk.ground_s, walk.ground_m
+        elif 0 <= stamp_s - walk.stamp_s <= self.cfg.max_gap_s:
+            ref_s, ref_m = walk.stamp_s, walk.distance_m
+        else:
+            return True  # time went back, or where she was is too old to bound this row
+        if self._near(stamp_s - ref_s, ground.distance_m - ref_m, ground.sigma_m):
+            walk.refused_since_s = math.nan
+            walk.ground_s, walk.ground_m = stamp_s, ground.distance_m
+            return True
+        # Refused: unless the refused rows have moved as a walker's for trust_after_s.
+        walked = math.isfinite(walk.refused_since_s) and self._near(
+            stamp_s - walk.refused_s, abs(ground.distance_m - walk.refused_m), ground.sigma_m
+        )
+        if not walked:
+            walk.refused_since_s = stamp_s
+        walk.refused_s, walk.refused_m = stamp_s, ground.distance_m
+        if stamp_s - walk.refused_since_s < self.cfg.trust_after_s:
+            return False
+        walk.refused_since_s = math.nan
+        walk.ground_s, walk.ground_m = stamp_s, ground.distance_m
+        return True
+
+    def ranged(self, key: Hashable, distance_m: float, stamp_s: float, ground_m: float) -> None:
+        """Remember ``key``'s range at ``stamp_s``, and her trusted feet row's (``ground_m``;
+        NaN: none this frame); the least recently ranged of more than max_tracks is
+        forgotten."""
+        if not math.isfinite(stamp_s):
+            return
+        walk = self._walks.get(key)
+        if walk is None:
+            walk = self._walks[key] = _Walk(stamp_s, distance_m)
+            while len(self._walks) > self.cfg.max_tracks:
+                self._walks.popitem(last=False)
+        walk.stamp_s, walk.distance_m = stamp_s, distance_m
+        if math.isfinite(ground_m):
+            walk.ground_s, walk.ground_m = stamp_s, ground_m
+        self._walks.move_to_end(key)
+
+
 class Ranger:
-    """Ranges boxes by the ground plane (when the calibration has the camera's height) and
+    """Ranges boxes by the ground plane (when the calibration has its GroundCamera) and
     by each track's learned width (the calibration's before it is learned)."""
 
     def __init__(self, calibration: Calibration, cfg: RangingConfig | None = None) -> None:
         self.calibration = calibration
         self.cfg = cfg or RangingConfig()
         self.widths = WidthLearner(self.cfg)
+        self.walks = WalkGate(self.cfg)
 
-    def width_range(self, key: Hashable, width_px: float, measured_px: float = math.nan) -> Range:
+    def width_range(
+        self,
+        key: Hashable,
+        width_px: float,
+        measured_px: float = math.nan,
+        kind: str = "",
+        box_px: float = math.nan,
+    ) -> Range:
         """Eq. 5 with ``key``'s learned width, or the calibration's (cue says which).
         ``measured_px``: the body's width as measured, where ``width_px`` was raised above it
         (a floor of the box, the aspect's): the raise is a bound, not a measure, and adds to
-        the sigma."""
+        the sigma.
+        ``kind``: what measured ``width_px`` where not the box ("silhouette"): its widths are
+        learned apart (a box is 1.2-1.6x a silhouette, by person and clothes). Before one is
+        learned, the box's learned width ranges the box (``box_px``): a man locked at 3.5 m
+        had his box's width learned from 5.5 m on, and his silhouette by it read 25 % far."""
         cal = self.calibration
-        learned = self.widths.width_m(key) if key is not None else None
+        learned = self.widths.width_m(_kind_key(key, kind)) if key is not None else None
+        if learned is None and kind and key is not None and math.isfinite(box_px):
+            by_box = self.widths.width_m(key)
+            if by_box is not None:
+                d = distance_m(max(box_px, 1.0), cal.focal_length_px, by_box)
+                return Range(d, d * self.cfg.learned_width_sigma, LEARNED_WIDTH)
         width_m = learned if learned is not None else cal.person_width_m
         d = distance_m(max(width_px, 1.0), cal.focal_length_px, width_m)
         if learned is None:
@@ -218,23 +335,16 @@ class Ranger:
             return given
         return FeetRow(row, self.cfg.feet_row_sigma_px)
 
-    def ground_range(self, row: FeetRow | None, image_height_px: int) -> Range | None:
+    def ground_range(self, row: FeetRow | None) -> Range | None:
         """The range of feet on ``row`` (feet_row's), or None (no row, no camera height, feet
         too near the horizon or beyond max_ground_m)."""
-        cal = self.calibration
-        if row is None or not cal.ground_plane:
+        camera = self.calibration.ground
+        if row is None or camera is None:
             return None
-        d = ground_distance_m(
-            row.row_px,
-            cal.focal_length_px,
-            image_height_px / 2.0,
-            cal.camera_height_m,
-            cal.camera_pitch_deg,
-        )
+        d = camera.distance_m(row.row_px)
         if not (math.isfinite(d) and 0 < d <= self.cfg.max_ground_m):
             return None
-        sigma = ground_sigma_m(d, cal.focal_length_px, cal.camera_height_m, row.sigma_px)
-        return Range(d, sigma, GROUND)
+        return Range(d, camera.sigma_m(d, row.sigma_px), GROUND)
 
     def range(
         self,
@@ -246,20 +356,51 @@ class Ranger:
         feet_row: FeetRow | None = None,
         learn: bool = True,
         measured_px: float = math.nan,
+        stamp_s: float = math.nan,
+        kind: str = "",
     ) -> Range:
         """The range of the person ``key`` (a track) whose box is ``box_tlwh`` in an image of
         ``image_size_px`` (width, height), ranged by ``width_px`` (default: the box's);
         ``others_tlwh``: the other people's boxes (a nearer one may hide the feet);
         ``feet_row``: a sharper feet row than the box's bottom (see feet_row);
         ``measured_px``: the body's width where ``width_px`` was raised above it (width_range).
-        Learns the width where the feet give a range (unless not ``learn``: a width held
-        from an earlier frame); never raises for a hidden foot."""
-        width_px = float(box_tlwh[2]) if width_px is None else float(width_px)
-        by_width = self.width_range(key, width_px, measured_px)
+        ``stamp_s``: the frame's stamp (s), for the walk gate (WalkGate; NaN: no gate).
+        ``kind``: what measured ``width_px`` where not the box (width_range); the box's
+        width is learned beside it.
+        Learns the width where the feet give a trusted range (unless not ``learn``: a width
+        held from an earlier frame); never raises for a hidden foot."""
+        r, trusted_m = self._range(
+            key, box_tlwh, image_size_px, width_px, others_tlwh, feet_row, learn, measured_px,
+            stamp_s, kind,
+        )  # fmt: skip
+        if key is not None:
+            self.walks.ranged(key, r.distance_m, stamp_s, trusted_m)
+        return r
+
+    def _range(
+        self,
+        key: Hashable,
+        box_tlwh: Sequence[float],
+        image_size_px: tuple[int, int],
+        width_px: float | None,
+        others_tlwh: Sequence[Sequence[float]],
+        feet_row: FeetRow | None,
+        learn: bool,
+        measured_px: float,
+        stamp_s: float,
+        kind: str,
+    ) -> tuple[Range, float]:
+        """range's, and the trusted feet row's range (NaN: none)."""
+        box_px = float(box_tlwh[2])
+        width_px = box_px if width_px is None else float(width_px)
+        by_width = self.width_range(key, width_px, measured_px, kind, box_px)
         row = self.feet_row(box_tlwh, image_size_px[1], others_tlwh, feet_row)
-        ground = self.ground_range(row, image_size_px[1])
+        ground = self.ground_range(row)
         if ground is None:
-            return by_width
+            return by_width, math.nan
+        if key is not None and not self.walks.trusted(key, ground, stamp_s):
+            nearer = min(ground, by_width, key=lambda r: r.distance_m)
+            return nearer, math.nan  # not trusted: the nearer
         margin = self.cfg.edge_margin_px
         # A side cut by the image, or hidden by a nearer person, is no edge of the person: her
         # width learned from it would be too narrow, and read her too far when her feet go.
@@ -269,9 +410,9 @@ class Ranger:
             and not side_hidden(box_tlwh, others_tlwh, margin)
         )
         if key is not None and whole and learn:
-            self.widths.learn(
-                key,
-                width_px * ground.distance_m / self.calibration.focal_length_px,
-                sharp=row.sigma_px <= self.cfg.sharp_row_sigma_px,
-            )
-        return fuse(ground, by_width, self.cfg.agree_sigmas)
+            sharp = row.sigma_px <= self.cfg.sharp_row_sigma_px
+            scale = ground.distance_m / self.calibration.focal_length_px
+            self.widths.learn(_kind_key(key, kind), width_px * scale, sharp=sharp)
+            if kind:
+                self.widths.learn(key, box_px * scale, sharp=sharp)
+        return fuse(ground, by_width, self.cfg.agree_sigmas), ground.distance_m

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 from dataclasses import replace
@@ -15,8 +16,8 @@ from person_following import params
 from person_following.control.regions import RegionController
 from person_following.detection import (
     DETECTORS,
+    Detection,
     Detector,
-    DetectorConfig,
     DetectorError,
     make_detector,
 )
@@ -26,9 +27,10 @@ from person_following.ranging.distance import (
     PAPER_REFERENCE_DISTANCE_M,
     Calibration,
     CalibrationError,
+    check_camera,
     focal_length_px,
 )
-from person_following.ranging.ground import feet_row_px, solve_height_m, solve_pitch_deg
+from person_following.ranging.ground import feet_row_px, solve_focal_length_px
 
 
 class CliError(RuntimeError):
@@ -49,16 +51,19 @@ def _add_model_args(ap: argparse.ArgumentParser) -> None:
 
 
 def _detector(args: argparse.Namespace) -> Detector:
-    return make_detector(
-        DetectorConfig(
-            detector=args.detector,
-            model=args.model,
-            config=args.model_config,
-            input_size_px=args.input_size,
-            confidence=args.confidence,
-            nms=args.nms,
-        )
+    """The node's detector (its second look at far people included) with the CLI's model."""
+    p = params.resolve(
+        {
+            "detector": args.detector,
+            "model": args.model,
+            "model_config": args.model_config,
+            "input_size_px": args.input_size,
+            "confidence": args.confidence,
+            "nms": args.nms,
+            "target_policy": "nearest",  # the threshold as given, not a track's low one
+        }
     )
+    return make_detector(params.detector_config(p))
 
 
 def _read(path: str):  # noqa: ANN202 - numpy array
@@ -77,6 +82,7 @@ def _run(fn, argv: list[str] | None) -> int:  # noqa: ANN001
 
 
 def calibrate(argv: list[str] | None = None) -> int:
+    defaults = params.defaults()
     ap = argparse.ArgumentParser(
         prog="calibrate",
         description="Focal length f = a*d/h (paper Eq. 4) from reference images of a person "
@@ -103,37 +109,59 @@ def calibrate(argv: list[str] | None = None) -> int:
         "box, for people_and_distance _silhouette_width:=true",
     )
     ground = ap.add_argument_group(
-        "ground plane (range by the feet row; without these, by the width alone, as before)"
-    )
-    ground.add_argument(
-        "--camera-height", type=float, default=None, help="lens above the floor, m (record it)"
-    )
-    ground.add_argument(
-        "--camera-pitch", type=float, default=None, help="camera pitch, deg, down positive"
+        "ground plane: the lens's vertical focal length, for ranging by the feet row (not "
+        "needed with a camera_info_url: its fy is the lens's)"
     )
     ground.add_argument(
         "--ground",
         action="store_true",
-        help="measure from the reference images' feet rows (feet in view at --distance): the "
-        "pitch if --camera-height is given, else the height at --camera-pitch (default level)",
+        help="measure it from the person's feet row (the end of her mask, as the node ranges "
+        "her) in each reference image, feet in view at --distance",
     )
     ground.add_argument(
-        "--floor-mark-row", type=float, default=None, help="image row (px) of a floor mark ..."
+        "--floor-mark-row", type=float, default=None, help="or: image row (px) of a floor mark ..."
     )
     ground.add_argument(
         "--floor-mark-distance", type=float, default=None, help="... this far ahead, m"
+    )
+    ground.add_argument(
+        "--camera-height",
+        type=float,
+        default=defaults["camera_height_m"],
+        help="the mount's lens height, m: the node's ~camera_height_m "
+        f"({defaults['camera_height_m']:g})",
+    )
+    ground.add_argument(
+        "--camera-pitch",
+        type=float,
+        default=defaults["camera_pitch_deg"],
+        help=f"the mount's pitch, deg down: ~camera_pitch_deg ({defaults['camera_pitch_deg']:g})",
+    )
+    ground.add_argument(
+        "--max-spread",
+        type=float,
+        default=MAX_LENS_SPREAD_PCT,
+        help="--ground: a frame whose focal length is this far (%%) from the others' median "
+        f"is refused ({MAX_LENS_SPREAD_PCT:g})",
     )
     _add_model_args(ap)
     args = ap.parse_args(argv)
     if (args.floor_mark_row is None) != (args.floor_mark_distance is None):
         raise CliError("--floor-mark-row and --floor-mark-distance go together")
+    if args.ground and args.floor_mark_row is not None:
+        raise CliError("--ground or --floor-mark-row: one of them")
+    check_camera(args.camera_height, args.camera_pitch)
+    if args.ground and len(args.images) < 2:
+        raise CliError(
+            "--ground needs two reference images or more: it refuses those that disagree"
+        )
     detector = _detector(args)
     landmarker = None
-    if args.silhouette:
+    if args.silhouette or args.ground:
         from person_following.detection.keypoints import PoseLandmarker
 
         landmarker = PoseLandmarker()
-    widths, silhouettes, feet_rows, size = [], [], [], None
+    widths, silhouettes, feet_rows, size = [], [], {}, None
     for path in args.images:
         frame = _read(path)
         found = detector.detect(frame)
@@ -143,18 +171,14 @@ def calibrate(argv: list[str] | None = None) -> int:
         widths.append(best.box_tlwh[2])
         size = frame.shape[1], frame.shape[0]
         line = f"{path}: box width {best.box_tlwh[2]} px (score {best.score:.2f})"
+        keypoints = landmarker.keypoints(frame, best.box_tlwh) if landmarker else None
         if args.ground:
-            others = [d.box_tlwh for d in found if d is not best]
-            row = feet_row_px(best.box_tlwh, frame.shape[0], others)
-            if row is None:
-                raise CliError(
-                    f"{path}: the person's feet are not in view (box cut by the image's bottom "
-                    "or hidden): --ground needs the whole person, or use --floor-mark-row"
-                )
-            feet_rows.append(row)
-            line += f", feet row {row:.0f} px"
-        if landmarker is not None:
-            silhouette = landmarker.keypoints(frame, best.box_tlwh).silhouette_width_px
+            row = _feet_row(path, best, found, frame.shape[0], keypoints.feet_row_px)
+            feet_rows[path] = row
+            box_bottom = sum(best.box_tlwh[1::2])
+            line += f", feet row {row:.1f} px (the mask's; the box's ends at {box_bottom:.0f})"
+        if args.silhouette:
+            silhouette = keypoints.silhouette_width_px
             if not silhouette > 0:
                 raise CliError(f"{path}: the pose network finds no silhouette in the box")
             silhouettes.append(silhouette)
@@ -163,42 +187,87 @@ def calibrate(argv: list[str] | None = None) -> int:
     median_px = statistics.median(widths)
     f_px = focal_length_px(median_px, args.distance, args.width)
     ratio = statistics.median(silhouettes) / median_px if silhouettes else 0.0
-    height_m, pitch_deg = _camera_pose(args, f_px, size[1] / 2.0, feet_rows)
-    cal = Calibration(f_px, args.width, args.distance, size[0], size[1], ratio, height_m, pitch_deg)
+    lens_px = _lens_focal_length_px(args, size[1] / 2.0, feet_rows)
+    cal = Calibration(f_px, args.width, args.distance, size[0], size[1], ratio, lens_px)
     if args.output:
         cal.save(Path(args.output), widths, silhouettes)
         print(f"wrote {args.output}")
     line = f"focal_length_px {f_px:.1f}" + (f", silhouette_per_box {ratio:.4f}" if ratio else "")
-    if height_m is not None:
-        line += f", camera_height_m {height_m:.3f}, camera_pitch_deg {pitch_deg:.2f}"
+    if lens_px:
+        line += (
+            f", lens_focal_length_px {lens_px:.1f} (at the mount's camera_height_m "
+            f"{args.camera_height:g}, camera_pitch_deg {args.camera_pitch:g})"
+        )
     print(line)
     return 0
 
 
-def _camera_pose(
-    args: argparse.Namespace, f_px: float, principal_row_px: float, feet_rows: list[float]
-) -> tuple[float | None, float]:
-    """(camera_height_m or None, camera_pitch_deg) as given or measured (ground.py's
-    equation solved for the unknown one: the pitch if the height is given)."""
-    if args.floor_mark_row is not None:
-        rows, distance = [args.floor_mark_row], args.floor_mark_distance
-    elif args.ground:
-        rows, distance = feet_rows, args.distance
-    else:
-        if args.camera_height is None and args.camera_pitch is not None:
-            raise CliError("--camera-pitch needs --camera-height (or --ground to measure it)")
-        return args.camera_height, args.camera_pitch or 0.0
+# Feet rows of one person at one distance that give focal lengths this far apart are not all
+# her feet: a mask 2 px short at 3.3 m is 1.1 %.
+MAX_LENS_SPREAD_PCT = 1.0
+
+
+def _feet_row(
+    path: str, best: Detection, found: list[Detection], image_height_px: int, mask_row_px: float
+) -> float:
+    """The reference person's feet row (px) as the node ranges her: where her mask ends."""
+    others = [d.box_tlwh for d in found if d is not best]
+    if feet_row_px(best.box_tlwh, image_height_px, others) is None or math.isinf(mask_row_px):
+        raise CliError(
+            f"{path}: the person's feet are not in view (cut by the image's bottom or hidden): "
+            "--ground needs the whole person, or use --floor-mark-row"
+        )
+    if not math.isfinite(mask_row_px):
+        raise CliError(f"{path}: the pose network's mask ends nowhere near her box's bottom")
+    return mask_row_px
+
+
+def _lens_focal_length_px(
+    args: argparse.Namespace, principal_row_px: float, feet_rows: dict[str, float]
+) -> float:
+    """The lens's vertical focal length (px) from the floor mark or the feet rows at the
+    mount's height and pitch, 0 without either; --ground prints each frame's and refuses
+    those more than --max-spread from the others' median."""
+    if args.floor_mark_row is None and not args.ground:
+        return 0.0
+    distance = args.floor_mark_distance if args.floor_mark_row is not None else args.distance
     if not (distance > 0):
         raise CliError(f"the floor distance must be > 0 m, got {distance}")
-    row = statistics.median(rows)
-    if args.camera_height is not None:
-        if not args.camera_height > 0:
-            raise CalibrationError(f"camera_height_m must be > 0, got {args.camera_height}")
-        return args.camera_height, solve_pitch_deg(
-            row, distance, f_px, principal_row_px, args.camera_height
+    if args.floor_mark_row is not None:
+        feet_rows = {"the floor mark": args.floor_mark_row}
+
+    def solve(row: float) -> float:
+        return solve_focal_length_px(
+            row, distance, principal_row_px, args.camera_height, args.camera_pitch
         )
-    pitch = args.camera_pitch or 0.0
-    return solve_height_m(row, distance, f_px, principal_row_px, pitch), pitch
+
+    lens = {path: solve(row) for path, row in feet_rows.items()}
+    if len(lens) == 1:
+        return next(iter(lens.values()))
+    kept = {}
+    for path, f in lens.items():
+        rest = statistics.median(v for p, v in lens.items() if p != path)
+        off_pct = 100.0 * (f / rest - 1.0)
+        if abs(off_pct) > args.max_spread:
+            print(
+                f"{path}: refused: its feet row gives {f:.1f} px, {off_pct:+.1f} % from the others"
+            )
+        else:
+            kept[path] = f
+    if len(kept) < 2:
+        raise CliError(
+            f"the feet rows disagree by more than {args.max_spread:g} %: "
+            + ", ".join(f"{f:.1f}" for f in lens.values())
+            + " px; are the person's feet in view, and at --distance, in every image?"
+        )
+    values = list(kept.values())
+    median = statistics.median(values)
+    spread_pct = 100.0 * (max(values) - min(values)) / median
+    print(
+        f"lens focal length from {len(values)} feet rows: median {median:.1f} px, spread "
+        f"{min(values):.1f}-{max(values):.1f} px ({spread_pct:.2f} %)"
+    )
+    return median
 
 
 def estimate(argv: list[str] | None = None) -> int:

@@ -1,12 +1,16 @@
 """`make ranging`: how far off the target's distance is, per person and distance, on the bags
-where people of different widths walk between 1.5 and 6 m (the issue "ranging"'s targets).
+where people of different widths walk between 1.5 and 6 m.
 
 Each bag runs through the node's default pipeline (params.pipeline, ROS-free, frame stamps
-as recorded), twice: with the shipped calibration (the width alone: Eq. 5 with the
-calibrated person's width) and with the bags' camera height added (bag_camera_calibration:
-the feet row's range and each track's learned width). The bag's target is picked as an
-operator would (Pipeline.select, the page's click) on the first frame she is tracked, so
-she is followed, and ranged as the target, from 6 m on (auto-lock would wait until ~4 m).
+as recorded), three times: with the shipped calibration (the width alone: Eq. 5 with the
+calibrated person's width); with the bags' lens and mount added (floor_mark_calibration: the
+feet row's range and each track's learned width), as a floor mark at the true row measures
+them; and with the lens as README step 5's `calibrate --ground` measures it on
+bags/calibration/ground/ (readme_calibration), which must range within 1 % of the floor
+mark. The bag's target is picked as an operator would (Pipeline.select, the page's click)
+on the first frame she is tracked, so she is followed, and ranged as the target, from 6 m
+on; on AUTO_LOCKED bags the node's default auto-lock takes her (at ~3.5 m), and her width
+is learned from the frames there are.
 The error of a frame is the target's published distance against the bag's ground truth,
 in % of the truth; "feet seen" rows keep only the frames after the first one ranged by
 the target's feet.
@@ -18,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 from typing import NamedTuple
@@ -30,7 +35,9 @@ from person_following.boxes import iou_tlwh
 from person_following.detection import make_detector
 from person_following.io.bagio import read_frames
 from person_following.ranging.distance import Calibration
+from person_following.ranging.ground import GroundCamera
 from person_following.ranging.learned import GROUND
+from person_following.tools import cli
 
 ROOT = Path(__file__).resolve().parents[6]
 BAGS = ROOT / "bags"
@@ -41,16 +48,23 @@ DEFAULT_BAGS = (
     "walk_far_narrow",
     "partly_hidden",
     "hold_up",
+    "dark_shoes",
+    "walk_in_locked",
 )
+# Bags whose target the node's default auto-lock takes (at ~3.5 m), not the operator.
+AUTO_LOCKED = ("walk_in_locked",)
 BINS_M = ((1.5, 2.0), (2.0, 3.0), (3.0, 4.0), (4.0, 6.01))
-# The issue's targets: once the feet were seen, median <= 2 % and p95 <= 5 % at every
+# The targets: once the feet were seen, median <= 2 % and p95 <= 5 % at every
 # distance; feet in view, median <= 2 %.
 TARGET_MEDIAN_PCT = 2.0
 TARGET_P95_PCT = 5.0
 MIN_IOU = 0.3  # the target's box must be the true person's to count
 # Held up: the target's cut-out holding something up (hold_up.bag), and without it.
 HELD_UP = {"man_ball": "man_grey"}
-TARGET_HELD_UP_PCT = 5.0  # the issue's: the distance moves by less than this, never farther
+TARGET_HELD_UP_PCT = 5.0  # the distance moves by less than this, never farther
+GROUND_DISTANCE_M = 3.3  # the man in bags/calibration/ground/ (make_bags.GROUND_REFERENCE_*)
+TARGET_README_PCT = 1.0  # README's calibration ranges within this of a floor mark's
+TARGET_FAR_PCT = 5.0  # no frame reads the target farther than this (the unsafe side)
 
 
 class Row(NamedTuple):
@@ -62,14 +76,27 @@ class Row(NamedTuple):
     distance_m: float
 
 
-def bag_camera_calibration(cal: Calibration) -> Calibration:
-    """``cal`` with the bags' camera height (bags/people/people.yaml), in the units of its
-    own focal length: on a level camera the feet row's range is f * h / (row - c_y), so
-    only f * h matters, and Eq. 4's f is the box's, not the lens' (what ``calibrate
-    --floor-mark-row ROW --floor-mark-distance D`` measures on the bags)."""
+def floor_mark_calibration(cal: Calibration) -> Calibration:
+    """``cal`` with the bags' camera (bags/people/people.yaml) as the ground plane's: the lens
+    a floor mark at the true row measures (``calibrate --floor-mark-row``), on the mount."""
     camera = yaml.safe_load((BAGS / "people" / "people.yaml").read_text())["camera"]
-    f_h = camera["focal_length_px"] * camera["height_m"]
-    return replace(cal, camera_height_m=f_h / cal.focal_length_px, camera_pitch_deg=0.0)
+    lens = GroundCamera(
+        camera["focal_length_px"], camera["height_px"] / 2.0, camera["height_m"], 0.0
+    )
+    return replace(cal, lens_focal_length_px=lens.focal_length_px, ground=lens)
+
+
+def readme_calibration(cal: Calibration, out_dir: Path) -> Calibration:
+    """``cal`` with the lens README step 5's ``calibrate --ground`` measures on the man
+    standing 3.3 m away in bags/calibration/ground/, on the bags' mount."""
+    frames = sorted(str(p) for p in (BAGS / "calibration" / "ground").glob("*.jpg"))
+    out = out_dir / "readme_calibration.yaml"
+    argv = ["--silhouette", "--ground", "--distance", f"{GROUND_DISTANCE_M}", "-o", str(out)]
+    if cli._run(cli.calibrate, [*argv, *frames]) != 0:
+        raise SystemExit("make ranging: calibrate --ground failed on bags/calibration/ground/")
+    lens_px = Calibration.load(out).lens_focal_length_px
+    ground = replace(floor_mark_calibration(cal).ground, focal_length_px=lens_px)
+    return replace(cal, lens_focal_length_px=lens_px, ground=ground)
 
 
 def whose(box_tlwh, people: list[dict]) -> dict | None:  # noqa: ANN001
@@ -87,7 +114,8 @@ def whose(box_tlwh, people: list[dict]) -> dict | None:  # noqa: ANN001
 def errors(bag: Path, p: dict, detector, cal: Calibration) -> list[Row]:  # noqa: ANN001
     """One Row per frame that follows the true target. Where the robot follows someone else
     (auto-lock took a nearer person first) and she is tracked, the operator picks her (as a
-    click on the page)."""
+    click on the page), except on AUTO_LOCKED bags."""
+    pick = bag.stem not in AUTO_LOCKED
     pipe = params.pipeline(p, detector, cal)
     rows, seen = [], False
     for frame in read_frames(bag):
@@ -100,7 +128,7 @@ def errors(bag: Path, p: dict, detector, cal: Calibration) -> list[Row]:  # noqa
                 for q in result.people
                 if (whose(q.detection.box_tlwh, people) or {}).get("target")
             ]
-            if mine and mine[0].track_id >= 0:
+            if pick and mine and mine[0].track_id >= 0:
                 pipe.select(mine[0].track_id)  # from the next frame on
             continue
         seen = seen or result.target.range_cue == GROUND
@@ -151,6 +179,27 @@ def held_up(rows: list[Row]) -> str | None:
     )
 
 
+def readme_against_floor(
+    readme: Calibration, floor: Calibration, readme_rows: list[Row], floor_rows: list[Row]
+) -> str:
+    """How far README step 5's calibration ranges from a floor mark's: its lens, and the
+    target's distance frame by frame (the same frames: both runs follow the same tracks)."""
+    f_readme, f_floor = readme.ground.focal_length_px, floor.ground.focal_length_px
+    moved = [
+        100.0 * (a.distance_m / b.distance_m - 1.0)
+        for a, b in zip(readme_rows, floor_rows, strict=False)
+        if a.true_m == b.true_m
+    ]
+    worst = max(moved, key=abs) if moved else float("nan")
+    median = statistics.median(moved) if moved else float("nan")
+    return (
+        f"README's calibration: lens_focal_length_px {f_readme:.1f} against the floor mark's "
+        f"{f_floor:.1f} ({100.0 * (f_readme / f_floor - 1.0):+.2f} %); the target's distance "
+        f"in {len(moved)} frames: median {median:+.2f} %, "
+        f"at most {worst:+.2f} % from the floor mark's (target: within {TARGET_README_PCT:g} %)"
+    )
+
+
 def summary(errs: list[float]) -> str:
     if not errs:
         return "- | - | 0"
@@ -187,23 +236,36 @@ def main(argv: list[str] | None = None) -> int:
         "feet seen: median % | p95 % | frames | feet in view: median % | p95 % | frames |\n"
         "|---|---|---|---|---|---|---|---|---|---|---|---|"
     )
-    for label, cal in (
-        ("width alone (the shipped calibration)", shipped),
-        (
-            "feet row + learned width (the bags' camera height added)",
-            bag_camera_calibration(shipped),
-        ),
+    with tempfile.TemporaryDirectory() as tmp:
+        readme = readme_calibration(shipped, Path(tmp))
+    floor = floor_mark_calibration(shipped)
+    runs = {}
+    for key, label, cal in (
+        ("width", "width alone (the shipped calibration)", shipped),
+        ("floor", "feet row + learned width (the bags' lens, as a floor mark measures it)", floor),
+        ("readme", "feet row + learned width (the lens README step 5 measures)", readme),
     ):
-        lines, notes = [], []
+        lines, notes, worst, runs[key] = [], [], [], []
         for name in args.bags:
             rows = errors(BAGS / f"{name}.bag", p, detector, cal)
+            runs[key] += rows
             lines += table(name, rows)
             note = held_up(rows)
             if note:
                 notes.append(f"- {name}, {note}")
+            if rows:
+                seen = [r.error_pct for r in rows if r.feet_seen]
+                after = f" ({max(seen):+.1f} once the feet were seen)" if seen else ""
+                worst.append(f"{name} {max(r.error_pct for r in rows):+.1f}{after}")
         print(f"\n### {label}\n\n{header}\n" + "\n".join(lines), flush=True)
         if notes:
             print("\n" + "\n".join(notes), flush=True)
+        print(
+            f"\n- farthest frame, % of the truth (target: at most +{TARGET_FAR_PCT:g} %): "
+            + ", ".join(worst),
+            flush=True,
+        )
+    print("\n" + readme_against_floor(readme, floor, runs["readme"], runs["floor"]))
     print(
         f"\nTargets: once the feet were seen, median <= {TARGET_MEDIAN_PCT:g} % and p95 <= "
         f"{TARGET_P95_PCT:g} % at every distance; feet in view, median <= {TARGET_MEDIAN_PCT:g} %."
