@@ -52,6 +52,11 @@ FRAME_ID = "camera"
 HEIGHTS_M = {"woman_blue": 1.65, "man_grey": 1.78, "woman_red": 1.65, "man_ball": 1.78}
 TARGET = "woman_blue"
 CALIBRATION_LATERALS_M = (-0.20, -0.08, 0.05, 0.15, 0.25)
+# README step 5's `calibrate --ground`: a man standing 3.3 m away, feet in view, in three
+# places; tools/ranging.py checks the lens focal length it measures on them.
+GROUND_REFERENCE = "man_grey"
+GROUND_REFERENCE_DISTANCE_M = 3.3
+GROUND_LATERALS_M = (-0.30, 0.0, 0.25)
 
 Frame = list[Person]
 
@@ -387,6 +392,57 @@ def walk_far_narrow(cast: Cast, rng: np.random.Generator) -> list[Frame]:
     return frames
 
 
+# Ranging strangers: dark shoes on a dark floor (the mask ends above the feet), and a man
+# the default auto-lock takes only at ~3.5 m, walking in from 5.5 m.
+DARK_FLOOR_FROM_ROW = 300  # the street's floor, in the 640x480 frame
+DARK_FLOOR_GAIN = 0.45  # its grey ~80 -> ~36
+DARK_SHOE_BGR = (38, 38, 40)
+SHOE_FRACTION = 0.05  # of the cut-out's height: the shoes and the ankles
+WALK_IN_LOCKED_KEYS = [(0.0, 0.0, 5.5), (0.5, 0.0, 5.5), (5.5, 0.05, 1.5), (7.0, 0.05, 1.5)]
+
+
+def dark_floor(background_bgr: np.ndarray) -> np.ndarray:
+    """The background with its floor darkened to DARK_FLOOR_GAIN, over a 40-row ramp."""
+    out = cv2.resize(background_bgr, (CAMERA.width_px, CAMERA.height_px)).astype(np.float32)
+    rows = np.arange(CAMERA.height_px, dtype=np.float32)
+    ramp = np.clip((rows - DARK_FLOOR_FROM_ROW) / 40.0, 0.0, 1.0)
+    gain = 1.0 - (1.0 - DARK_FLOOR_GAIN) * ramp
+    return np.clip(out * gain[:, None, None] + 0.5, 0, 255).astype(np.uint8)
+
+
+def dark_shoes_of(cutout: Cutout) -> Cutout:
+    """``cutout`` with its bottom SHOE_FRACTION (shoes, ankles) painted DARK_SHOE_BGR."""
+    bgra = cutout.bgra.copy()
+    rows = max(1, round(SHOE_FRACTION * bgra.shape[0]))
+    feet = bgra[-rows:]
+    feet[feet[..., 3] > 0, :3] = DARK_SHOE_BGR
+    return Cutout(f"{cutout.name}_dark_shoes", bgra, cutout.height_m, cutout.width_m)
+
+
+def dark_shoes(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    """man_grey in dark shoes on the dark floor (BACKGROUNDS), walking in from 6 m to 1.5 m
+    and away to 4 m (as walk_in_man)."""
+    man = dark_shoes_of(cast.cutouts["man_grey"])
+    frames = []
+    for t in frames_at(9.0):
+        y, d = path(t, WALK_IN_MAN_KEYS)
+        frames.append([Person(man, y + sway(t), d, 1, True)])
+    return frames
+
+
+def walk_in_locked(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    """man_grey walks in from 5.5 m to 1.5 m; tools/ranging.py lets the node's default
+    auto-lock take him (at ~3.5 m) instead of picking him on his first frame."""
+    frames = []
+    for t in frames_at(7.0):
+        y, d = path(t, WALK_IN_LOCKED_KEYS)
+        frames.append([cast.person("man_grey", y + sway(t), d, 1, True)])
+    return frames
+
+
+# A bag's background in place of the street (the same photo, changed).
+BACKGROUNDS: dict[str, Callable[[np.ndarray], np.ndarray]] = {"dark_shoes": dark_floor}
+
 BAGS: dict[str, Callable[[Cast, np.random.Generator], list[Frame]]] = {
     "distance_sweep": distance_sweep,
     "regions": regions,
@@ -404,16 +460,21 @@ BAGS: dict[str, Callable[[Cast, np.random.Generator], list[Frame]]] = {
     "hold_up": hold_up,
     "partly_hidden": partly_hidden,
     "walk_far_narrow": walk_far_narrow,
+    "dark_shoes": dark_shoes,
+    "walk_in_locked": walk_in_locked,
 }
 
 
 # --- writing ----------------------------------------------------------------------------
 
 
-def load_renderer() -> SceneRenderer:
+def load_renderer(bag: str = "") -> SceneRenderer:
+    """The street's renderer, or ``bag``'s changed street (BACKGROUNDS)."""
     background = cv2.imread(str(BACKGROUND), cv2.IMREAD_COLOR)
     if background is None:
         raise SystemExit(f"cannot read {BACKGROUND}")
+    if bag in BACKGROUNDS:
+        background = BACKGROUNDS[bag](background)
     background = cv2.GaussianBlur(background, (0, 0), BACKGROUND_BLUR_SIGMA_PX)
     return SceneRenderer(
         background, CAMERA, noise_sigma=NOISE_SIGMA, brightness_jitter=BRIGHTNESS_JITTER, seed=SEED
@@ -507,11 +568,22 @@ def write_calibration_frames(renderer: SceneRenderer, cast: Cast) -> None:
         out = CALIBRATION_DIR / f"{TARGET}_1143mm_{k}.jpg"
         out.write_bytes(encode_jpeg(frame))
     print(f"  {len(CALIBRATION_LATERALS_M)} reference frames in {CALIBRATION_DIR}")
+    ground_dir = CALIBRATION_DIR / "ground"
+    ground_dir.mkdir(exist_ok=True)
+    mm = round(GROUND_REFERENCE_DISTANCE_M * 1000)
+    for k, lateral in enumerate(GROUND_LATERALS_M):
+        person = cast.person(GROUND_REFERENCE, lateral, GROUND_REFERENCE_DISTANCE_M, 1, True)
+        frame, _ = renderer.render([person], frame_seed=950 + k)
+        (ground_dir / f"{GROUND_REFERENCE}_{mm}mm_{k}.jpg").write_bytes(encode_jpeg(frame))
+    print(f"  {len(GROUND_LATERALS_M)} feet-row reference frames in {ground_dir}")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("bags", nargs="*", help=f"default: all of {', '.join(BAGS)}")
+    parser.add_argument(
+        "--frames-only", action="store_true", help="people.yaml and the reference frames, no bag"
+    )
     args = parser.parse_args()
     unknown = sorted(set(args.bags) - set(BAGS))
     if unknown:
@@ -542,11 +614,12 @@ def main() -> int:
     print("calibration frames:")
     write_calibration_frames(renderer, cast)
     for k, (name, build) in enumerate(BAGS.items()):
-        if args.bags and name not in args.bags:
+        if args.frames_only or (args.bags and name not in args.bags):
             continue
         frames = build(cast, np.random.default_rng((SEED, k)))
         out = HERE / f"{name}.bag"
-        write_bag(out, frames, renderer, frame_seed_base=10_000 * (k + 1))
+        bag_renderer = load_renderer(name) if name in BACKGROUNDS else renderer
+        write_bag(out, frames, bag_renderer, frame_seed_base=10_000 * (k + 1))
         print(
             f"{name}.bag: {len(frames)} frames, {len(frames) / FPS:.1f} s, "
             f"{out.stat().st_size / 1e6:.2f} MB"

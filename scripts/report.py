@@ -38,7 +38,7 @@ from person_following.detection.keypoints import PoseLandmarker  # noqa: E402
 from person_following.io.bagio import read_frames  # noqa: E402
 from person_following.ranging.posewidth import SilhouetteWidth  # noqa: E402
 from person_following.tools import evaluate
-from person_following.tools.ranging import bag_camera_calibration
+from person_following.tools.ranging import floor_mark_calibration
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags"
@@ -119,10 +119,10 @@ def regions(
 ) -> tuple[dict[str, dict[str, int]], dict[str, str]]:
     """Commands given per true region (the paper's Figure 10), paper policy, and the one
     Table 1 gives for the truth of each row (its box centre and distance). ``ground``: the
-    camera's height calibrated (bag_camera_calibration), else the width alone."""
+    camera's height calibrated (floor_mark_calibration), else the width alone."""
     q = paper_params(p)
     cal = params.calibration(q)
-    pipe = params.pipeline(q, detector, bag_camera_calibration(cal) if ground else cal)
+    pipe = params.pipeline(q, detector, floor_mark_calibration(cal) if ground else cal)
     table1 = RegionController(params.region_config(q, cal.image_width_px))
     table: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
     expected: dict[str, str] = {}
