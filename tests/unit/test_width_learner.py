@@ -225,21 +225,57 @@ def test_a_feet_row_30_px_short_is_refused_and_does_not_move_the_range_farther()
     assert Ranger(CAL).range(5, box, IMAGE, feet_row=short).distance_m > 3.4
 
 
-def test_feet_that_come_into_view_farther_than_a_near_width_are_trusted_after_a_while():
-    """A wide person ranged near by the calibrated width (no feet in view) whose feet then
-    come into view: the nearer until the feet rows have moved as a walker's for a second."""
+def test_feet_that_come_into_view_beyond_a_calibrated_width_range_are_within_its_doubt():
+    """A wide person ranged near by the calibrated width (someone else's, +-25 %), whose feet
+    then come into view: the step from that range is within its doubt, so her feet range her
+    from the first frame (a stranger locked at 3.5 m read 28 % near by it, and her feet were
+    refused for as long as they stayed in view)."""
     ranger, width_m = Ranger(CAL), 0.6  # 20 % wider: the calibrated width reads her near
-    near = box_at(1.6, width_m)
     for i in range(5):
-        ranger.range(6, near, IMAGE, stamp_s=0.1 * i)
+        ranger.range(6, box_at(3.1, width_m), IMAGE, stamp_s=0.1 * i)  # feet hidden
+    box = box_at(3.0, width_m)
+    r = ranger.range(6, box, IMAGE, feet_row=FeetRow(box[1] + box[3], 1.5), stamp_s=0.5)
+    assert r.cue == GROUND and r.distance_m == pytest.approx(3.0, rel=0.01)
+
+
+def test_feet_rows_a_jump_beyond_a_sure_range_are_trusted_after_a_while():
+    """Against her own learned width (5 %) a feet row 3 m farther a tenth of a second later
+    is refused, and the nearer ranges her, until its rows have moved as a walker's for a
+    second (trust_after_s)."""
+    ranger = Ranger(CAL)
+    t = walk_in(ranger, 6, 0.5, 3.0, 10)
     cues = []
-    for i in range(5, 25):  # she stepped back to 3 m, feet in view
-        box = box_at(3.0, width_m)
-        r = ranger.range(6, box, IMAGE, feet_row=FeetRow(box[1] + box[3], 1.5), stamp_s=0.1 * i)
-        assert r.distance_m <= 3.0 * 1.03  # never farther than she is
+    for i in range(1, 21):  # a track that reappears at 6 m and stands there
+        box = box_at(6.0, 0.5)
+        feet = FeetRow(box[1] + box[3], 1.5)
+        r = ranger.range(6, box, IMAGE, feet_row=feet, stamp_s=t + 0.1 * i)
+        assert r.distance_m <= 6.0 * 1.01
         cues.append(r.cue)
-    assert cues[0] == CALIBRATION_WIDTH and cues[-1] == GROUND
+    assert cues[0] == LEARNED_WIDTH and cues[-1] == GROUND
     assert cues.index(GROUND) >= 9  # refused for about trust_after_s
+
+
+def test_a_width_from_fewer_views_than_min_views_ranges_nearer_by_its_doubt():
+    """A person locked at 3.5 m, her feet in view for two frames with her silhouette: near,
+    those two views range her, nearer by what their few add to a learned width's sigma,
+    rather than her box's width learned from other boxes. Five views: as learned."""
+    cfg = RangingConfig()
+    for views, near_by in ((1, math.sqrt(5) - 1), (2, math.sqrt(5 / 2) - 1), (5, 0.0)):
+        ranger, body_m = Ranger(CAL, cfg), 0.45
+        for i, d in enumerate((3.3, 3.2, 3.1, 3.0, 2.9)[:views]):
+            box = box_at(d, 0.65)
+            ranger.range(
+                9, box, IMAGE, F_PX * body_m / d, feet_row=FeetRow(box[1] + box[3], 1.5),
+                stamp_s=0.1 * i, kind="silhouette",
+            )  # fmt: skip
+        r = ranger.range(
+            9, box_at(1.6, 0.65), IMAGE, F_PX * body_m / 1.6, stamp_s=0.1 * views,
+            kind="silhouette",
+        )  # fmt: skip
+        assert r.cue == LEARNED_WIDTH
+        expected = 1.6 * (1.0 - cfg.learned_width_sigma * near_by)
+        assert r.distance_m == pytest.approx(expected, rel=1e-3)
+        assert r.distance_m <= 1.6 * 1.001  # never farther
 
 
 def test_a_box_width_learned_far_does_not_range_her_silhouette_farther():

@@ -102,8 +102,8 @@ FOOT_LANDMARKS = ("left_heel", "right_heel", "left_foot_index", "right_foot_inde
 # (median -0.5 px), the mask's 0.6 px below; with the shoes painted the floor's colour, the
 # mask ended 8-18 px short, the landmark -10 to +4 px.
 FOOT_SCORE = 0.3
-FOOT_BELOW_MASK_PER_HEIGHT = 0.03
-FOOT_BELOW_MASK_PX = 4.0
+FOOT_BELOW_MASK_PER_HEIGHT = 0.015
+FOOT_BELOW_MASK_PX = 3.0
 
 
 @dataclass(frozen=True)

@@ -162,6 +162,15 @@ class WidthLearner:
                 return statistics.median(views)
         return None
 
+    def first_views(self, key: Hashable) -> tuple[float, int] | None:
+        """Before ``min_views``: the median of the sharp views there are, and how many (None
+        without one): a person locked late (at 3.5 m) has her feet in view for a few frames
+        only."""
+        kinds = self._views.get(key)
+        if kinds is None or not kinds[1]:
+            return None
+        return statistics.median(kinds[1]), len(kinds[1])
+
     def forget(self, key: Hashable) -> None:
         self._views.pop(key, None)
 
@@ -201,6 +210,7 @@ class _Walk:
 
     stamp_s: float
     distance_m: float
+    sigma_m: float = 0.0
     ground_s: float = math.nan
     ground_m: float = math.nan
     refused_since_s: float = math.nan
@@ -231,12 +241,15 @@ class WalkGate:
         if walk is None or not math.isfinite(stamp_s):
             return True
         if 0 <= stamp_s - walk.ground_s <= self.cfg.max_gap_s:
-            ref_s, ref_m = walk.ground_s, walk.ground_m
+            ref_s, ref_m, sigma_m = walk.ground_s, walk.ground_m, ground.sigma_m
         elif 0 <= stamp_s - walk.stamp_s <= self.cfg.max_gap_s:
+            # Her last range by a width: as sure as that width (the calibrated person's is
+            # someone else's, +-25 %: a stranger locked at 3.5 m read 28 % near by it).
             ref_s, ref_m = walk.stamp_s, walk.distance_m
+            sigma_m = math.hypot(ground.sigma_m, walk.sigma_m)
         else:
             return True  # time went back, or where she was is too old to bound this row
-        if self._near(stamp_s - ref_s, ground.distance_m - ref_m, ground.sigma_m):
+        if self._near(stamp_s - ref_s, ground.distance_m - ref_m, sigma_m):
             walk.refused_since_s = math.nan
             walk.ground_s, walk.ground_m = stamp_s, ground.distance_m
             return True
@@ -253,10 +266,17 @@ class WalkGate:
         walk.ground_s, walk.ground_m = stamp_s, ground.distance_m
         return True
 
-    def ranged(self, key: Hashable, distance_m: float, stamp_s: float, ground_m: float) -> None:
-        """Remember ``key``'s range at ``stamp_s``, and her trusted feet row's (``ground_m``;
-        NaN: none this frame); the least recently ranged of more than max_tracks is
-        forgotten."""
+    def ranged(
+        self,
+        key: Hashable,
+        distance_m: float,
+        stamp_s: float,
+        ground_m: float,
+        sigma_m: float = 0.0,
+    ) -> None:
+        """Remember ``key``'s range (``sigma_m``: its one sigma) at ``stamp_s``, and her
+        trusted feet row's (``ground_m``; NaN: none this frame); the least recently ranged of
+        more than max_tracks is forgotten."""
         if not math.isfinite(stamp_s):
             return
         walk = self._walks.get(key)
@@ -265,6 +285,7 @@ class WalkGate:
             while len(self._walks) > self.cfg.max_tracks:
                 self._walks.popitem(last=False)
         walk.stamp_s, walk.distance_m = stamp_s, distance_m
+        walk.sigma_m = sigma_m if math.isfinite(sigma_m) and sigma_m > 0 else 0.0
         if math.isfinite(ground_m):
             walk.ground_s, walk.ground_m = stamp_s, ground_m
         self._walks.move_to_end(key)
@@ -298,6 +319,15 @@ class Ranger:
         had his box's width learned from 5.5 m on, and his silhouette by it read 25 % far."""
         cal = self.calibration
         learned = self.widths.width_m(_kind_key(key, kind)) if key is not None else None
+        learned_rel = self.cfg.learned_width_sigma
+        if learned is None and kind and key is not None:
+            # Fewer views than min_views of what measures her now: as sure as they are few
+            # (a stranger locked at 3.5 m; her box's width, learned beside, may not be hers:
+            # SSDLite's box of that man grew 1.45x in one frame at 3.3 m, his body did not).
+            first = self.widths.first_views(_kind_key(key, kind))
+            if first is not None:
+                learned, views = first
+                learned_rel *= math.sqrt(self.cfg.min_views / views)
         if learned is None and kind and key is not None and math.isfinite(box_px):
             by_box = self.widths.width_m(key)
             if by_box is not None:
@@ -305,10 +335,13 @@ class Ranger:
                 return Range(d, d * self.cfg.learned_width_sigma, LEARNED_WIDTH)
         width_m = learned if learned is not None else cal.person_width_m
         d = distance_m(max(width_px, 1.0), cal.focal_length_px, width_m)
+        # A width from few views is unsure both ways: range her nearer by what the few views
+        # add to a learned width's sigma, so that the unsure side is the near one.
+        d *= 1.0 - (learned_rel - self.cfg.learned_width_sigma)
         if learned is None:
             rel, cue = self.cfg.calibration_width_sigma, CALIBRATION_WIDTH
         else:
-            rel, cue = self.cfg.learned_width_sigma, LEARNED_WIDTH
+            rel, cue = learned_rel, LEARNED_WIDTH
         if math.isfinite(measured_px) and 0 < measured_px < width_px:
             rel = math.hypot(rel, width_px / measured_px - 1.0)
         return Range(d, d * rel, cue)
@@ -374,7 +407,7 @@ class Ranger:
             stamp_s, kind,
         )  # fmt: skip
         if key is not None:
-            self.walks.ranged(key, r.distance_m, stamp_s, trusted_m)
+            self.walks.ranged(key, r.distance_m, stamp_s, trusted_m, r.sigma_m)
         return r
 
     def _range(
