@@ -52,3 +52,24 @@ def test_a_wider_person_walking_in_is_ranged_near_by_her_learned_width(ros, tmp_
     near.sort()
     assert statistics.median(near) <= NEAR_MEDIAN_PCT
     assert near[int(0.95 * (len(near) - 1))] <= NEAR_P95_PCT
+
+
+# The node's default auto-lock takes her (bags/walk_in_locked.bag: a man walking in from
+# 5.5 m); make ranging: farthest frame +1.4 %. The target: no frame more than 5 % far.
+FAR_PCT = 5.0
+
+
+def test_a_stranger_locked_only_at_3_5_m_is_never_read_farther_than_he_is(ros, tmp_path):
+    """Locked by the default auto-lock at ~3.3 m, his feet in view for a few frames: the
+    widths learned from them (few: nearer by their doubt) range him near, never farther."""
+    cal_path = tmp_path / "calibration_ground.yaml"
+    floor_mark_calibration(params.calibration(params.resolve({}))).save(cal_path)
+    truth = truth_by_stamp(BAGS / "walk_in_locked.bag")
+    answers = replay(ros, "walk_in_locked.bag", f"_calibration:={cal_path}", rate=0.15)
+    signed = sorted(
+        100.0 * (t.point.x / truth[s]["people"][0]["distance_m"] - 1.0)
+        for s, t in answers.targets.items()
+    )
+    print(f"locked: {len(signed)} frames, {signed[0]:+.1f} to {signed[-1]:+.1f} %")
+    assert len(signed) >= 30  # he was locked, and ranged to 1.5 m
+    assert signed[-1] <= FAR_PCT
