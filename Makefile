@@ -43,7 +43,7 @@ follow-sim: setup ## closed loop through the real chain, every scenario x both c
 selftest-sim: setup ## the bring-up self-test on the simulated Mega (FAULTS="--invert-motor left" adds a wiring fault); docs/selftest_step_response.png
 	@bash scripts/selftest_sim.sh _plot:=docs/selftest_step_response.png
 
-faults: setup ## inject the issue-10 faults into the running chain and print what the wheels did (~2 min)
+faults: setup ## inject link faults (corrupted handshakes, command bursts, a roscore restart, NaN commands) into the running chain and print what the wheels did (~2 min)
 	@set -o pipefail; $(ENV) python -m pytest -s -q tests/ros/test_navbot_e2e.py tests/ros/test_master_restart.py tests/firmware/test_firmware.py -k "handshake or burst or master or far_beyond or drive_stop" 2>&1 | grep -E "corrupted one|burst at|roscore killed|mixed good|after the last|NaN twist|navbot shutdown| passed| failed"
 
 MINUTES ?= 30

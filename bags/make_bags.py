@@ -271,7 +271,7 @@ def lookalike(cast: Cast, rng: np.random.Generator) -> list[Frame]:
     return frames
 
 
-# Ranging someone not as wide as the calibrated person (issue "ranging"): a wider figure
+# Ranging someone not as wide as the calibrated person: a wider figure
 # drawn from woman_red's cut-out (not a real fourth person), and the real man_grey, 11 %
 # wider in silhouette than woman_blue, each the target, walking in from 6 m.
 WIDE_WIDTH_SCALE = 1.2

@@ -26,7 +26,7 @@ from person_following.testing.rosproc import RosEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 CONTROLLERS = ("proportional", "region")
-# The issue's targets for the proportional controller (single-person walks / crowds).
+# The targets for the proportional controller (single-person walks / crowds).
 IN_VIEW_MIN = 0.99
 RMSE_MAX_M = 0.2
 MIN_DISTANCE_M = 1.0  # to the target, proportional controller (it keeps 1.5 m)
@@ -45,7 +45,7 @@ def _fmt(value: object, spec: str = ".2f") -> str:
 
 
 def verdict(m: dict, crowd: bool, blocked: bool = False) -> str:
-    """Which of the issue's targets this run misses ("" = none). ``blocked``: someone
+    """Which of the targets this run misses ("" = none). ``blocked``: someone
     stands in the robot's way by design, so the RMSE target does not apply."""
     misses = []
     if m["in_view_fraction"] < IN_VIEW_MIN:
@@ -162,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     md = (
         "# follow_sim: the closed loop, all scenarios x both controllers\n\n"
-        f"Produced by `{command.strip()}`. Targets (the issue's, for the proportional "
+        f"Produced by `{command.strip()}`. Targets (for the proportional "
         f"controller): target in view >= {IN_VIEW_MIN:.0%}, distance RMSE <= {RMSE_MAX_M} m "
         f"while she walks (not where someone blocks the robot by design), never nearer "
         f"than {MIN_DISTANCE_M} m to the target; crowds: no wrong-person frame; both "

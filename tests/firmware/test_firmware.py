@@ -430,8 +430,8 @@ def send_cycle(sim: Sim, frames: list[bytes], sim_seconds: float) -> float:
 
 
 def test_far_beyond_limit_twists_are_corruption_never_motion(sim: Sim) -> None:
-    """Issue 10.4: such a Twist was clamped and obeyed at full speed; it must be dropped,
-    stop the motors, and never refresh the watchdog. The limits themselves still clamp."""
+    """A Twist far beyond the limits is corruption that passed the checksum: it is dropped,
+    stops the motors, and never refreshes the watchdog. The limits themselves still clamp."""
     sim.connect()
     # 1. Only corrupt Twists: no wheel ever moves.
     start = sim.now_s()

@@ -13,7 +13,7 @@ safety stop (control.safe_command), the panned background and people seen from b
 and the follower on the shipped calibration, ranging her by her silhouette (sim/rig.py):
 
 straight_away, proportional: in view 100 %, RMSE 0.07-0.14 m, min 1.23-1.35 m, 0 wrong;
-    asserted in view >= 99 %, RMSE <= 0.25 m (the issue's 0.2 m plus room for a loaded
+    asserted in view >= 99 %, RMSE <= 0.25 m (the 0.2 m target plus room for a loaded
     machine), min >= 1.0 m, 0 wrong, following >= 80 %.
 crossing, proportional: in view 100 %, 0 wrong-person frames, RMSE 0.17-0.26 m (VM-C,
     quiet), min to the target 1.33-1.48 m; woman_red (her line placed from the robot's

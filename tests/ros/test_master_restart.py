@@ -1,4 +1,4 @@
-"""roscore restarts under a running chain; the chain comes back by itself (issue 10.3).
+"""roscore restarts under a running chain; the chain comes back by itself.
 
 This test runs its OWN roscore on its own free port, not the session's: the pytest
 process's rospy registered with the session master once and cannot survive a master
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 from conftest import ROOT, RosEnv, free_port, wait_for
-from navbot.masterwatch import master_identity
+from robot_common.masterwatch import master_identity
 from rostools import MegaSim
 
 pytestmark = pytest.mark.ros

@@ -308,7 +308,7 @@ def test_bad_parameter_stops_the_node_with_its_name(ros: RosEnv) -> None:
     assert "~max_linear_mps" in log and "FATAL" in log and "Traceback" not in log
 
 
-# --- issue 10: faults injected into the running link -------------------------------------
+# --- faults injected into the running link ----------------------------------------------
 
 
 def frames_in(buf: bytearray) -> Iterator[bytes]:
@@ -404,7 +404,7 @@ ANSWER_WITHIN_S = 3.0
 
 
 def test_one_corrupted_handshake_byte_never_leaves_the_robot_deaf(ros: RosEnv) -> None:
-    """Issue 10.1: each handshake frame in turn loses one byte; every time, the wheels
+    """A corrupted handshake: each handshake frame in turn loses one byte; every time, the wheels
     answer a command within 3 s of the link coming up (and navbot said why it waited)."""
     sim = MegaSim(ros, "mega_sim", ros.tmp / "ttyMEGA")
     cmd = CmdVel()
@@ -467,7 +467,7 @@ class Burst:
 
 
 def test_a_command_burst_never_queues_and_stale_commands_stop(rig) -> None:
-    """Issue 10.2: 1 kHz for 3 s, then silence: the PWM is cut within 0.6 s of the last
+    """A command burst: 1 kHz for 3 s, then silence: the PWM is cut within 0.6 s of the last
     message; 1 kHz again, then a reverse command: it reaches the wheels within 0.2 s."""
     ros, sim, navbot, cmd, speed, odom = rig
     burst = Burst(1000.0)

@@ -29,7 +29,7 @@ BAG = ROOT / "bags" / "distractor_middle.bag"
 CLICK_ATTEMPTS = 3
 TOKEN = "test-token-0123456789abcdef"
 MOVING_MPS = 0.03  # a wheel faster than this turns; slower is stopped
-STOP_WITHIN_S = 0.5  # the bound for a page that goes away while driving
+STOP_WITHIN_S = 0.5  # the bound for a page that goes away while driving
 
 
 class Chain:

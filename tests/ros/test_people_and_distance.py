@@ -148,7 +148,7 @@ def test_bad_frames_give_zero_twist_and_the_node_survives(node, ros):
 
 
 def test_each_stop_reason_gets_its_line_and_impossible_odometry_is_dropped(ros):
-    """Issue 10.5 and 10.4: three different bad frames half a second apart get three
+    """Bad frames: three different bad frames half a second apart get three
     lines, a stale-stream stop right after them gets its own, and a robot speed no wheel
     can reach on /odom is dropped with one line, however often it comes."""
     from nav_msgs.msg import Odometry

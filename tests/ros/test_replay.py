@@ -216,7 +216,7 @@ def test_distance_sweep_by_her_silhouette_through_the_node(ros):
     """_silhouette_width:=true: the node ranges the locked target by her pose network's
     mask, every frame (the shipped SSDLite calibration carries its silhouette ratio).
     With the low-pass off (the sweep jumps 0.2 m every five frames), every frame it
-    answers is within the perception issue's 0.10 m."""
+    answers is within the paper's 0.10 m."""
     truth = truth_by_stamp(BAGS / "distance_sweep.bag")
     answers = replay(
         ros,

@@ -25,7 +25,7 @@ from rostools import MegaSim
 
 pytestmark = pytest.mark.ros
 
-STOP_WITHIN_S = 0.5  # the bound, from the cut to both wheels stopped
+STOP_WITHIN_S = 0.5  # the bound, from the cut to both wheels stopped
 # The wheels coast from 0.35 m/s to below STOPPED_MPS in ~0.25 s once zero is sent, so
 # the 0.5 s leave navbot's command timeout 0.15 s, not its 0.25 s default (README).
 CMD_TIMEOUT_S = 0.15

@@ -1,9 +1,9 @@
-"""navbot.checks: the one range check every package's config validation uses."""
+"""robot_common.checks: the one range check every package's config validation uses."""
 
 import math
 
 import pytest
-from navbot import checks
+from robot_common import checks
 
 
 class Bad(ValueError):

@@ -9,13 +9,13 @@ import genpy
 import pytest
 import tf2_py
 from geometry_msgs.msg import TransformStamped
-from navbot import health
 from person_following import params
 from person_following.detection import Detection
 from person_following.io import camera_info
 from person_following.io.mount import CameraMount, camera_transforms
 from person_following.messages import optical_point, person_markers, person_msg
 from person_following.pipeline import Person
+from robot_common import health
 from visualization_msgs.msg import Marker
 
 MOUNT = CameraMount("base_link", "camera_link", "camera_optical_frame", 1.3, 0.1, 20.0)

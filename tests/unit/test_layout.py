@@ -124,3 +124,30 @@ def test_the_rank_check_sees_a_climbing_import(tmp_path: Path) -> None:
     found = {room_of(m) for m in imported_modules(bad, tmp_path)} - {None}
     assert found == {"pipeline", "boxes"}
     assert RANK["pipeline"] > RANK["tracking"]
+
+
+def _imports_of(pkg: str, skip: tuple[str, ...] = ()) -> dict[str, set[str]]:
+    """Each module of ``pkg`` (but those under ``skip``): the top-level packages it imports."""
+    base = SRC / pkg / "src"
+    out = {}
+    for path in sorted((base / pkg).rglob("*.py")):
+        name = ".".join(_module_name(path, base)[0])
+        if name.startswith(skip):
+            continue
+        out[name] = {m.split(".")[0] for m in imported_modules(path, base)}
+    return out
+
+
+def test_the_follower_imports_the_motor_bridge_only_in_the_simulator() -> None:
+    """What the nodes share is robot_common's; only sim/, which simulates navbot's robot,
+    imports navbot (its odometry model and its defaults)."""
+    bridged = [m for m, imports in _imports_of(PF, (f"{PF}.sim",)).items() if "navbot" in imports]
+    assert not bridged, f"person_following imports navbot outside sim/: {bridged}"
+    station = [m for m, imports in _imports_of("operator_station").items() if "navbot" in imports]
+    assert not station, f"operator_station imports navbot: {station}"
+
+
+def test_the_shared_package_imports_none_of_the_nodes() -> None:
+    nodes = {"navbot", PF, "operator_station"}
+    up = {m: sorted(i & nodes) for m, i in _imports_of("robot_common").items() if i & nodes}
+    assert not up, f"robot_common imports a node's package: {up}"

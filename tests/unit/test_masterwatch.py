@@ -1,4 +1,4 @@
-"""navbot.masterwatch: the master watch's states, without a master (a scripted probe), and
+"""robot_common.masterwatch: the master watch's states, without a master (a scripted probe), and
 the real XML-RPC probe against a port where nothing listens."""
 
 from __future__ import annotations
@@ -6,9 +6,9 @@ from __future__ import annotations
 import os
 import threading
 
-from navbot import masterwatch
-from navbot.masterwatch import BACK, LOST, NEW, MasterWatch
 from person_following.testing.rosproc import free_port
+from robot_common import masterwatch
+from robot_common.masterwatch import BACK, LOST, NEW, MasterWatch
 
 
 class Probe:
@@ -54,7 +54,7 @@ def test_no_master_answers_none_quickly() -> None:
 
 
 def test_carried_state_reaches_the_next_process_once(monkeypatch):
-    from navbot import masterwatch
+    from robot_common import masterwatch
 
     monkeypatch.delenv(masterwatch.CARRY_PREFIX + "ESTOP", raising=False)
     assert masterwatch.carried("estop") == ""

@@ -185,7 +185,7 @@ def test_handshake_is_retried_until_answered_then_lost_sync_is_detected() -> Non
 
 
 def test_a_lost_cmd_vel_topic_info_is_asked_for_again_until_it_comes() -> None:
-    """Issue 10.1: the device's cmd_vel TopicInfo is lost to a corrupted byte; its 20 Hz
+    """A corrupted handshake: the device's cmd_vel TopicInfo is lost to a corrupted byte; its 20 Hz
     /speed keeps the link "in sync", yet the host must not stay deaf to commands."""
     stream, clock = FakeStream(), Clock()
     host, seen = make_host(stream, clock, handshake_retry_s=1.0, required_subscribers=("cmd_vel",))

@@ -1,4 +1,4 @@
-"""Garbage that passes rosserial's 8-bit checksum never becomes a measurement (issue 10.4).
+"""Garbage that passes rosserial's 8-bit checksum never becomes a measurement.
 
 Device frames with valid checksums, fuzzed by hypothesis, go through the real host session
 and the node's speed handling (navbot.odometry.WheelOdometry, as the node wires it): every
@@ -20,13 +20,14 @@ from navbot import odometry, protocol
 from navbot.host import RosserialHost
 from navbot.node import CONFIG_FILE, ODOM_MAX_DT_S, SPEED_MSG_TYPE, SPEED_TOPIC
 from navbot.protocol import TopicInfo, encode_frame
+from robot_common import limits
 
 CLASSES = {cls._type: cls for cls in (Twist, Vector3Stamped)}
 SPEED = TopicInfo(100, "speed", Vector3Stamped._type, Vector3Stamped._md5sum, 128)
 CMD_VEL = TopicInfo(101, "cmd_vel", Twist._type, Twist._md5sum, 64)
 DEFAULTS = yaml.safe_load(CONFIG_FILE.read_text())
 TRACK_M = DEFAULTS["track_width_m"]
-BOUND_MPS = odometry.speed_bound_mps(DEFAULTS["max_wheel_speed_mps"])
+BOUND_MPS = limits.speed_bound_mps(DEFAULTS["max_wheel_speed_mps"])
 
 
 class Stream:

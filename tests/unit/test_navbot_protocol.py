@@ -22,6 +22,7 @@ from navbot.protocol import (
     encode_frame,
     parse_all,
 )
+from robot_common import limits
 
 ROOT = Path(__file__).resolve().parents[2]
 VECTORS = ROOT / "tests" / "data" / "rosserial_vectors.txt"
@@ -282,6 +283,8 @@ def test_node_defaults_match_config_h() -> None:
     assert math.isclose(params["max_angular_rps"], _c_number(defines["MAX_ANGULAR_RADPS"]))
     assert params["baud"] == int(_c_number(defines["SERIAL_BAUD"]))
     assert math.isclose(params["max_wheel_speed_mps"], _c_number(defines["MAX_WHEEL_SPEED_MPS"]))
+    # The follower's bound on the robot's speed is the same wheels' (robot_common's).
+    assert math.isclose(limits.MAX_WHEEL_SPEED_MPS, _c_number(defines["MAX_WHEEL_SPEED_MPS"]))
     # The host's command timeout stops the wheels before the firmware's watchdog would.
     assert params["cmd_timeout_s"] * 1000 < _c_number(defines["CMD_TIMEOUT_MS"])
     # A quiet device only time-syncs; the host must wait longer than that before re-syncing.

@@ -111,7 +111,7 @@ def test_shoulders_measured_narrow_never_read_farther_than_min_keep_allows():
 
 def test_hands_before_the_chest_keep_the_box_the_arms_do_not_span():
     # A phone or a cup: the forearms raised inside the shoulders. Whatever widened the box
-    # is not where the arms are, and the shoulders measured narrow in such frames:
+    # is not where the arms are, and shoulders measured narrow in such frames:
     # the box stays (too near, never too far), learned ratio or not.
     state = PoseWidthState()
     for _ in range(3):

@@ -1,9 +1,9 @@
-"""navbot.ratelog: one line per reason per period, with the count held back (no master)."""
+"""robot_common.ratelog: one line per reason per period, with the count held back (no master)."""
 
 from __future__ import annotations
 
 import pytest
-from navbot.ratelog import LogLimiter, RateLimitedLog, reason_of
+from robot_common.ratelog import LogLimiter, RateLimitedLog, reason_of
 
 
 class Clock:
@@ -21,7 +21,7 @@ def make() -> tuple[RateLimitedLog, list[str], Clock]:
 
 def test_a_flood_of_one_reason_gives_one_line_per_period_with_the_count() -> None:
     log, lines, clock = make()
-    # 1 kHz for 12 s: the NaN stream of the issue.
+    # 1 kHz for 12 s: a NaN command stream.
     for i in range(12_000):
         clock.now_s = 1000.0 + i / 1000
         log("nan", "NaN refused")

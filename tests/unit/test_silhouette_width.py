@@ -1,6 +1,6 @@
 """The target's silhouette width (posewidth.SilhouetteWidth, ~silhouette_width): the pose
 network's person mask in her box ranges her on the real distance_sweep frames within the
-perception issue's bounds, its calibration round-trips, and bad set-ups are named."""
+distance sweep's bounds, its calibration round-trips, and bad set-ups are named."""
 
 from __future__ import annotations
 

@@ -9,7 +9,7 @@ from person_following.sim.scene import DEFAULT_FOCAL_LENGTH_PX
 from person_following.sim.world import Anchors, Pose2D, people_at
 
 STEP_S = 0.05
-CI_MAX_S = 30.0  # a CI scenario runs in real time; the issue bounds each at 30 s
+CI_MAX_S = 30.0  # a CI scenario runs in real time, each within 30 s
 
 
 def speeds(walk, duration_s: float) -> list[float]:

@@ -10,6 +10,6 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>navbot</exec_depend>
+  <exec_depend>robot_common</exec_depend>
   <exec_depend>person_following</exec_depend>
 </package>

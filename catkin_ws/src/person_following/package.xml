@@ -21,5 +21,7 @@
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>robot_common</exec_depend>
+  <!-- the simulator only (sim/): it simulates navbot's robot with navbot's odometry -->
   <exec_depend>navbot</exec_depend>
 </package>

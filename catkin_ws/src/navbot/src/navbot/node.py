@@ -9,15 +9,15 @@
   and relayed to the device's ``cmd_vel`` subscriber: only the newest, paced to the baud
   rate, and zero once no fresh command came for ``~cmd_timeout_s`` (navbot.command).
 * While the ROS master is gone only zero is sent; a new master restarts the node in place
-  (navbot.masterwatch).
-* Repeated fault lines are rate-limited per reason (navbot.ratelog).
+  (robot_common.masterwatch).
+* Repeated fault lines are rate-limited per reason (robot_common.ratelog).
 * ``/odom`` (nav_msgs/Odometry) is integrated from the device's ``speed`` publication
   (geometry_msgs/Vector3Stamped: x left, y right wheel m/s, stamped by the device); a
   sample with an impossible speed (corruption that passed the checksum) is dropped.
   With ``~publish_tf`` (default on) the same pose goes out on TF as ``~odom_frame`` ->
   ``~base_frame``, with the /odom message's stamp (as diff_drive_controller does).
 * ``/diagnostics`` (diagnostic_updater, 1 Hz): the serial link and the command path (holds,
-  the command timeout's trips, refused commands); levels in navbot.health.
+  the command timeout's trips, refused commands); levels in robot_common.health.
 * The serial port is reopened every ``reconnect_period_s`` while it is missing or failing.
   On shutdown a zero Twist and then the tx-stop frame are sent.
 """
@@ -27,12 +27,10 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-import diagnostic_updater
 import genpy
 import rospy
 import serial
@@ -40,10 +38,14 @@ import tf2_ros
 import yaml
 from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry as OdometryMsg
+from robot_common import checks, health, masterwatch
+from robot_common.diagnostics import start_diagnostics
+from robot_common.limits import ESTOP_TOPIC
+from robot_common.ratelog import DEFAULT_PERIOD_S, LogLimiter, RateLimitedLog, reason_of
 from roslib.message import get_message_class
 from std_msgs.msg import Bool
 
-from navbot import checks, health, masterwatch, odometry
+from navbot import odometry
 from navbot.command import CommandGate, send_period_s
 from navbot.host import MAX_ENDPOINTS, Endpoint, RosserialHost
 from navbot.protocol import (
@@ -55,16 +57,13 @@ from navbot.protocol import (
     MAX_PAYLOAD_BYTES,
     RosserialError,
 )
-from navbot.ratelog import DEFAULT_PERIOD_S, LogLimiter, RateLimitedLog, reason_of
 
 CMD_VEL_TOPIC = "cmd_vel"
 """ROS topic and device subscriber carrying velocity commands."""
 SPEED_TOPIC = "speed"
 """Device publication with the measured wheel speeds that /odom integrates."""
 ODOM_TOPIC = "odom"
-ESTOP_TOPIC = "/estop"
 ESTOP_HOLD = "emergency stop"  # the hold reason while /estop is true
-"""std_msgs/Bool lock (latched by the operator station): while true only zeros go out."""
 SPEED_MSG_TYPE = "geometry_msgs/Vector3Stamped"
 
 SERIAL_READ_TIMEOUT_S = 0.02
@@ -80,8 +79,6 @@ MASTER_HOLD = "master"
 ODOM_MAX_DT_S = 0.5
 """Longest gap between speed samples that is still integrated (longer: a reconnect)."""
 PUBLISHER_QUEUE_SIZE = 10
-DIAGNOSTICS_PERIOD_S = 1.0
-"""How often the diagnostic updater is offered a report (it publishes at its own period)."""
 SHUTDOWN_GRACE_S = 2 * SERIAL_WRITE_TIMEOUT_S + 1.0
 """Longest wait at shutdown for the serial loop (two bounded writes plus a read)."""
 
@@ -216,35 +213,6 @@ def odom_transform(odom: OdometryMsg) -> TransformStamped:
     out.transform.translation.z = position.z
     out.transform.rotation = odom.pose.pose.orientation
     return out
-
-
-def add_diagnostic(
-    updater: diagnostic_updater.Updater, name: str, check: Callable[[], health.Status]
-) -> None:
-    """Report ``check()`` (a navbot.health.Status) as the updater's task ``name``."""
-
-    def task(stat: diagnostic_updater.DiagnosticStatusWrapper):  # noqa: ANN202
-        status = check()
-        stat.summary(status.level, status.message)
-        for key, value in status.values.items():
-            stat.add(key, value)
-        return stat
-
-    updater.add(name, task)
-
-
-def start_diagnostics(hardware_id: str, checks_by_name: dict[str, Callable[[], health.Status]]):  # noqa: ANN201
-    """A diagnostic_updater that reports every DIAGNOSTICS_PERIOD_S (its own timer).
-
-    The timer calls force_update(), not update(): update() reads ``~diagnostic_period`` from
-    the parameter server, which raises in the timer's thread while the master is gone (a
-    roscore restart), and the node must ride that out without a traceback."""
-    updater = diagnostic_updater.Updater()
-    updater.setHardwareID(hardware_id)
-    for name, check in checks_by_name.items():
-        add_diagnostic(updater, name, check)
-    rospy.Timer(rospy.Duration(DIAGNOSTICS_PERIOD_S), lambda _event: updater.force_update())
-    return updater
 
 
 class NavbotBridge:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from robot_common.limits import plausible_speed, speed_bound_mps
+
 
 @dataclass(frozen=True)
 class Pose2D:
@@ -79,22 +81,6 @@ class Odometry:
     def reset(self) -> None:
         """Back to the origin, at rest."""
         self.pose = Pose2D()
-
-
-IMPOSSIBLE_SPEED_FACTOR = 2.0
-"""A wheel reported faster than this many times its top speed is corruption, not motion:
-rosserial's 8-bit checksum passes about one corrupted frame in 256 (-7.9e91 m/s was seen)."""
-
-
-def speed_bound_mps(max_wheel_speed_mps: float) -> float:
-    """The largest wheel (or forward) speed, m/s, believed from a robot whose wheels are
-    driven at most at ``max_wheel_speed_mps``."""
-    return IMPOSSIBLE_SPEED_FACTOR * max_wheel_speed_mps
-
-
-def plausible_speed(speed_mps: float, bound_mps: float) -> bool:
-    """True for a finite speed within +-``bound_mps``."""
-    return math.isfinite(speed_mps) and abs(speed_mps) <= bound_mps
 
 
 class WheelOdometry:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 
-from navbot import checks
+from robot_common import checks
 
 MAX_REQUEST_BYTES = 512
 MODES = ("follow", "manual")

@@ -19,13 +19,13 @@ from collections.abc import Callable
 
 import rospy
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
-from navbot import masterwatch
-from navbot.node import ESTOP_TOPIC
-from navbot.ratelog import RateLimitedLog
-from navbot.rosparams import private_params
 from person_following.control.arbitration import OPERATOR_CMD_TOPIC, OPERATOR_MODE_TOPIC
 from person_following.io.frames import FrameError, decode_raw
 from person_following.msg import People, TargetState
+from robot_common import masterwatch
+from robot_common.limits import ESTOP_TOPIC
+from robot_common.ratelog import RateLimitedLog
+from robot_common.rosparams import private_params
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool, Empty, Int32, String
 from tornado.httpserver import HTTPServer

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from navbot import checks
+from robot_common import checks
 
 from .call import CallConfig, check_device, check_ice_server
 

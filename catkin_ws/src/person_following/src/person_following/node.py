@@ -14,7 +14,7 @@ forward speed; its mean between two frames' stamps lets the pipeline tell the ta
 own speed from the robot's.
 A speed on it that no wheel can reach (corruption) is dropped, as navbot drops it.
 While the ROS master is gone every frame gets a zero Twist; a new master restarts the node
-in place (navbot.masterwatch). Repeated fault lines are rate-limited per reason.
+in place (robot_common.masterwatch). Repeated fault lines are rate-limited per reason.
 The operator station's ``/estop`` (std_msgs/Bool lock), ``/operator/mode`` (String) and
 ``/operator/cmd_vel`` (Twist) are inputs of an arbiter (arbitration.py: e-stop > manual
 > following) between the follower and /cmd_vel, so this node stays its only publisher.
@@ -25,7 +25,7 @@ them. Their positions, and ``~target``, are in ``~base_frame``: each person's po
 camera's optical frame moved there by tf2 through the static transforms this node
 broadcasts from the ``~camera_*`` parameters (messages.py, io/mount.py).
 ``/diagnostics`` (diagnostic_updater): the frames (rate, detector latency, refused as bad
-or late) and the e-stop; the levels are navbot.health's.
+or late) and the e-stop; the levels are robot_common.health's.
 """
 
 from __future__ import annotations
@@ -44,12 +44,11 @@ import tf2_geometry_msgs
 import tf2_ros
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from navbot import health, masterwatch
-from navbot.node import ESTOP_TOPIC, start_diagnostics
-from navbot.node import load_defaults as navbot_defaults
-from navbot.odometry import plausible_speed, speed_bound_mps
-from navbot.ratelog import RateLimitedLog, reason_of
-from navbot.rosparams import private_params
+from robot_common import health, masterwatch
+from robot_common.diagnostics import start_diagnostics
+from robot_common.limits import ESTOP_TOPIC, plausible_speed, speed_bound_mps
+from robot_common.ratelog import RateLimitedLog, reason_of
+from robot_common.rosparams import private_params
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Bool, Empty, Int32, String
 from visualization_msgs.msg import MarkerArray
@@ -148,7 +147,7 @@ class PeopleAndDistance:
         self.faults = RateLimitedLog(rospy.logwarn)
         # The same bound as navbot's on the wheel speeds: a forward speed beyond it is not
         # the robot's (navbot drops those; another publisher of the topic may not).
-        self._speed_bound_mps = speed_bound_mps(navbot_defaults()["max_wheel_speed_mps"])
+        self._speed_bound_mps = speed_bound_mps()
         self.master_lost = threading.Event()
         if p["robot_speed_topic"]:
             rospy.Subscriber(p["robot_speed_topic"], Odometry, self._on_odometry, queue_size=1)

@@ -32,9 +32,9 @@ import genpy
 import serial
 import yaml
 from geometry_msgs.msg import Twist
+from robot_common import checks
 from roslib.message import get_message_class
 
-from navbot import checks
 from navbot.bringup import analysis
 from navbot.bringup.analysis import BringupError, FirmwareConfig, Sample, Seen, Segment
 from navbot.host import Endpoint, RosserialHost

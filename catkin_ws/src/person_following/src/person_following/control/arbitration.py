@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from person_following.control.command import STOP, Command
 
 # The operator station publishes these inputs; people_and_distance arbitrates them (the
-# e-stop topic is navbot's: navbot.node.ESTOP_TOPIC, honoured there too).
+# e-stop topic is robot_common.limits.ESTOP_TOPIC, honoured by navbot too).
 OPERATOR_MODE_TOPIC = "/operator/mode"  # std_msgs/String, latched: one of MODES
 OPERATOR_CMD_TOPIC = "/operator/cmd_vel"  # geometry_msgs/Twist, only while a key is held
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from navbot import checks
+from robot_common import checks
 
 LEFT, MIDDLE, RIGHT = "left", "middle", "right"
 

@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 import rospy
-from navbot import masterwatch
-from navbot.ratelog import RateLimitedLog
-from navbot.rosparams import private_params
+from robot_common import masterwatch
+from robot_common.ratelog import RateLimitedLog
+from robot_common.rosparams import private_params
 from sensor_msgs.msg import CameraInfo, CompressedImage
 
 from person_following.io import camera_info

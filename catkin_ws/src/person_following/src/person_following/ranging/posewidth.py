@@ -10,7 +10,7 @@
 
 Why not the shoulders alone: on real photos MediaPipe's shoulder landmarks measure a
 twisted, leaning or hunched torso narrower than it is (the footballer kicking, the
-coach leaning, the phone frames of the issue), and a narrow width reads too FAR, which
+coach leaning, a phone held before the face), and a narrow width reads too FAR, which
 drives the robot into the person. So the box stays the width unless the keypoints show
 what widens it, and even then the keypoints may narrow it only so far:
 
@@ -39,7 +39,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from navbot import checks
+from robot_common import checks
 
 from person_following.boxes import EDGE_MARGIN_PX, cut_by_side
 from person_following.detection.base import DetectorError

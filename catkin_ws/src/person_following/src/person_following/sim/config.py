@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from navbot import checks
+from robot_common import checks
 
 from . import scenarios
 

@@ -33,7 +33,7 @@ import cv2
 import rospy
 import yaml
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, Vector3Stamped
-from navbot.rosparams import private_params
+from robot_common.rosparams import private_params
 from sensor_msgs.msg import CompressedImage
 
 from person_following.msg import People, SimPeople, SimPerson, SimRun, TargetState
@@ -84,7 +84,8 @@ def _load_camera(people_yaml) -> Camera:  # noqa: ANN001 - Path
 
 
 def _track_width_m(navbot_node: str) -> float:
-    """The firmware's track width as navbot uses it: its parameter, else its config default."""
+    """The firmware's track width as navbot uses it: its parameter, else its config default
+    (the simulator simulates navbot's robot, so it reads navbot's own defaults)."""
     from navbot.node import load_defaults
 
     return float(rospy.get_param(navbot_node + "/track_width_m", load_defaults()["track_width_m"]))

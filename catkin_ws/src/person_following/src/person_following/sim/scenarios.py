@@ -26,7 +26,7 @@ TARGET = "woman_blue"
 TARGET_ID = 1
 START_DISTANCE_M = 1.5
 SETTLE_S = 3.0
-MIN_WALK_SPEED_MPS = 0.3  # the range the issue asks for
+MIN_WALK_SPEED_MPS = 0.3  # the slowest walk the scenarios cover
 MAX_WALK_SPEED_MPS = 1.2
 # crossing: woman_red's line, ahead of the robot's x when she sets off (world.Actor.anchor_s)
 CROSSING_AHEAD_M = 1.65

@@ -6,7 +6,7 @@ state, each scenario's metrics, each process's size) by the runner
 (:mod:`person_following.sim.soakrig`), which owns the processes. Times are seconds since
 the soak started (the runner's monotonic clock).
 
-Invariants (the issue's list; each violation is kept with its time, the fault in force and
+Invariants (each violation is kept with its time, the fault in force and
 the seed):
 
 - ``stop``: both wheels undriven (PWM 0) within STOP_WITHIN_S of every fault that cuts the

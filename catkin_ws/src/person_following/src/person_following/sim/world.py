@@ -18,6 +18,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+# The simulator simulates navbot's robot: its odometry model is the one navbot integrates.
 from navbot.odometry import Pose2D, integrate
 
 from person_following.sim.scene import Camera

@@ -58,7 +58,7 @@ ROOT = Path(__file__).resolve().parents[6]
 BAGS = ROOT / "bags"
 CLOSE_RANGE = ROOT / "tests" / "data" / "closerange"
 REFERENCE_DISTANCE_M = 1.143
-MIN_VISIBLE = 0.6  # the "at least 60 % visible"
+MIN_VISIBLE = 0.6  # a person counts where at least 60 % of her is visible
 MATCH_IOU = 0.3  # as bags/check_bags.py counts a hit
 THREADS = 2
 

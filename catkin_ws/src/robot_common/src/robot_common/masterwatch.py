@@ -15,8 +15,7 @@ meet again, silently. So every node of the robot calls :func:`supervise` after
   parameters from the command line; a supervisor (systemd) sees a process that never exited.
 
 No rospy here: it talks to the master's XML-RPC API itself, with a timeout, so a master on
-an unreachable host cannot hang the watch. Lives in navbot so that person_following (which
-depends on navbot) and later nodes import it one way.
+an unreachable host cannot hang the watch.
 """
 
 from __future__ import annotations

@@ -5,8 +5,7 @@ line) gets at most one line per reason per ``period_s``; the lines held back are
 and their number is given with the next line of that reason, or by :meth:`flush` once the
 period is over and nothing new came. Different reasons never hide each other.
 
-Used by the navbot node and by people_and_distance (``person_following`` depends on
-``navbot``), and meant for any node of the robot::
+Used by every node of the robot::
 
     faults = RateLimitedLog(rospy.logwarn)
     faults("nan_cmd_vel", "navbot: /cmd_vel with NaN refused; sending zero")

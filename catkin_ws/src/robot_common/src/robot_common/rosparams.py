@@ -2,9 +2,7 @@
 
 Every node of the robot reads its ``~params`` the same way: whatever was given under its
 private namespace (``_name:=value`` on ``rosrun``, or ``rosparam set``), then a ROS-free
-``resolve``/``validate`` lays them over the config defaults and names a bad one. Lives in
-navbot so that person_following and operator_station (which depend on navbot) import it
-one way.
+``resolve``/``validate`` lays them over the config defaults and names a bad one.
 """
 
 from __future__ import annotations

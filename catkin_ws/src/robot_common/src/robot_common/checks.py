@@ -3,8 +3,7 @@
 Each package raises its own error type (navbot's ConfigError, the follower's ControlError,
 the station's ConfigError, ...), so the caller passes it in; the message names the
 parameter as the user typed it. A bool is never a number here (YAML's ``true`` is an int
-to Python). Lives in navbot so that person_following and operator_station (which depend
-on navbot) import it one way.
+to Python).
 """
 
 from __future__ import annotations
