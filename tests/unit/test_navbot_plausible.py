@@ -17,8 +17,9 @@ from geometry_msgs.msg import Twist, Vector3Stamped
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from navbot import odometry, protocol
+from navbot.config import CONFIG_FILE
 from navbot.host import RosserialHost
-from navbot.node import CONFIG_FILE, ODOM_MAX_DT_S, SPEED_MSG_TYPE, SPEED_TOPIC
+from navbot.node import ODOM_MAX_DT_S, SPEED_MSG_TYPE, SPEED_TOPIC
 from navbot.protocol import TopicInfo, encode_frame
 from robot_common import limits
 

@@ -17,7 +17,8 @@ import tornado.testing
 import tornado.websocket
 from aiortc import RTCConfiguration, RTCPeerConnection, RTCSessionDescription
 from operator_station import params
-from operator_station.call import WORKER_NICE, CallConfig, CallLoop, Calls, LatestFrame
+from operator_station.call.media import LatestFrame
+from operator_station.call.session import WORKER_NICE, CallConfig, CallLoop, Calls
 from operator_station.commands import RequestError, parse, pick_track
 from operator_station.station import Station, Telemetry
 from operator_station.teleop import Teleop

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from navbot.node import load_defaults
+from navbot.config import load_defaults
 from person_following.sim.scene import Camera
 from person_following.sim.world import (
     MAX_EXTRAPOLATION_S,

@@ -27,8 +27,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass, fields
-from pathlib import Path
 from typing import Any
 
 import genpy
@@ -36,9 +34,9 @@ import rospy
 import serial
 import tf2_ros
 import yaml
-from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry as OdometryMsg
-from robot_common import checks, health, masterwatch
+from robot_common import health, masterwatch
 from robot_common.diagnostics import start_diagnostics
 from robot_common.limits import ESTOP_TOPIC
 from robot_common.ratelog import DEFAULT_PERIOD_S, LogLimiter, RateLimitedLog, reason_of
@@ -47,13 +45,18 @@ from std_msgs.msg import Bool
 
 from navbot import odometry
 from navbot.command import CommandGate, send_period_s
+from navbot.config import ConfigError, NodeConfig, read_config
 from navbot.host import MAX_ENDPOINTS, Endpoint, RosserialHost
+from navbot.messages import (
+    clamp_twist,
+    device_logger,
+    is_finite_twist,
+    odom_message,
+    odom_transform,
+    param_response,
+)
 from navbot.protocol import (
     FRAME_OVERHEAD,
-    LOG_ERROR,
-    LOG_FATAL,
-    LOG_INFO,
-    LOG_WARN,
     MAX_PAYLOAD_BYTES,
     RosserialError,
 )
@@ -81,138 +84,6 @@ ODOM_MAX_DT_S = 0.5
 PUBLISHER_QUEUE_SIZE = 10
 SHUTDOWN_GRACE_S = 2 * SERIAL_WRITE_TIMEOUT_S + 1.0
 """Longest wait at shutdown for the serial loop (two bounded writes plus a read)."""
-
-CONFIG_FILE = Path(__file__).resolve().parents[2] / "config" / "navbot.yaml"
-
-
-class ConfigError(ValueError):
-    """A private parameter has a bad value; the message names it."""
-
-
-@dataclass(frozen=True)
-class NodeConfig:
-    """The node's private parameters; defaults and documentation in config/navbot.yaml."""
-
-    port: str
-    baud: int
-    max_linear_mps: float
-    max_angular_rps: float
-    sync_timeout_s: float
-    reconnect_period_s: float
-    odom_frame: str
-    base_frame: str
-    publish_tf: bool
-    track_width_m: float
-    max_wheel_speed_mps: float
-    cmd_timeout_s: float
-    frame_stamp_topic: str
-    max_frame_age_s: float
-
-
-def load_defaults(path: Path = CONFIG_FILE) -> dict[str, Any]:
-    """The parameter defaults from the package's YAML file."""
-    with open(path, encoding="utf-8") as stream:
-        return yaml.safe_load(stream)
-
-
-def _positive_number(name: str, value: Any) -> float:
-    return checks.number(f"~{name}", value, 0.0, math.inf, ConfigError, low_open=True)
-
-
-def _name(name: str, value: Any) -> str:
-    if not isinstance(value, str) or not value.strip():
-        raise ConfigError(f"~{name} must be a non-empty string, got {value!r}")
-    return value
-
-
-def _flag(name: str, value: Any) -> bool:
-    if isinstance(value, str) and value.lower() in ("true", "false"):
-        return value.lower() == "true"
-    if not isinstance(value, bool):
-        raise ConfigError(f"~{name} must be true or false, got {value!r}")
-    return value
-
-
-def _optional_name(name: str, value: Any) -> str:
-    if not isinstance(value, str):
-        raise ConfigError(f'~{name} must be a string ("" = off), got {value!r}')
-    return value.strip()
-
-
-def validate(raw: dict[str, Any]) -> NodeConfig:
-    """Check every parameter in ``raw`` (name -> value); raises ConfigError naming a bad one."""
-    baud = raw["baud"]
-    if isinstance(baud, bool) or not isinstance(baud, int) or baud <= 0:
-        raise ConfigError(f"~baud must be a positive integer (bits/s), got {baud!r}")
-    return NodeConfig(
-        port=_name("port", raw["port"]),
-        baud=baud,
-        max_linear_mps=_positive_number("max_linear_mps", raw["max_linear_mps"]),
-        max_angular_rps=_positive_number("max_angular_rps", raw["max_angular_rps"]),
-        sync_timeout_s=_positive_number("sync_timeout_s", raw["sync_timeout_s"]),
-        reconnect_period_s=_positive_number("reconnect_period_s", raw["reconnect_period_s"]),
-        odom_frame=_name("odom_frame", raw["odom_frame"]),
-        base_frame=_name("base_frame", raw["base_frame"]),
-        publish_tf=_flag("publish_tf", raw["publish_tf"]),
-        track_width_m=_positive_number("track_width_m", raw["track_width_m"]),
-        max_wheel_speed_mps=_positive_number("max_wheel_speed_mps", raw["max_wheel_speed_mps"]),
-        cmd_timeout_s=_positive_number("cmd_timeout_s", raw["cmd_timeout_s"]),
-        frame_stamp_topic=_optional_name("frame_stamp_topic", raw["frame_stamp_topic"]),
-        max_frame_age_s=_positive_number("max_frame_age_s", raw["max_frame_age_s"]),
-    )
-
-
-def read_config() -> NodeConfig:
-    """All private parameters, read in this one place, defaults from navbot.yaml."""
-    defaults = load_defaults()
-    names = [f.name for f in fields(NodeConfig)]
-    missing = [name for name in names if name not in defaults]
-    if missing:
-        raise ConfigError(f"{CONFIG_FILE} lacks defaults for {', '.join(missing)}")
-    return validate({name: rospy.get_param("~" + name, defaults[name]) for name in names})
-
-
-def is_finite_twist(msg: Twist) -> bool:
-    """True when all six components are finite numbers."""
-    vectors = (msg.linear, msg.angular)
-    return all(math.isfinite(getattr(v, axis)) for v in vectors for axis in "xyz")
-
-
-def clamp_twist(msg: Twist, max_linear_mps: float, max_angular_rps: float) -> Twist:
-    """A copy of ``msg`` with every linear component within +-max_linear_mps (m/s) and every
-    angular one within +-max_angular_rps (rad/s)."""
-    out = Twist()
-    for axis in "xyz":
-        lin = getattr(msg.linear, axis)
-        ang = getattr(msg.angular, axis)
-        setattr(out.linear, axis, min(max(lin, -max_linear_mps), max_linear_mps))
-        setattr(out.angular, axis, min(max(ang, -max_angular_rps), max_angular_rps))
-    return out
-
-
-def _param_response(value: Any) -> tuple[tuple, tuple, tuple] | None:
-    """A ROS parameter as rosserial's RequestParamResponse arrays, or None if unsupported."""
-    items = value if isinstance(value, list) else [value]
-    if items and all(isinstance(v, bool | int) for v in items):
-        return tuple(int(v) for v in items), (), ()
-    if items and all(isinstance(v, int | float) and not isinstance(v, bool) for v in items):
-        return (), tuple(float(v) for v in items), ()
-    if items and all(isinstance(v, str) for v in items):
-        return (), (), tuple(items)
-    return None
-
-
-def odom_transform(odom: OdometryMsg) -> TransformStamped:
-    """The TF of an /odom message: its frame -> its child frame, its pose, its stamp."""
-    out = TransformStamped()
-    out.header = odom.header
-    out.child_frame_id = odom.child_frame_id
-    position = odom.pose.pose.position
-    out.transform.translation.x = position.x
-    out.transform.translation.y = position.y
-    out.transform.translation.z = position.z
-    out.transform.rotation = odom.pose.pose.orientation
-    return out
 
 
 class NavbotBridge:
@@ -391,16 +262,7 @@ class NavbotBridge:
                 f"{self._odometry.bound_mps:g} m/s; {self._odometry.rejected} so far)",
             )
             return False
-        odom = OdometryMsg()
-        odom.header.stamp = rospy.Time.now()
-        odom.header.frame_id = self.config.odom_frame
-        odom.child_frame_id = self.config.base_frame
-        odom.pose.pose.position.x = pose.x_m
-        odom.pose.pose.position.y = pose.y_m
-        odom.pose.pose.orientation.z = math.sin(pose.yaw_rad / 2.0)
-        odom.pose.pose.orientation.w = math.cos(pose.yaw_rad / 2.0)
-        odom.twist.twist.linear.x = pose.v_mps
-        odom.twist.twist.angular.z = pose.w_rps
+        odom = odom_message(pose, rospy.Time.now(), self.config.odom_frame, self.config.base_frame)
         self._odom_pub.publish(odom)
         if self._tf is not None:
             self._tf.sendTransform(odom_transform(odom))
@@ -411,18 +273,11 @@ class NavbotBridge:
         line = self._device_lines.admit(f"{level} {reason_of(text)}", f"navbot device: {text}")
         if line is None:
             return
-        if level >= LOG_ERROR:
-            (rospy.logfatal if level >= LOG_FATAL else rospy.logerr)(line)
-        elif level == LOG_WARN:
-            rospy.logwarn(line)
-        elif level == LOG_INFO:
-            rospy.loginfo(line)
-        else:
-            rospy.logdebug(line)
+        device_logger(level)(line)
 
     def _param_lookup(self, name: str) -> tuple[tuple, tuple, tuple] | None:
         try:
-            return _param_response(rospy.get_param(name))
+            return param_response(rospy.get_param(name))
         except KeyError:
             return None
         except OSError as exc:  # the master is gone: "not set", and the serial loop lives on

@@ -32,7 +32,8 @@ from tornado.httpserver import HTTPServer
 from tornado.ioloop import IOLoop, PeriodicCallback
 from tornado.netutil import bind_sockets
 
-from .call import CallLoop, Calls, LatestFrame
+from .call.media import LatestFrame
+from .call.session import CallLoop, Calls
 from .commands import Request
 from .params import ConfigError, OperatorConfig, validate
 from .station import Station, Telemetry

@@ -11,7 +11,7 @@ from typing import Any
 import yaml
 from robot_common import checks
 
-from .call import CallConfig, check_device, check_ice_server
+from .call.session import CallConfig, check_device, check_ice_server
 
 PACKAGE_DIR = Path(__file__).resolve().parents[2]
 DEFAULTS_FILE = PACKAGE_DIR / "config" / "operator_station.yaml"

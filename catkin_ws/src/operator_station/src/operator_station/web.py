@@ -3,7 +3,7 @@
 * ``/`` and ``/static/...``: the page itself (plain files, no data, no secret).
 * ``/api/state`` (JSON) and ``/snapshot.jpg``: need ``Authorization: Bearer TOKEN``.
 * ``/ws/control`` and ``/ws/video``: WebSockets (the control socket also carries the
-  call's signalling, call.py); the browser sends the token as the
+  call's signalling, call/session.py); the browser sends the token as the
   subprotocol ``token.TOKEN`` (next to ``operator``) in the upgrade request, so a request
   without it gets a plain 401 before any WebSocket exists. The Origin must be this
   server's own (tornado's same-origin check), so another site's page cannot connect.
@@ -23,7 +23,7 @@ import tornado.web
 import tornado.websocket
 from tornado.ioloop import IOLoop, PeriodicCallback
 
-from .call import CallError, CallLoop, Calls
+from .call.session import CallError, CallLoop, Calls
 from .commands import RequestError, parse
 from .params import STATIC_DIR
 from .station import Station

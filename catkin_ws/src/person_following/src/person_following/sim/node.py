@@ -86,7 +86,7 @@ def _load_camera(people_yaml) -> Camera:  # noqa: ANN001 - Path
 def _track_width_m(navbot_node: str) -> float:
     """The firmware's track width as navbot uses it: its parameter, else its config default
     (the simulator simulates navbot's robot, so it reads navbot's own defaults)."""
-    from navbot.node import load_defaults
+    from navbot.config import load_defaults
 
     return float(rospy.get_param(navbot_node + "/track_width_m", load_defaults()["track_width_m"]))
 

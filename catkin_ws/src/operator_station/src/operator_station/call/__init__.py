@@ -1,0 +1,1 @@
+"""The telepresence call: its sessions (session.py) and its media (media.py)."""
