@@ -6,8 +6,10 @@ import math
 from pathlib import Path
 
 import pytest
-from navbot.bringup import analysis, selftest
-from navbot.bringup.analysis import Channel, Sample, Seen, Segment
+from navbot.bringup import analysis, diagnosis
+from navbot.bringup import params as bringup_params
+from navbot.bringup.analysis import Channel, Sample, Segment
+from navbot.bringup.diagnosis import Seen
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = analysis.read_config_h(ROOT / "arduino" / "navbot" / "config.h")
@@ -77,8 +79,8 @@ def test_one_wheel_twist_moves_that_wheel_only(wheel: int, speed_mps: float) -> 
 
 
 def test_sound_runs_are_all_good_with_figures() -> None:
-    reports, faults = analysis.diagnose(sound_runs(), {}, CONFIG)
-    assert analysis.verdict_lines(faults) == ["VERDICT all good"]
+    reports, faults = diagnosis.diagnose(sound_runs(), {}, CONFIG)
+    assert diagnosis.verdict_lines(faults) == ["VERDICT all good"]
     for report in reports:
         assert report.counts and not report.reversed and not report.crossed
         assert report.top_speed_mps == pytest.approx(CONFIG.nominal_top_speed_mps, rel=0.02)
@@ -107,7 +109,7 @@ def test_segment_classification(segment: Segment, channel: Channel, is_reversed:
 
 
 def _verdicts(segments: list[Segment], seen: dict[int, Seen | None]) -> list[str]:
-    return analysis.verdict_lines(analysis.diagnose(segments, seen, CONFIG)[1])
+    return diagnosis.verdict_lines(diagnosis.diagnose(segments, seen, CONFIG)[1])
 
 
 def test_reversed_wheel_motor_or_encoder_by_what_was_seen() -> None:
@@ -181,9 +183,9 @@ def test_step_metrics_of_an_overshooting_step() -> None:
         analysis.step_metrics([0.0, 0.1], [0.0, 0.1], 0.2)
 
 
-def _with_step(overshoot: float, error_pct: float, rise_s: float) -> list[analysis.Fault]:
+def _with_step(overshoot: float, error_pct: float, rise_s: float) -> list[diagnosis.Fault]:
     reports = [
-        analysis.WheelReport(
+        diagnosis.WheelReport(
             wheel=w,
             counts=True,
             reversed=False,
@@ -196,7 +198,7 @@ def _with_step(overshoot: float, error_pct: float, rise_s: float) -> list[analys
         )
         for w in (0, 1)
     ]
-    return analysis.tuning_faults(reports, CONFIG)
+    return diagnosis.tuning_faults(reports, CONFIG)
 
 
 def test_pid_verdicts_name_the_constant_and_its_new_value() -> None:
@@ -255,30 +257,32 @@ def test_the_guard_keeps_an_unplugged_wheel_under_its_cap() -> None:
     ],
 )
 def test_parse_seen(answer: str, seen: Seen | None) -> None:
-    assert analysis.parse_seen(answer) == seen
+    assert diagnosis.parse_seen(answer) == seen
 
 
 def test_floor_measurement() -> None:
     # The configured ticks over half a metre: the wheels really give twice TICKS_PER_M.
     ticks = round(CONFIG.ticks_per_m)
-    result = analysis.floor_ticks_per_m((ticks, -ticks), 0.5)
+    result = diagnosis.floor_ticks_per_m((ticks, -ticks), 0.5)
     assert result.mean_ticks_per_m == pytest.approx(2 * ticks)
-    (fault,) = analysis.floor_faults(result, CONFIG)
+    (fault,) = diagnosis.floor_faults(result, CONFIG)
     assert f"change TICKS_PER_M from {CONFIG.ticks_per_m:g} to {2 * ticks}" in fault.text
-    near = analysis.floor_ticks_per_m((ticks, round(ticks * 1.01)), 1.0)
-    assert analysis.floor_faults(near, CONFIG) == []
+    near = diagnosis.floor_ticks_per_m((ticks, round(ticks * 1.01)), 1.0)
+    assert diagnosis.floor_faults(near, CONFIG) == []
     with pytest.raises(analysis.BringupError):
-        analysis.floor_ticks_per_m((1, 1), 0.0)
+        diagnosis.floor_ticks_per_m((1, 1), 0.0)
 
 
 def test_parameters_are_validated_by_name() -> None:
-    assert selftest.parse_private_args(["_port:=/dev/x", "_quick:=true", "__name:=st"]) == {
+    assert bringup_params.parse_private_args(["_port:=/dev/x", "_quick:=true", "__name:=st"]) == {
         "port": "/dev/x",
         "quick": True,
     }
-    good = selftest.read_params(["_port:=/dev/x"])
+    good = bringup_params.read_params(["_port:=/dev/x"])
     assert good.speeds_mps == (0.1, 0.2, 0.3) and good.floor_distance_m == 0.0
-    assert selftest.read_params(["_quick:=true"]).speeds_mps == selftest.QUICK_SPEEDS_MPS
+    assert (
+        bringup_params.read_params(["_quick:=true"]).speeds_mps == bringup_params.QUICK_SPEEDS_MPS
+    )
     for args, name in [
         (["_speeds_mps:=[0.5]"], "~speeds_mps"),
         (["_run_s:=10"], "~run_s"),
@@ -288,10 +292,12 @@ def test_parameters_are_validated_by_name() -> None:
         (["_prot:=/dev/x"], "~prot"),
         (["port"], "_name:=value"),
     ]:
-        with pytest.raises(selftest.SelftestError, match=name):
-            selftest.read_params(args)
+        with pytest.raises(bringup_params.SelftestError, match=name):
+            bringup_params.read_params(args)
 
 
 def test_an_absent_port_is_a_clear_error(tmp_path: Path) -> None:
-    with pytest.raises(selftest.SelftestError, match="does not exist: is the board plugged in"):
-        selftest.open_port(str(tmp_path / "ttyACM9"), 57600)
+    with pytest.raises(
+        bringup_params.SelftestError, match="does not exist: is the board plugged in"
+    ):
+        bringup_params.open_port(str(tmp_path / "ttyACM9"), 57600)

@@ -13,32 +13,32 @@ Everything it sends is slow (<= 0.3 m/s per wheel) and short; the firmware's run
 miswired wheel is cut by a duty guard; on any error, on Ctrl-C and on SIGTERM it sends a zero
 Twist and the tx-stop frame. Exit status: 0 all good, 1 faults found, 2 error, 130 interrupted.
 
-The analysis is :mod:`navbot.bringup.analysis` (pure, unit-tested); this module is the I/O.
+What the samples say is :mod:`navbot.bringup.analysis` and :mod:`navbot.bringup.diagnosis`
+(pure, unit-tested); the parameters and the port are :mod:`navbot.bringup.params`, what is
+printed and plotted :mod:`navbot.bringup.report`; this module drives the session.
 """
 
 from __future__ import annotations
 
-import os
 import signal
 import sys
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, TextIO
 
 import genpy
-import serial
 import yaml
 from geometry_msgs.msg import Twist
-from robot_common import checks
 from roslib.message import get_message_class
 
-from navbot.bringup import analysis
-from navbot.bringup.analysis import BringupError, FirmwareConfig, Sample, Seen, Segment
+from navbot.bringup import analysis, diagnosis
+from navbot.bringup.analysis import BringupError, FirmwareConfig, Sample, Segment
+from navbot.bringup.diagnosis import Seen
+from navbot.bringup.params import DEFAULT_CONFIG_H, Params, SelftestError, open_port, read_params
+from navbot.bringup.report import describe_segment, describe_wheel, plot_steps
 from navbot.host import Endpoint, RosserialHost
-from navbot.mega_sim import repo_root
 from navbot.protocol import RosserialError
 
 SPEED_TOPIC = "speed"
@@ -47,14 +47,10 @@ DIAG_TOPIC = "wheel_diag"
 duty] (config.h TOPIC_ID_WHEEL_DIAG)."""
 CMD_VEL_TOPIC = "cmd_vel"
 
-QUICK_SPEEDS_MPS = (0.2,)
-QUICK_RUN_S = 1.0
 FLOOR_SPEED_MPS = 0.1
 RUN_WALL_FACTOR = 3.0
 CMD_PERIOD_S = 0.05
 """Command rate while driving (20 Hz): well inside the firmware's 300 ms watchdog."""
-SERIAL_READ_TIMEOUT_S = 0.02
-SERIAL_WRITE_TIMEOUT_S = 1.0
 SETTLE_MAX_S = 2.0
 SETTLE_MIN_S = 0.3
 SETTLE_SPEED_MPS = 0.01
@@ -64,14 +60,8 @@ WATCH_RUN_S = 0.6
 WATCH_PULSES = 3
 MAX_SAMPLES = 4000
 
-CONFIG_FILE = Path(__file__).resolve().parents[3] / "config" / "selftest.yaml"
-DEFAULT_CONFIG_H = repo_root() / "arduino" / "navbot" / "config.h"
 
 EXIT_OK, EXIT_FAULTS, EXIT_ERROR, EXIT_INTERRUPTED = 0, 1, 2, 130
-
-
-class SelftestError(Exception):
-    """A bad parameter, an unusable port or a silent device; the message says which."""
 
 
 class Interrupted(Exception):
@@ -81,138 +71,7 @@ class Interrupted(Exception):
 # --- parameters ---
 
 
-@dataclass(frozen=True)
-class Params:
-    """The self-test's private parameters; defaults and documentation in config/selftest.yaml."""
-
-    port: str
-    baud: int
-    speeds_mps: tuple[float, ...]
-    run_s: float
-    quick: bool
-    floor_distance_m: float
-    plot: str
-    ask: bool
-    config_h: str
-    connect_timeout_s: float
-
-
-def parse_private_args(argv: Sequence[str]) -> dict[str, Any]:
-    """``_name:=value`` arguments (values read as YAML, as rosrun does) -> {name: value}.
-
-    ``__name:=``-style remappings are ignored; anything else is a SelftestError.
-    """
-    out: dict[str, Any] = {}
-    for arg in argv:
-        if arg.startswith("__"):
-            continue
-        if not (arg.startswith("_") and ":=" in arg):
-            raise SelftestError(f"unexpected argument {arg!r}; parameters are _name:=value")
-        name, _, text = arg[1:].partition(":=")
-        try:
-            out[name] = yaml.safe_load(text) if text else ""
-        except yaml.YAMLError as exc:
-            raise SelftestError(f"~{name}: cannot read {text!r}: {exc}") from exc
-    return out
-
-
-def _number(name: str, value: Any, low: float, high: float) -> float:
-    return checks.number(f"~{name}", value, low, high, SelftestError)
-
-
-def _flag(name: str, value: Any) -> bool:
-    if not isinstance(value, bool):
-        raise SelftestError(f"~{name} must be true or false, got {value!r}")
-    return value
-
-
-def validate(raw: dict[str, Any]) -> Params:
-    """Check every parameter; raises SelftestError naming the first bad one."""
-    known = {f.name for f in fields(Params)}
-    unknown = sorted(set(raw) - known)
-    if unknown:
-        raise SelftestError(f"unknown parameter ~{unknown[0]} (known: {', '.join(sorted(known))})")
-    baud = raw["baud"]
-    if isinstance(baud, bool) or not isinstance(baud, int) or baud <= 0:
-        raise SelftestError(f"~baud must be a positive integer (bits/s), got {baud!r}")
-    speeds = raw["speeds_mps"]
-    if not isinstance(speeds, list) or not speeds:
-        raise SelftestError(f"~speeds_mps must be a non-empty list of m/s, got {speeds!r}")
-    quick = _flag("quick", raw["quick"])
-    for key in ("port",):
-        if not isinstance(raw[key], str) or not raw[key].strip():
-            raise SelftestError(f"~{key} must be a non-empty string, got {raw[key]!r}")
-    for key in ("plot", "config_h"):
-        if not isinstance(raw[key], str):
-            raise SelftestError(f"~{key} must be a string (a path), got {raw[key]!r}")
-    return Params(
-        port=raw["port"],
-        baud=baud,
-        speeds_mps=QUICK_SPEEDS_MPS
-        if quick
-        else tuple(_number("speeds_mps", s, 0.01, analysis.MAX_SPEED_MPS) for s in speeds),
-        run_s=QUICK_RUN_S if quick else _number("run_s", raw["run_s"], 0.5, 3.0),
-        quick=quick,
-        floor_distance_m=_number("floor_distance_m", raw["floor_distance_m"], 0.0, 3.0),
-        plot=raw["plot"],
-        ask=_flag("ask", raw["ask"]),
-        config_h=raw["config_h"],
-        connect_timeout_s=_number("connect_timeout_s", raw["connect_timeout_s"], 0.5, 60.0),
-    )
-
-
-def read_params(argv: Sequence[str]) -> Params:
-    """Defaults from config/selftest.yaml overridden by ``_name:=value`` arguments."""
-    with open(CONFIG_FILE, encoding="utf-8") as stream:
-        raw = yaml.safe_load(stream)
-    raw.update(parse_private_args(argv))
-    return validate(raw)
-
-
 # --- the port ---
-
-
-def port_holders(port: str) -> list[tuple[int, str]]:
-    """(pid, command) of other processes that have ``port`` open.
-
-    A pty's own device end (a process that also holds /dev/ptmx, such as mega_sim, which
-    keeps its slave open) is not a competing host and is left out.
-    """
-    target = os.path.realpath(port)
-    holders = []
-    for entry in os.scandir("/proc"):
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            links = {os.readlink(f.path) for f in os.scandir(f"/proc/{entry.name}/fd")}
-            if target in links and "/dev/ptmx" not in links:
-                with open(f"/proc/{entry.name}/comm", encoding="utf-8") as comm:
-                    holders.append((int(entry.name), comm.read().strip()))
-        except OSError:
-            continue  # gone, or not ours to read
-    return holders
-
-
-def open_port(port: str, baud: int) -> serial.Serial:
-    """The port, opened exclusively; SelftestError with the reason when it cannot be."""
-    if not os.path.exists(port):
-        raise SelftestError(
-            f"~port {port} does not exist: is the board plugged in (ls /dev/ttyACM*)?"
-        )
-    holders = port_holders(port)
-    if holders:
-        who = ", ".join(f"{name} (pid {pid})" for pid, name in holders)
-        raise SelftestError(f"~port {port} is in use by {who}: stop it first (navbot?)")
-    try:
-        return serial.Serial(
-            port,
-            baud,
-            timeout=SERIAL_READ_TIMEOUT_S,
-            write_timeout=SERIAL_WRITE_TIMEOUT_S,
-            exclusive=True,
-        )
-    except (serial.SerialException, OSError, ValueError) as exc:
-        raise SelftestError(f"~port {port} cannot be opened: {exc}") from exc
 
 
 # --- the session ---
@@ -412,7 +271,7 @@ def watch_and_ask(
         )
         if answer is None:
             return None
-        seen = analysis.parse_seen(answer)
+        seen = diagnosis.parse_seen(answer)
         if seen is not None:
             return seen
         print(f"selftest: did not understand {answer.strip()!r}", file=out, flush=True)
@@ -420,100 +279,6 @@ def watch_and_ask(
 
 
 # --- reporting ---
-
-
-def describe_segment(segment: Segment, response: analysis.Response) -> str:
-    name = analysis.WHEEL_NAMES[segment.wheel]
-    what = {
-        analysis.Channel.OWN: "its own encoder",
-        analysis.Channel.OTHER: "the OTHER wheel's encoder",
-        analysis.Channel.NONE: "no encoder",
-    }[response.channel]
-    note = " (stopped early: the wheel did not follow the command)" if segment.aborted else ""
-    return (
-        f"run {name:5s} {segment.target_mps:+.2f} m/s: ticks left {response.ticks[0]:+d} "
-        f"right {response.ticks[1]:+d} -> {what} counted"
-        f"{', BACKWARD' if response.reversed else ''}; steady {response.steady_speed_mps:+.3f} "
-        f"m/s at duty {response.steady_duty:+.0f}{note}"
-    )
-
-
-def describe_wheel(report: analysis.WheelReport, config: FirmwareConfig) -> list[str]:
-    name = analysis.WHEEL_NAMES[report.wheel].upper()
-    lines = [
-        f"{name}: encoder counts: {'yes' if report.counts else 'NO'}; sign: "
-        f"{'REVERSED' if report.reversed else 'as commanded'}; left/right: "
-        f"{'CROSSED' if report.crossed else 'correct'}"
-    ]
-    if report.top_speed_mps is not None and report.ticks_per_m_estimate is not None:
-        ratio = report.top_speed_mps / config.nominal_top_speed_mps
-        agrees = abs(ratio - 1.0) <= analysis.TICKS_RATIO_TOLERANCE
-        lines.append(
-            f"{name}: top speed {report.top_speed_mps:.2f} m/s (extrapolated to full duty, "
-            f"{ratio:.2f}x PID_KF's nominal); ticks per metre "
-            + (
-                f"consistent with TICKS_PER_M {config.ticks_per_m:g}"
-                if agrees
-                else f"about {report.ticks_per_m_estimate:.0f}, NOT TICKS_PER_M "
-                f"{config.ticks_per_m:g}"
-            )
-            + " (measure it exactly on the floor: _floor_distance_m:=1.0)"
-        )
-    if report.step is not None and report.step_target_mps is not None:
-        s = report.step
-        lines.append(
-            f"{name}: step 0 -> {report.step_target_mps:+.2f} m/s: rise time (10-90 %) "
-            f"{s.rise_time_s:.2f} s, overshoot {s.overshoot_pct:.0f} %, steady error "
-            f"{s.steady_error_pct:+.1f} %"
-        )
-    return lines
-
-
-def plot_steps(
-    segments: Sequence[Segment], reports: Sequence[analysis.WheelReport], path: str
-) -> bool:
-    """Draw each sound wheel's step response into ``path`` (PNG); False if none to draw."""
-    drawable = [r for r in reports if r.step is not None and r.step_target_mps is not None]
-    if not drawable:
-        return False
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(drawable), figsize=(4.2 * len(drawable), 3.2), squeeze=False)
-    for ax, report in zip(axes[0], drawable, strict=True):
-        segment = next(
-            s
-            for s in segments
-            if s.wheel == report.wheel and s.target_mps == report.step_target_mps
-        )
-        times = [x.t_s for x in segment.samples]
-        speeds = [x.speed_mps[report.wheel] for x in segment.samples]
-        ax.plot(times, speeds, "o-", ms=3, label="measured (firmware, 20 Hz)")
-        ax.step(
-            [min(times), 0.0, max(times)],
-            [0.0, report.step_target_mps, report.step_target_mps],
-            where="post",
-            color="k",
-            lw=1,
-            label="target",
-        )
-        s = report.step
-        assert s is not None
-        ax.set_title(
-            f"{analysis.WHEEL_NAMES[report.wheel]}: rise {s.rise_time_s:.2f} s, "
-            f"overshoot {s.overshoot_pct:.0f} %, error {s.steady_error_pct:+.1f} %",
-            fontsize=9,
-        )
-        ax.set_xlabel("time since command (s)")
-        ax.set_ylabel("wheel speed (m/s)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
-    return True
 
 
 # --- the two procedures ---
@@ -549,13 +314,13 @@ def wiring_test(session: Session, params: Params, stdin: TextIO) -> int:
             seen[wheel] = watch_and_ask(
                 session, wheel, analysis.run_speeds(params.speeds_mps)[0], WATCH_RUN_S, stdin
             )
-    reports, faults = analysis.diagnose(segments, seen, config)
+    reports, faults = diagnosis.diagnose(segments, seen, config)
     for report in reports:
         for line in describe_wheel(report, config):
             print(line, file=out)
     if params.plot and plot_steps(segments, reports, params.plot):
         print(f"step response plot: {params.plot}", file=out)
-    for line in analysis.verdict_lines(faults):
+    for line in diagnosis.verdict_lines(faults):
         print(line, file=out)
     out.flush()
     return EXIT_FAULTS if faults else EXIT_OK
@@ -604,7 +369,7 @@ def floor_test(session: Session, params: Params, stdin: TextIO) -> int:
         return EXIT_ERROR
     try:
         measured_m = float(answer)
-        result = analysis.floor_ticks_per_m(ticks, measured_m)
+        result = diagnosis.floor_ticks_per_m(ticks, measured_m)
     except (ValueError, BringupError) as exc:
         raise SelftestError(f"bad distance {answer.strip()!r}: {exc}") from exc
     print(
@@ -613,8 +378,8 @@ def floor_test(session: Session, params: Params, stdin: TextIO) -> int:
         f"(config.h TICKS_PER_M {config.ticks_per_m:g})",
         file=out,
     )
-    faults = analysis.floor_faults(result, config)
-    for line in analysis.verdict_lines(faults):
+    faults = diagnosis.floor_faults(result, config)
+    for line in diagnosis.verdict_lines(faults):
         print(line, file=out)
     out.flush()
     return EXIT_FAULTS if faults else EXIT_OK
