@@ -27,10 +27,11 @@ RANK = {
     "params": 5,
     "annotate": 5,
     "messages": 5,
-    "node": 6,
-    "testing": 7,
-    "tools": 8,
-    "sim": 8,
+    "outputs_node": 6,
+    "node": 7,
+    "testing": 8,
+    "tools": 9,
+    "sim": 9,
 }
 RUNTIME = {room for room, rank in RANK.items() if rank <= RANK["node"]}
 

@@ -1,4 +1,6 @@
-"""The people_and_distance node: the only module of this package that imports rospy.
+"""The people_and_distance node: its inputs, its loop and its state; what it publishes is
+outputs_node.py's. With the simulator's and the camera's nodes, the only modules of this package
+that import rospy.
 
 Frames come from a camera/video (``_camera:=0``) or a topic; the callback or
 capture thread keeps only the newest frame, and the main loop processes it,
@@ -42,7 +44,7 @@ import rospkg
 import rospy
 import tf2_geometry_msgs
 import tf2_ros
-from geometry_msgs.msg import PointStamped, Twist, TwistStamped
+from geometry_msgs.msg import PointStamped, Twist
 from nav_msgs.msg import Odometry
 from robot_common import health, masterwatch
 from robot_common.diagnostics import start_diagnostics
@@ -51,7 +53,6 @@ from robot_common.ratelog import RateLimitedLog, reason_of
 from robot_common.rosparams import private_params
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Bool, Empty, Int32, String
-from visualization_msgs.msg import MarkerArray
 
 from person_following.control.arbitration import (
     OPERATOR_CMD_TOPIC,
@@ -60,21 +61,20 @@ from person_following.control.arbitration import (
     Arbiter,
     ArbitrationError,
 )
-from person_following.control.command import STOP, Command
+from person_following.control.command import STOP
 from person_following.control.follow import RobotTravel
 from person_following.io.camera_node import JpegPublisher
 from person_following.io.frames import FrameError, check_size, decode_compressed, decode_raw
 from person_following.io.mount import camera_transforms
 from person_following.io.source import CameraSource, SourceError
 from person_following.io.staleness import FrameDelay
-from person_following.msg import People, TargetState
 from person_following.ranging.posewidth import width_source
 from person_following.tracking import memory
 
 from . import messages, params
-from .annotate import annotate
 from .detection import DetectorError, make_detector
-from .pipeline import FrameResult, Person
+from .outputs_node import Outputs, twist
+from .pipeline import Person
 
 NODE_NAME = "people_and_distance"
 CAMERA_JPEG_QUALITY = 90  # republished camera frames: near-lossless, ~50 KB at 640x480
@@ -104,13 +104,6 @@ class LatestFrame:
             return item
 
 
-def twist(cmd: Command) -> Twist:
-    msg = Twist()
-    msg.linear.x = cmd.linear_mps
-    msg.angular.z = cmd.angular_rps
-    return msg
-
-
 class PeopleAndDistance:
     def __init__(self, p: dict) -> None:
         self.p = p
@@ -121,30 +114,20 @@ class PeopleAndDistance:
         self.pipeline = params.pipeline(p, self.detector, self.calibration)
         self.regions = self.pipeline.regions.cfg  # drawn on ~annotated
         self.memory = self._recall_target(p)
-        self.cmd_pub = rospy.Publisher("/cmd_vel", Twist, queue_size=1)
         self.arbiter = Arbiter(p["manual_timeout_s"])
+        self.faults = RateLimitedLog(rospy.logwarn)
+        self.out = Outputs(p, self.arbiter, self.calibration, self.in_base, self.faults)
         self._subscribe_operator()
-        self.target_pub = rospy.Publisher("~target", PointStamped, queue_size=1)
-        self.state_pub = rospy.Publisher("~target_state", TargetState, queue_size=10)
-        self.people_pub = rospy.Publisher("~people", People, queue_size=1)
-        self.markers_pub = rospy.Publisher("~markers", MarkerArray, queue_size=1)
         self._requests: deque[tuple[str, int]] = deque(maxlen=MAX_PENDING_REQUESTS)
         self._requests_lock = threading.Lock()
-        self._last_state = ("", -1)
         rospy.Subscriber("~select", Int32, lambda m: self._request("select", m.data), queue_size=4)
         rospy.Subscriber("~release", Empty, lambda _: self._request("release", -1), queue_size=4)
-        # The same command stamped with its frame's stamp, so a replay pairs each
-        # answer with its frame (and latency is measurable); /cmd_vel stays a plain Twist.
-        self.cmd_stamped_pub = rospy.Publisher("~cmd_stamped", TwistStamped, queue_size=10)
-        self.annotated_pub = rospy.Publisher("~annotated", Image, queue_size=1)
         self.mailbox = LatestFrame()
         self.frames = 0
         self.bad_frames = 0
-        self._last_label = ""
         self._travel = RobotTravel()
         self._travel_lock = threading.Lock()
         self._last_frame_s = math.nan
-        self.faults = RateLimitedLog(rospy.logwarn)
         # The same bound as navbot's on the wheel speeds: a forward speed beyond it is not
         # the robot's (navbot drops those; another publisher of the topic may not).
         self._speed_bound_mps = speed_bound_mps()
@@ -273,7 +256,7 @@ class PeopleAndDistance:
             self.faults.flush()
             item = self.mailbox.take(stale_s)
             if item is None:
-                self.publish_stop(f"no frame for {stale_s:.2f} s")
+                self.out.stop(f"no frame for {stale_s:.2f} s")
                 continue
             self.handle(*item)
 
@@ -316,7 +299,7 @@ class PeopleAndDistance:
 
     def handle(self, raw: object, stamp: rospy.Time) -> None:
         if self.master_lost.is_set():
-            self.publish_stop("ROS master gone", stamp)
+            self.out.stop("ROS master gone", stamp)
             return
         self.apply_requests()
         if self.is_late(stamp):
@@ -332,19 +315,20 @@ class PeopleAndDistance:
             )
         except (FrameError, DetectorError) as exc:
             self.bad_frames += 1
-            self.publish_stop(f"bad frame ({exc})", stamp)
+            self.out.stop(f"bad frame ({exc})", stamp)
             return
         self.frames += 1
         self.keep_target()
         self.rate.add(time.monotonic(), result.stage_ms.get("detect", math.nan))
-        self.publish_command(result.command, stamp)
+        self.out.command(result.command, stamp)
         if self._camera is not None and self.camera_pub.has_subscribers():
             self.camera_pub.publish(frame, stamp)
-        self.publish_target_state(result, stamp)
-        self.publish_people(result, stamp)
-        if self.p["annotate"] and self.annotated_pub.get_num_connections() > 0:
-            self.publish_annotated(frame, result, stamp)
-        self.log_change(result)
+        self.out.target_state(result, stamp)
+        self.out.people(result, stamp)
+        if self.p["annotate"] and self.out.wants_annotated():
+            counts = f"frames {self.frames} dropped {self.mailbox.dropped} bad {self.bad_frames}"
+            self.out.annotated(frame, result, self.regions, counts, stamp)
+        self.out.log_change(result)
 
     def is_late(self, stamp: rospy.Time) -> bool:
         """A frame later than ~max_frame_delay_s (a burst after an outage): dropped, counted,
@@ -355,7 +339,7 @@ class PeopleAndDistance:
         if excess_s is None or excess_s <= self.p["max_frame_delay_s"]:
             return False
         self.late_frames += 1
-        self.publish_stop(f"late frame dropped ({excess_s:.2f} s behind the stream)")
+        self.out.stop(f"late frame dropped ({excess_s:.2f} s behind the stream)")
         return True
 
     def decode(self, raw: object):  # noqa: ANN201 - numpy array
@@ -377,7 +361,7 @@ class PeopleAndDistance:
         self.arbiter.set_estop(msg.data)
         rospy.logwarn("people_and_distance: emergency stop %s", "ON" if msg.data else "off")
         if msg.data:
-            self.cmd_pub.publish(twist(STOP))  # at once, not at the next frame
+            self.out.stop_now()  # at once, not at the next frame
 
     def _on_mode(self, msg: String) -> None:
         try:
@@ -395,101 +379,12 @@ class PeopleAndDistance:
             return
         decision = self.arbiter.select(STOP, time.monotonic())
         if decision.source == SOURCE_MANUAL and not self.master_lost.is_set():
-            self.cmd_pub.publish(twist(decision.command))  # manual driving is not frame-paced
-
-    def publish_command(self, cmd: Command, stamp: rospy.Time | None) -> None:
-        # /cmd_vel carries the arbitrated command; ~cmd_stamped the follower's own decision
-        # for this frame (the same while no operator intervenes). The stamped one goes first:
-        # navbot's ~frame_stamp_topic gate judges the /cmd_vel after it by its frame's age.
-        if stamp is not None:
-            msg = TwistStamped(twist=twist(cmd))
-            msg.header.stamp = stamp
-            msg.header.frame_id = self.p["base_frame"]
-            self.cmd_stamped_pub.publish(msg)
-        self.cmd_pub.publish(twist(self.arbiter.select(cmd, time.monotonic()).command))
-
-    def publish_people(self, result: FrameResult, stamp: rospy.Time) -> None:
-        """~target, ~people and ~markers, in ~base_frame (each only while someone listens,
-        but ~target, which the operator station's distance readout follows)."""
-        base = self.p["base_frame"]
-        want_people = self.people_pub.get_num_connections() > 0
-        want_markers = self.markers_pub.get_num_connections() > 0
-        if result.target is None and not (want_people or want_markers):
-            return
-        people = []
-        for person in result.people:
-            point = self.in_base(person)
-            is_target = person is result.target
-            if is_target:
-                point.header.stamp = stamp
-                self.target_pub.publish(point)
-            people.append(messages.person_msg(person, point.point, is_target))
-        if want_people:
-            msg = People(people=people)
-            msg.header.stamp, msg.header.frame_id = stamp, base
-            self.people_pub.publish(msg)
-        if want_markers:
-            markers = messages.person_markers(
-                people,
-                self.calibration.person_width_m,
-                self.p["safety_person_height_m"],
-                self.p["marker_lifetime_s"],
-            )
-            for m in markers:
-                m.header.stamp, m.header.frame_id = stamp, base
-            self.markers_pub.publish(MarkerArray(markers=markers))
-
-    def publish_target_state(self, result: FrameResult, stamp: rospy.Time) -> None:
-        state = messages.target_state(result)
-        state.header.stamp, state.header.frame_id = stamp, self.p["base_frame"]
-        self.state_pub.publish(state)
-        if (result.target_state, result.target_id) != self._last_state:
-            rospy.loginfo(
-                "people_and_distance: target %d %s", result.target_id, result.target_state
-            )
-            self._last_state = (result.target_state, result.target_id)
-
-    def publish_stop(self, why: str, stamp: rospy.Time | None = None) -> None:
-        """A zero Twist, and at most one line per reason every 5 s: each kind of bad frame
-        is its own reason, whatever sizes its message quotes."""
-        self.publish_command(STOP, stamp)
-        self.faults(reason_of(why), f"people_and_distance: stopping: {why}")
-        self._last_label = "stop"
-
-    def publish_annotated(self, frame, result: FrameResult, stamp: rospy.Time) -> None:  # noqa: ANN001
-        img = annotate(
-            frame,
-            result,
-            self.regions,
-            f"frames {self.frames} dropped {self.mailbox.dropped} bad {self.bad_frames}",
-        )
-        msg = Image(
-            height=img.shape[0],
-            width=img.shape[1],
-            encoding="bgr8",
-            is_bigendian=0,
-            step=img.shape[1] * 3,
-            data=img.tobytes(),
-        )
-        msg.header.stamp = stamp
-        msg.header.frame_id = self.p["camera_optical_frame"]
-        self.annotated_pub.publish(msg)
-
-    def log_change(self, result: FrameResult) -> None:
-        label = result.command.label
-        if label != self._last_label:
-            who = (
-                f"person at {result.target.distance_m:.2f} m, {result.target.region}"
-                if result.target
-                else "no person"
-            )
-            rospy.loginfo("people_and_distance: %s -> %s", who, label)
-            self._last_label = label
+            self.out.drive(decision.command)  # manual driving is not frame-paced
 
     def shutdown(self) -> None:
         if self._camera is not None:
             self._camera.stop()
-        self.cmd_pub.publish(twist(STOP))
+        self.out.stop_now()
         time.sleep(0.1)  # let the zero Twist leave before the publisher closes
         rospy.loginfo(
             "people_and_distance: stopped (%d frames, %d dropped, %d bad, %d late)",
