@@ -5,16 +5,16 @@ from __future__ import annotations
 from person_following import params
 from person_following.detection import make_detector
 from person_following.detection.keypoints import PoseLandmarker
-from person_following.tools import compare
+from person_following.tools import compare, compare_report
 
 
-def _close_range(name: str) -> compare.Row:
+def _close_range(name: str) -> compare_report.Row:
     det = make_detector(compare.detector_config(name, params.resolve({})))
     if name in compare.KEYPOINT_VARIANTS:
         det = compare.KeypointsOnTarget(
             det, PoseLandmarker(threads=2), compare.KEYPOINT_VARIANTS[name]
         )
-    row = compare.Row(name, det.backend)
+    row = compare_report.Row(name, det.backend)
     compare.close_range(det, row)
     return row
 
@@ -28,5 +28,5 @@ def test_the_box_alone_keeps_every_width_and_pose_takes_the_arms_out():
     assert pose.close_others_changed == "0/6"
     assert pose.close_width_spread_pct <= 15.0
     assert "litert:pose_landmark_full.tflite" in pose.backend
-    md = compare.markdown([plain, pose])
+    md = compare_report.markdown([plain, pose])
     assert "| ssdlite+zoom+pose |" in md and "widened boxes: width kept %" in md
