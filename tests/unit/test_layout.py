@@ -152,3 +152,23 @@ def test_the_shared_package_imports_none_of_the_nodes() -> None:
     nodes = {"navbot", PF, "operator_station"}
     up = {m: sorted(i & nodes) for m, i in _imports_of("robot_common").items() if i & nodes}
     assert not up, f"robot_common imports a node's package: {up}"
+
+
+PACKAGES = ("person_following", "navbot", "operator_station", "robot_common")
+MAX_MODULE_LINES = 500  # a module a reader holds in one sitting
+MAX_ROOT_MODULES = 10  # beyond that a package's root wants rooms
+
+
+def test_modules_are_held_in_one_sitting_and_roots_stay_small() -> None:
+    long = []
+    crowded = []
+    for pkg in PACKAGES:
+        root = SRC / pkg / "src" / pkg
+        for path in sorted(root.rglob("*.py")):
+            lines = len(path.read_text().splitlines())
+            if lines > MAX_MODULE_LINES:
+                long.append(f"{path.relative_to(SRC)}: {lines} lines")
+        modules = [p for p in root.glob("*.py") if p.stem != "__init__"]
+        if len(modules) > MAX_ROOT_MODULES:
+            crowded.append(f"{pkg}: {len(modules)} modules in its root")
+    assert not long and not crowded, "\n".join(long + crowded)
