@@ -22,7 +22,7 @@ report: setup ## the paper's experiments from the bags: Table 2, Fig. 7-10, trac
 compare: setup ## every detector on the same frames (sweep, recall/FP, close-range, ms): results/compare/, docs/
 	@$(ENV) python -m person_following.tools.compare --docs docs
 
-ranging: setup ## the target's range error per person and distance: width alone against feet row + learned width (~35 s)
+ranging: setup ## the target's range error per person and distance on every ranging bag, three calibrations, and the paper's mode with a ball held up (~6 min)
 	@$(ENV) python -m person_following.tools.ranging
 
 lint: setup  ## ruff only

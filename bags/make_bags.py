@@ -359,6 +359,26 @@ def hold_up(cast: Cast, rng: np.random.Generator) -> list[Frame]:
     return frames
 
 
+# hold_up_near: the ball held up at about the paper's 1.143 m from the first frame (s).
+HOLD_UP_NEAR_M = 1.1
+HOLD_UP_NEAR_BALL_S = ((0.0, 1.5), (3.0, 4.5))
+
+
+def hold_up_near(cast: Cast, rng: np.random.Generator) -> list[Frame]:
+    """man_grey standing at HOLD_UP_NEAR_M, his ball held up before his chest from the very
+    first frame (man_ball, as hold_up), lowered for 1.5 s, raised again."""
+    plain, ball = cast.cutouts["man_grey"], cast.cutouts["man_ball"]
+    px_m = plain.height_m / plain.bgra.shape[0]
+    shift_m = (ball.bgra.shape[1] - plain.bgra.shape[1]) / 2.0 * px_m
+    frames = []
+    for t in frames_at(4.5):
+        up = any(a <= t < b for a, b in HOLD_UP_NEAR_BALL_S)
+        y = 0.5 * sway(t)
+        name, y = ("man_ball", y - shift_m) if up else ("man_grey", y)
+        frames.append([cast.person(name, y, HOLD_UP_NEAR_M, 1, True)])
+    return frames
+
+
 def narrow_of(cutout: Cutout) -> Cutout:
     """``cutout`` drawn NARROW_WIDTH_SCALE as wide and NARROW_HEIGHT_M tall."""
     h, w = cutout.bgra.shape[:2]
@@ -462,6 +482,7 @@ BAGS: dict[str, Callable[[Cast, np.random.Generator], list[Frame]]] = {
     "walk_far_narrow": walk_far_narrow,
     "dark_shoes": dark_shoes,
     "walk_in_locked": walk_in_locked,
+    "hold_up_near": hold_up_near,
 }
 
 

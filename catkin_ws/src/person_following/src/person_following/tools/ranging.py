@@ -65,6 +65,12 @@ TARGET_HELD_UP_PCT = 5.0  # the distance moves by less than this, never farther
 GROUND_DISTANCE_M = 3.3  # the man in bags/calibration/ground/ (make_bags.GROUND_REFERENCE_*)
 TARGET_README_PCT = 1.0  # README's calibration ranges within this of a floor mark's
 TARGET_FAR_PCT = 5.0  # no frame reads the target farther than this (the unsafe side)
+# The paper's mode (its controller, the widest box of each frame; the personal-space stop,
+# which holds the robot at 1.1 m whatever Table 1 says, off) on the paper's set-up: a man
+# holding something up before his chin at ~1.1 m from the first frame, the shipped
+# calibration (the paper's reference frames at 1.143 m).
+PAPER_MODE = {"controller": "region", "target_policy": "nearest", "personal_space_m": 0.0}
+PAPER_BAG = "hold_up_near"
 
 
 class Row(NamedTuple):
@@ -179,6 +185,46 @@ def held_up(rows: list[Row]) -> str | None:
     )
 
 
+def table1(region: str, distance_m: float) -> str:
+    """The paper's Table 1: the command for a person in ``region`` at ``distance_m``."""
+    if region in ("left", "right"):
+        return region
+    return "backward" if distance_m <= 1.0 else "forward" if distance_m <= 5.0 else "stop"
+
+
+def paper_mode(bag: Path, cal: Calibration) -> str:
+    """The paper's mode on ``bag``: how far what he holds up moves the distance (held_up),
+    the farthest frame, and the frames whose command is not Table 1's for where he truly is."""
+    p = params.resolve(PAPER_MODE)
+    params.validate(p)
+    pipe = params.pipeline(p, make_detector(params.detector_config(p)), cal)
+    rows, wrong, frames = [], [], 0
+    for frame in read_frames(bag):
+        frames += 1
+        result = pipe.process(frame.frame_bgr, frame.stamp_ns / 1e9)
+        truth = next(q for q in frame.truth["people"] if q["target"])
+        expected = table1(truth["region"], truth["distance_m"])
+        if result.command.label != expected:
+            wrong.append(f"{result.command.label} (held up: {truth['name'] in HELD_UP})")
+        followed = whose(result.target.detection.box_tlwh, [truth]) if result.target else None
+        if followed is None:
+            continue
+        true_m = truth["distance_m"]
+        error_pct = 100.0 * (result.target.distance_m / true_m - 1.0)
+        rows.append(
+            Row(true_m, error_pct, result.target.range_cue, False, truth["name"],
+                result.target.distance_m)
+        )  # fmt: skip
+    note = held_up(rows) or "nothing held up was ranged"
+    farthest = max((r.error_pct for r in rows), default=float("nan"))
+    return (
+        f"{bag.stem} in the paper's mode ({', '.join(f'_{k}:={v}' for k, v in PAPER_MODE.items())}"
+        f", the shipped calibration): {note}; farthest frame {farthest:+.1f} % of the truth; "
+        f"{len(wrong)} of {frames} frames' command not Table 1's"
+        + (f" ({', '.join(sorted(set(wrong)))})" if wrong else "")
+    )
+
+
 def readme_against_floor(
     readme: Calibration, floor: Calibration, readme_rows: list[Row], floor_rows: list[Row]
 ) -> str:
@@ -266,6 +312,7 @@ def main(argv: list[str] | None = None) -> int:
             flush=True,
         )
     print("\n" + readme_against_floor(readme, floor, runs["readme"], runs["floor"]))
+    print("\n" + paper_mode(BAGS / f"{PAPER_BAG}.bag", shipped), flush=True)
     print(
         f"\nTargets: once the feet were seen, median <= {TARGET_MEDIAN_PCT:g} % and p95 <= "
         f"{TARGET_P95_PCT:g} % at every distance; feet in view, median <= {TARGET_MEDIAN_PCT:g} %."
