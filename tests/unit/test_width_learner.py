@@ -310,6 +310,28 @@ def test_a_box_width_learned_far_does_not_range_her_silhouette_farther():
     assert ranger.widths.width_m(8) == pytest.approx(box_m, rel=0.01)  # the box's apart
 
 
+def test_a_box_width_unlike_his_body_does_not_range_him_farther_than_the_calibration():
+    """A box's width is not the body's: SSDLite's box of a man grew 1.45x in one frame at
+    3.3 m, and his box's width, learned from such boxes, read him 16 % far near. Before his
+    silhouette's width is learned, the nearer of his box by its learned width and his
+    silhouette by the calibrated person's width ranges him."""
+    ranger, box_m, body_m = Ranger(CAL), 0.45, 0.5
+    for i, d in enumerate((5.5, 5.2, 4.9, 4.6, 4.3, 4.0)):  # box only, feet in view
+        box = box_at(d, box_m)
+        ranger.range(8, box, IMAGE, feet_row=FeetRow(box[1] + box[3], 1.5), stamp_s=0.1 * i)
+    grown = box_at(1.6, box_m * 1.45)  # the same box width learned, a box 1.45x as wide
+    by_box = distance_m_of(grown[2], box_m)
+    assert by_box < 1.6 * 0.75  # the grown box reads near: it ranges him (the nearer)
+    r = ranger.range(8, grown, IMAGE, F_PX * body_m / 1.6, stamp_s=1.0, kind="silhouette")
+    assert r.cue == LEARNED_WIDTH and r.distance_m == pytest.approx(by_box, rel=1e-6)
+    narrow = box_at(1.6, box_m * 0.7)  # a box narrower than the one learned: reads far
+    r = ranger.range(8, narrow, IMAGE, F_PX * body_m / 1.6, stamp_s=1.1, kind="silhouette")
+    assert r.cue == CALIBRATION_WIDTH  # his silhouette by the calibrated width is nearer
+    assert r.distance_m == pytest.approx(1.6, rel=1e-6) and r.distance_m < distance_m_of(
+        narrow[2], box_m
+    )
+
+
 def distance_m_of(width_px: float, width_m: float) -> float:
     """Eq. 5 on the test camera."""
     return F_PX * width_m / width_px

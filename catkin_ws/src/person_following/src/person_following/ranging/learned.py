@@ -331,7 +331,13 @@ class Ranger:
         if learned is None and kind and key is not None and math.isfinite(box_px):
             by_box = self.widths.width_m(key)
             if by_box is not None:
+                # Her box's width is not her body's (a box is 1.2-1.6x a silhouette, by
+                # person and clothes, and SSDLite's grew 1.45x on one man at 3.3 m): the
+                # nearer of it and her silhouette by the calibrated person's width.
                 d = distance_m(max(box_px, 1.0), cal.focal_length_px, by_box)
+                d_cal = distance_m(max(width_px, 1.0), cal.focal_length_px, cal.person_width_m)
+                if d_cal < d:
+                    return Range(d_cal, d_cal * self.cfg.calibration_width_sigma, CALIBRATION_WIDTH)
                 return Range(d, d * self.cfg.learned_width_sigma, LEARNED_WIDTH)
         width_m = learned if learned is not None else cal.person_width_m
         d = distance_m(max(width_px, 1.0), cal.focal_length_px, width_m)

@@ -63,6 +63,7 @@ MIN_IOU = 0.3  # the target's box must be the true person's to count
 HELD_UP = {"man_ball": "man_grey"}
 TARGET_HELD_UP_PCT = 5.0  # the distance moves by less than this, never farther
 GROUND_DISTANCE_M = 3.3  # the man in bags/calibration/ground/ (make_bags.GROUND_REFERENCE_*)
+GROUND_WIDTH_M = 0.455  # his width as README step 5 gives it
 TARGET_README_PCT = 1.0  # README's calibration ranges within this of a floor mark's
 TARGET_FAR_PCT = 5.0  # no frame reads the target farther than this (the unsafe side)
 # The paper's mode (its controller, the widest box of each frame; the personal-space stop,
@@ -80,6 +81,7 @@ class Row(NamedTuple):
     feet_seen: bool  # her feet ranged her in this frame or before
     name: str  # the ground truth's person (HELD_UP: whether she holds something up)
     distance_m: float
+    frame: tuple[str, int] = ("", 0)  # (bag, stamp ns): the same frame in another run
 
 
 def floor_mark_calibration(cal: Calibration) -> Calibration:
@@ -93,16 +95,23 @@ def floor_mark_calibration(cal: Calibration) -> Calibration:
 
 
 def readme_calibration(cal: Calibration, out_dir: Path) -> Calibration:
-    """``cal`` with the lens README step 5's ``calibrate --ground`` measures on the man
-    standing 3.3 m away in bags/calibration/ground/, on the bags' mount."""
+    """The calibration README step 5 makes (``calibrate --silhouette --ground --distance 3.3
+    --width 0.455`` on the man standing 3.3 m away in bags/calibration/ground/: Eq. 4's f, the
+    silhouette per box and the lens), on the bags' mount; ``cal`` (the shipped one) gives the
+    image's size only."""
     frames = sorted(str(p) for p in (BAGS / "calibration" / "ground").glob("*.jpg"))
     out = out_dir / "readme_calibration.yaml"
-    argv = ["--silhouette", "--ground", "--distance", f"{GROUND_DISTANCE_M}", "-o", str(out)]
+    argv = [
+        "--silhouette", "--ground", "--distance", f"{GROUND_DISTANCE_M}",
+        "--width", f"{GROUND_WIDTH_M}", "-o", str(out),
+    ]  # fmt: skip
     if cli._run(cli.calibrate, [*argv, *frames]) != 0:
         raise SystemExit("make ranging: calibrate --ground failed on bags/calibration/ground/")
-    lens_px = Calibration.load(out).lens_focal_length_px
-    ground = replace(floor_mark_calibration(cal).ground, focal_length_px=lens_px)
-    return replace(cal, lens_focal_length_px=lens_px, ground=ground)
+    readme = Calibration.load(out)
+    ground = replace(
+        floor_mark_calibration(cal).ground, focal_length_px=readme.lens_focal_length_px
+    )
+    return replace(readme, ground=ground)
 
 
 def whose(box_tlwh, people: list[dict]) -> dict | None:  # noqa: ANN001
@@ -147,6 +156,7 @@ def errors(bag: Path, p: dict, detector, cal: Calibration) -> list[Row]:  # noqa
                 seen,
                 followed["name"],
                 result.target.distance_m,
+                (bag.stem, frame.stamp_ns),
             )
         )
     return rows
@@ -229,20 +239,34 @@ def readme_against_floor(
     readme: Calibration, floor: Calibration, readme_rows: list[Row], floor_rows: list[Row]
 ) -> str:
     """How far README step 5's calibration ranges from a floor mark's: its lens, and the
-    target's distance frame by frame (the same frames: both runs follow the same tracks)."""
+    target's distance in each frame both runs follow her in."""
     f_readme, f_floor = readme.ground.focal_length_px, floor.ground.focal_length_px
+    by_frame = {r.frame: r for r in floor_rows}
     moved = [
-        100.0 * (a.distance_m / b.distance_m - 1.0)
-        for a, b in zip(readme_rows, floor_rows, strict=False)
-        if a.true_m == b.true_m
+        100.0 * (a.distance_m / by_frame[a.frame].distance_m - 1.0)
+        for a in readme_rows
+        if a.frame in by_frame
     ]
-    worst = max(moved, key=abs) if moved else float("nan")
-    median = statistics.median(moved) if moved else float("nan")
+    # Once her feet were seen in both runs: before, each ranges her by its own calibrated
+    # person's width (the README's is a man's, the shipped one a woman's).
+    seen = [
+        100.0 * (a.distance_m / by_frame[a.frame].distance_m - 1.0)
+        for a in readme_rows
+        if a.frame in by_frame and a.feet_seen and by_frame[a.frame].feet_seen
+    ]
+
+    def spread(values: list[float]) -> str:
+        if not values:
+            return "no frames"
+        worst = max(values, key=abs)
+        median = statistics.median(values)
+        return f"{len(values)} frames, median {median:+.2f} %, at most {worst:+.2f} %"
+
     return (
         f"README's calibration: lens_focal_length_px {f_readme:.1f} against the floor mark's "
         f"{f_floor:.1f} ({100.0 * (f_readme / f_floor - 1.0):+.2f} %); the target's distance "
-        f"in {len(moved)} frames: median {median:+.2f} %, "
-        f"at most {worst:+.2f} % from the floor mark's (target: within {TARGET_README_PCT:g} %)"
+        f"against the floor mark's, once her feet were seen: {spread(seen)} (target: within "
+        f"{TARGET_README_PCT:g} %); in every frame: {spread(moved)}"
     )
 
 
