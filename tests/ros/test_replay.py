@@ -17,6 +17,7 @@ import rospy
 from conftest import ROOT, wait_for
 from geometry_msgs.msg import PointStamped, TwistStamped
 from person_following import params
+from person_following.tools.ranging import table1  # Table 1, apart from the controller
 from rostools import MegaSim, truth_by_stamp
 
 pytestmark = pytest.mark.ros
@@ -39,13 +40,6 @@ def label(twist) -> str:  # noqa: ANN001
     if twist.angular.z < 0:
         return "right"
     return "stop"
-
-
-def table1(region: str, distance_m: float) -> str:
-    """The paper's Table 1, written out again independently of the controller under test."""
-    if region in ("left", "right"):
-        return region
-    return "backward" if distance_m <= 1.0 else "forward" if distance_m <= 5.0 else "stop"
 
 
 class Answers:
