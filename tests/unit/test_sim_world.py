@@ -102,6 +102,18 @@ def test_a_gap_in_wheel_speeds_is_not_driven_through() -> None:
     assert robot.pose.x_m == 0.0
 
 
+def test_wheels_turn_for_the_device_s_interval_when_its_clock_lags() -> None:
+    """A starved simulated Mega runs at 80 % of real time: its wheels turned 0.8 s in each
+    wall second, which is what its stamps say (and navbot's /odom integrates over)."""
+    robot = WheelRobot(TRACK_M)
+    for k in range(101):  # 10 s of 0.3 m/s samples, every 0.1 s of wall time
+        robot.on_wheels(0.1 * k, 0.3, 0.3, 100.0 + 0.08 * k)
+    assert robot.pose.x_m == pytest.approx(0.3 * 8.0)
+    # Its clock re-synced (stamps jump 3 s ahead in 0.1 s of wall time): no motion from it.
+    robot.on_wheels(10.1, 0.3, 0.3, 111.0)
+    assert robot.pose.x_m == pytest.approx(0.3 * 8.1)
+
+
 def test_prediction_past_the_last_sample_is_bounded_and_not_committed() -> None:
     robot = WheelRobot(TRACK_M)
     robot.on_wheels(0.0, 0.5, 0.5)

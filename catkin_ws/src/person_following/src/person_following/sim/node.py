@@ -146,9 +146,11 @@ class FollowSim:
     # --- callbacks: store only ---------------------------------------------------------
     def _on_wheels(self, msg: Vector3Stamped) -> None:
         # Arrival time, on the same clock as the render stamps; the device's own stamps
-        # come from a clock synced to this one only every few seconds.
+        # (a clock synced to this one only every few seconds) say how long the wheels turned.
         with self._lock:
-            self.robot.on_wheels(rospy.get_time(), msg.vector.x, msg.vector.y)
+            self.robot.on_wheels(
+                rospy.get_time(), msg.vector.x, msg.vector.y, msg.header.stamp.to_sec()
+            )
 
     def _keep(self, store: OrderedDict, as_dict: Callable[[object], dict]):  # noqa: ANN202
         def callback(msg: object) -> None:

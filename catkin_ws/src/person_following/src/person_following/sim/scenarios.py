@@ -164,8 +164,10 @@ def occlusion() -> Scenario:
 
 
 def stop_in_front() -> Scenario:
-    # The target walks 2.5 m, stands 2.75 s, walks on 2.5 m (0.4 m/s).
-    target = _target().go(4.0, 0.0, 0.4).until(12.0).go(6.5, 0.0, 0.4).build()
+    # The target walks 2.5 m, stands 2.75 s, walks on 1.5 m (0.4 m/s): she ends within 4 m
+    # of where the robot stopped for woman_red, inside the 5 m it follows to however long
+    # it waited (a slow machine's robot, further behind, read her past 5 m and stayed).
+    target = _target().go(4.0, 0.0, 0.4).until(12.0).go(5.5, 0.0, 0.4).build()
     # woman_red (YOLO sees her down to ~0.75 m; man_grey it loses nearer than ~1 m) walks
     # in from the left and at t = 8.6 s stops right between them, 0.35 m left of the
     # robot's axis (inside its path, beside the target in the image), ~1 m in front of

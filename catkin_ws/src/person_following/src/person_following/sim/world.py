@@ -211,9 +211,14 @@ def drawable(rel: Relative, camera: Camera, half_width_m: float = 0.4) -> bool:
 class WheelRobot:
     """The robot's true pose, integrated from the wheel speeds the firmware reports.
 
-    on_wheels(t_s, left, right) takes one sample (m/s, forward positive) as it arrives;
-    each sample is held until the next one. pose_at(t_s) predicts the pose at a render
-    time a little after the last sample with the latest speeds, without committing it.
+    on_wheels(t_s, left, right, device_s) takes one sample (m/s, forward positive) as it
+    arrives; each sample is held until the next one. pose_at(t_s) predicts the pose at a
+    render time a little after the last sample with the latest speeds, without committing it.
+
+    The wheels turn on the device's clock: a simulated Mega starved of the host's CPU runs
+    slower than real time, so between two samples its wheels turned for the device's
+    interval (device_s, its stamps), not the wall clock's. The step is the shorter of the
+    two: a forward jump of the device's stamps (its clock re-synced) is no motion.
     """
 
     def __init__(self, track_width_m: float, start: Pose2D | None = None) -> None:
@@ -222,20 +227,29 @@ class WheelRobot:
         self.track_width_m = track_width_m
         self.pose = start or Pose2D()
         self._t_s: float | None = None
+        self._device_s: float | None = None
         self._wheels = (0.0, 0.0)
         self.samples = 0
 
-    def on_wheels(self, t_s: float, left_mps: float, right_mps: float) -> Pose2D:
-        """Add one wheel-speed sample taken at ``t_s`` (s); returns the pose at ``t_s``."""
+    def on_wheels(
+        self, t_s: float, left_mps: float, right_mps: float, device_s: float | None = None
+    ) -> Pose2D:
+        """Add one wheel-speed sample arriving at ``t_s`` (s), stamped ``device_s`` by the
+        device (None: no stamp, the wall clock's interval is taken); returns the pose."""
         if not (math.isfinite(left_mps) and math.isfinite(right_mps) and math.isfinite(t_s)):
             return self.pose
+        if device_s is not None and not math.isfinite(device_s):
+            device_s = None
         if self._t_s is not None:
             dt = t_s - self._t_s
             if dt < 0:
                 return self.pose  # out of order: keep the newer state
+            if device_s is not None and self._device_s is not None:
+                dt = min(dt, max(0.0, device_s - self._device_s))
             step = dt if dt <= MAX_WHEEL_GAP_S else 0.0
             self.pose = integrate(self.pose, *self._wheels, step, self.track_width_m)
         self._t_s = t_s
+        self._device_s = device_s
         self._wheels = (float(left_mps), float(right_mps))
         self.samples += 1
         return self.pose
