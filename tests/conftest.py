@@ -17,7 +17,7 @@ from person_following.testing.rosproc import RosEnv, free_port, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
-__all__ = ["DATA", "ROOT", "RosEnv", "free_port", "wait_for"]
+__all__ = ["DATA", "ROOT", "RosEnv", "cert_pair", "free_port", "wait_for"]
 
 
 @pytest.fixture(scope="session")
@@ -41,3 +41,39 @@ def ros(ros_master: RosEnv, tmp_path: Path) -> Iterator[RosEnv]:
         yield ros_master
     finally:
         ros_master.stop_all()
+
+
+def cert_pair(tmp_path: Path, days: float, name: str = "user") -> tuple[str, str]:
+    """A self-signed EC certificate valid until ``days`` from now (negative: expired),
+    and its key: (certfile, keyfile) in ``tmp_path``."""
+    import datetime
+
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import NameOID
+
+    key = ec.generate_private_key(ec.SECP256R1())
+    subject = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, name)])
+    now = datetime.datetime.now(datetime.UTC)
+    start = min(now, now + datetime.timedelta(days=days)) - datetime.timedelta(days=2)
+    cert = (
+        x509.CertificateBuilder()
+        .subject_name(subject)
+        .issuer_name(subject)
+        .public_key(key.public_key())
+        .serial_number(x509.random_serial_number())
+        .not_valid_before(start)
+        .not_valid_after(now + datetime.timedelta(days=days))
+        .sign(key, hashes.SHA256())
+    )
+    certfile, keyfile = tmp_path / f"{name}.crt", tmp_path / f"{name}.key"
+    certfile.write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+    keyfile.write_bytes(
+        key.private_bytes(
+            serialization.Encoding.PEM,
+            serialization.PrivateFormat.PKCS8,
+            serialization.NoEncryption(),
+        )
+    )
+    return str(certfile), str(keyfile)

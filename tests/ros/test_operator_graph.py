@@ -124,3 +124,30 @@ def test_a_bad_parameter_stops_the_station_naming_it(ros) -> None:  # noqa: ANN0
     assert proc.wait(30) == 2
     log = ros.log("operator_station")
     assert "~jpeg_quality" in log and "Traceback" not in log
+
+
+def test_a_bad_certificate_stops_the_station_naming_it_before_it_publishes(
+    ros,  # noqa: ANN001
+    tmp_path,  # noqa: ANN001
+) -> None:
+    """A missing ~certfile, a certificate given as its own key, and an expired pair: each
+    refused at start with the parameter named, before it served or published anything."""
+    from conftest import cert_pair
+
+    missing = tmp_path / "missing.crt"
+    old_cert, old_key = cert_pair(tmp_path, -1)
+    cases = [
+        ((f"_certfile:={missing}", f"_keyfile:={old_key}"), "~certfile: cannot read"),
+        ((f"_certfile:={old_cert}", f"_keyfile:={old_cert}"), "~keyfile:"),
+        ((f"_certfile:={old_cert}", f"_keyfile:={old_key}"), "~certfile: the certificate expired"),
+        ((f"_certfile:={old_cert}",), "~certfile and ~keyfile go together"),
+    ]
+    for k, (args, says) in enumerate(cases):
+        name = f"station_{k}"
+        proc = ros.rosrun(
+            name, "operator_station", "operator_station", f"__name:={name}", "_host:=0.0.0.0", *args
+        )
+        assert proc.wait(30) == 2, ros.log(name)[-800:]
+        log = ros.log(name)
+        assert says in log and "FATAL" in log and "Traceback" not in log, log[-800:]
+        assert "serving on" not in log and "open http" not in log

@@ -12,4 +12,6 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>robot_common</exec_depend>
   <exec_depend>person_following</exec_depend>
+  <exec_depend>python3-cryptography</exec_depend>
+  <exec_depend>python3-psutil</exec_depend>
 </package>

@@ -1,10 +1,17 @@
 # Defaults of `rosrun operator_station operator_station` (private parameters, _name:=value).
 # Every parameter is documented here once; a bad value stops the node naming it.
 
-# Address to serve on. 127.0.0.1 (the default) is reachable from this machine only;
-# 0.0.0.0 or an interface's address serves the network (always behind the token).
+# Address to serve on. 127.0.0.1 (the default) is reachable from this machine only, over
+# plain http (or an SSH tunnel to it); 0.0.0.0 or an interface's address serves the network,
+# always over https (wss for the sockets) and behind the token.
 host: 127.0.0.1
 port: 8080
+# The https certificate and its key (PEM files). "" = the station makes its own on first
+# start, for the addresses it serves, and keeps it under $ROS_HOME/operator_station/; it
+# prints the certificate's SHA-256 fingerprint beside the URL, to compare with the
+# browser's before accepting it once. Given, they serve loopback over https too.
+certfile: ""
+keyfile: ""
 # Access token. "" = a random one is generated and printed once at start, in the URL
 # to open (http://HOST:PORT/#token=...). Every data or command request needs it.
 token: ""

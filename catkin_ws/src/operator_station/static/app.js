@@ -21,7 +21,7 @@ const ICE_GATHER_MS = 3000;  // the offer goes with the candidates found by then
 // the video in use, the call's state and its frames shown (WebRTC).
 window.operator = {
   frames: 0, lastSeq: 0, latencies: [], state: null, errors: [],
-  transport: "none", call: "idle", rtcFrames: 0, analyser: null, pc: null,
+  transport: "none", call: "idle", rtcFrames: 0, analyser: null, pc: null, mic: "unknown",
 };
 
 let control = null;
@@ -70,7 +70,14 @@ function connectControl() {
       const cfg = msg.call_config;  // only in the first state a socket gets
       if (!cfg) return;
       if (JPEG_ONLY) useJpeg("asked for");
-      else if (cfg.enabled) { useJpeg("calling"); startCall(cfg.ice_servers); }
+      else if (cfg.enabled) {
+        useJpeg("calling");
+        startCall(cfg.ice_servers).catch((err) => {
+          send({ type: "hangup" });
+          endCall("failed: " + err.message);
+          useJpeg("WebRTC failed");
+        });
+      }
       else useJpeg("WebRTC off on the robot");
     } else if (msg.type === "call_answer") answered(msg.sdp);
     else if (msg.type === "call_error") { endCall("refused: " + msg.message); useJpeg("call refused"); }
@@ -159,18 +166,7 @@ async function startCall(iceServers) {
   // The microphone joins when the browser grants it (a hidden tab may wait): the call
   // does not wait for it, and goes on listening only if there is none.
   const voice = conn.addTransceiver("audio", { direction: "sendrecv" });
-  navigator.mediaDevices.getUserMedia({
-    // Echo cancellation on (the robot's voice must not come back to it); no noise
-    // suppression or gain control, which would fade a steady sound (a machine's hum, a tone).
-    audio: { echoCancellation: true, noiseSuppression: false, autoGainControl: false },
-    video: false,
-  }).then((stream) => {
-    const track = stream.getAudioTracks()[0];
-    if (pc !== conn || !track) { for (const t of stream.getTracks()) t.stop(); return; }
-    mic = track;
-    micOn();
-    voice.sender.replaceTrack(track);
-  }).catch(() => { /* no microphone, or refused */ });
+  openMicrophone(conn, voice);
   conn.ontrack = (ev) => {
     if (ev.track.kind === "video") $("rtcvideo").srcObject = new MediaStream([ev.track]);
     else hearRobot(new MediaStream([ev.track]));
@@ -200,8 +196,56 @@ async function startCall(iceServers) {
   send({ type: "call", sdp: conn.localDescription.sdp });
 }
 
+// The microphone: only a secure origin (https, or this machine) gets one. Without it the
+// call goes on, listening only; the talk controls say why, and so does the robot's state.
+function micStatus(status) {
+  window.operator.mic = status;
+  const off = status !== "on";
+  $("talk").disabled = off;
+  $("micopen").disabled = off;
+  $("micwhy").textContent = off ? status : "";
+  $("talk").title = off ? "no talking: " + status : "hold to talk to the person at the robot";
+  send({ type: "mic", status });
+}
+
+function openMicrophone(conn, voice) {
+  if (!window.isSecureContext || !navigator.mediaDevices || !navigator.mediaDevices.getUserMedia) {
+    micStatus("microphone needs https");
+    return;
+  }
+  navigator.mediaDevices.getUserMedia({
+    // Echo cancellation on (the robot's voice must not come back to it); no noise
+    // suppression or gain control, which would fade a steady sound (a machine's hum, a tone).
+    audio: { echoCancellation: true, noiseSuppression: false, autoGainControl: false },
+    video: false,
+  }).then((stream) => {
+    const track = stream.getAudioTracks()[0];
+    if (pc !== conn || !track) {
+      for (const t of stream.getTracks()) t.stop();
+      if (!track) micStatus("no microphone");
+      return;
+    }
+    mic = track;
+    micOn();
+    micStatus("on");
+    return voice.sender.replaceTrack(track);
+  }).catch((err) => {
+    const refused = err && (err.name === "NotAllowedError" || err.name === "SecurityError");
+    micStatus(refused ? "refused" : "no microphone");
+  });
+}
+
 async function answered(sdp) {
-  if (pc) await pc.setRemoteDescription({ type: "answer", sdp });
+  const conn = pc;
+  if (!conn) return;
+  try {
+    await conn.setRemoteDescription({ type: "answer", sdp });
+  } catch (err) {
+    if (pc !== conn) return;
+    send({ type: "hangup" });
+    endCall("failed: " + err.message);
+    useJpeg("WebRTC failed");
+  }
 }
 
 // The robot's sound plays through WebAudio: the mute is a gain before the analyser, so

@@ -16,7 +16,9 @@ import secrets
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 
+import rospkg
 import rospy
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped, Vector3Stamped
 from person_following.control.arbitration import OPERATOR_CMD_TOPIC, OPERATOR_MODE_TOPIC
@@ -32,6 +34,7 @@ from tornado.httpserver import HTTPServer
 from tornado.ioloop import IOLoop, PeriodicCallback
 from tornado.netutil import bind_sockets
 
+from . import tls
 from .call.media import LatestFrame
 from .call.session import CallLoop, Calls
 from .commands import Request
@@ -192,6 +195,18 @@ def main() -> int:
     except ConfigError as exc:
         rospy.logfatal("operator_station: bad parameter: %s", exc)
         return 2
+    served, ssl_ctx = None, None
+    if cfg.https:
+        try:
+            if cfg.certfile:
+                served = tls.user_certificate(cfg.certfile, cfg.keyfile)
+            else:
+                home = Path(rospkg.get_ros_home()) / "operator_station"
+                served = tls.own_certificate(home, tls.served_addresses(cfg.host))
+            ssl_ctx = tls.server_context(served)
+        except tls.TlsError as exc:
+            rospy.logfatal("operator_station: no https: %s", exc)
+            return 2
     # A token generated before a master restart stays valid: the open pages keep working.
     token = cfg.token or masterwatch.carried("token") or secrets.token_urlsafe(24)
     loop = IOLoop.current()
@@ -216,18 +231,28 @@ def main() -> int:
     except OSError as exc:
         rospy.logfatal("operator_station: cannot serve on %s:%d: %s", cfg.host, cfg.port, exc)
         return 2
-    HTTPServer(make_app(hub)).add_sockets(sockets)
+    HTTPServer(make_app(hub), ssl_options=ssl_ctx).add_sockets(sockets)
     port = sockets[0].getsockname()[1]
     ticker = PeriodicCallback(lambda: station.tick(time.monotonic()), 1e3 / cfg.command_rate_hz)
     ticker.start()
     start_state_push(hub)
-    shown = "127.0.0.1" if cfg.loopback else cfg.host
+    shown = "127.0.0.1" if cfg.loopback else tls.served_addresses(cfg.host)[0]
+    scheme = "https" if ssl_ctx is not None else "http"
     # Printed once, on stdout only (not in /rosout, which every node can read).
-    print(f"operator_station: open http://{shown}:{port}/#token={token}", flush=True)
+    url = f"{scheme}://{tls.url_host(shown)}:{port}/#token={token}"
+    print(f"operator_station: open {url}", flush=True)
+    if served is not None:
+        print(
+            f"operator_station: certificate SHA-256 {served.fingerprint}"
+            f" ({'made now: ' if served.made else ''}{served.certfile});"
+            " compare it with the browser's before accepting it",
+            flush=True,
+        )
     rospy.loginfo(
-        "operator_station: serving on %s:%d (%s), token %s",
+        "operator_station: serving on %s:%d over %s (%s), token %s",
         cfg.host,
         port,
+        scheme,
         "this machine only" if cfg.loopback else "network, token required",
         "given" if cfg.token else "generated",
     )

@@ -26,6 +26,8 @@ class ConfigError(ValueError):
 class OperatorConfig:
     host: str
     port: int
+    certfile: str
+    keyfile: str
     token: str
     jpeg_quality: int
     max_fps: float
@@ -37,6 +39,11 @@ class OperatorConfig:
     follower: str
     link_timeout_s: float
     call: CallConfig
+
+    @property
+    def https(self) -> bool:
+        """Served over https: always beyond loopback, and on loopback with a given cert."""
+        return not self.loopback or bool(self.certfile)
 
     @property
     def loopback(self) -> bool:
@@ -69,6 +76,11 @@ def validate(given: dict[str, Any]) -> OperatorConfig:
     for name in ("host", "follower"):
         if not isinstance(raw[name], str) or not raw[name].strip():
             raise ConfigError(f"~{name} must be a non-empty string, got {raw[name]!r}")
+    for name in ("certfile", "keyfile"):
+        if not isinstance(raw[name], str):
+            raise ConfigError(f'~{name} must be a file path or "", got {raw[name]!r}')
+    if bool(raw["certfile"]) != bool(raw["keyfile"]):
+        raise ConfigError("~certfile and ~keyfile go together: give both, or neither")
     token = "" if raw["token"] is None else str(raw["token"])
     if token and (len(token) < 16 or not all(c.isalnum() or c in "-_" for c in token)):
         # The token travels in a WebSocket subprotocol: letters, digits, - and _ only.
@@ -89,6 +101,8 @@ def validate(given: dict[str, Any]) -> OperatorConfig:
     cfg = OperatorConfig(
         host=raw["host"],
         port=_integer("port", raw["port"], 0, 65535),
+        certfile=raw["certfile"],
+        keyfile=raw["keyfile"],
         token=token,
         jpeg_quality=_integer("jpeg_quality", raw["jpeg_quality"], 1, 100),
         max_fps=_number("max_fps", raw["max_fps"], 0.0, 60.0),

@@ -32,6 +32,8 @@ from .video import LatestJpeg, pack
 SUBPROTOCOL = "operator"
 TOKEN_PREFIX = "token."
 CALL_MESSAGES = ("call", "hangup")
+# What a page says of its microphone ({"type": "mic", "status": ...}): on, or why not.
+MIC_STATES = ("on", "microphone needs https", "no microphone", "refused")
 MAX_CALL_MESSAGE_BYTES = 32 * 1024  # an offer's SDP with its candidates is a few kB
 log = logging.getLogger("operator_station")
 
@@ -58,6 +60,7 @@ class Hub:
         self.calls = calls
         self.control: set[ControlSocket] = set()
         self.viewers: set[VideoSocket] = set()
+        self.microphones: dict[ControlSocket, str] = {}  # what each page said of its mic
         self.refused = 0
 
     def token_ok(self, candidate: str) -> bool:
@@ -67,6 +70,7 @@ class Hub:
         out = self.station.state(time.monotonic())
         out["pages"] = len(self.control)
         out["call"] = self.calls.stats()
+        out["page_microphones"] = sorted(self.microphones.values())
         return out
 
     def broadcast_state(self) -> None:
@@ -145,7 +149,7 @@ def _call_message(message: str | bytes) -> dict | None:
         obj = json.loads(message)
     except (json.JSONDecodeError, UnicodeDecodeError):
         return None
-    return obj if isinstance(obj, dict) and obj.get("type") in CALL_MESSAGES else None
+    return obj if isinstance(obj, dict) and obj.get("type") in (*CALL_MESSAGES, "mic") else None
 
 
 class ControlSocket(_Socket):
@@ -157,6 +161,9 @@ class ControlSocket(_Socket):
 
     def on_message(self, message: str | bytes) -> None:
         signal = _call_message(message)
+        if signal is not None and signal["type"] == "mic":
+            self._microphone(signal.get("status"))
+            return
         if signal is not None:
             # The call's signalling: never a command, never a dead-man's repeat.
             IOLoop.current().spawn_callback(self._signal, signal)
@@ -170,6 +177,15 @@ class ControlSocket(_Socket):
         if req.kind != "drive":  # drive repeats at 20 Hz; its answer is the state
             self.send(json.dumps({"type": "ok", "request": req.kind}))
             self.hub.broadcast_state()
+
+    def _microphone(self, status: object) -> None:
+        if status not in MIC_STATES:
+            self.send(json.dumps({"type": "error", "status": 400, "message": "bad mic status"}))
+            return
+        if self.hub.microphones.get(self) != status:
+            log.info("operator_station: a page's microphone: %s", status)
+        self.hub.microphones[self] = str(status)
+        self.hub.broadcast_state()
 
     async def _signal(self, msg: dict) -> None:
         if msg["type"] == "hangup":
@@ -191,6 +207,7 @@ class ControlSocket(_Socket):
 
     def on_close(self) -> None:
         self.hub.control.discard(self)
+        self.hub.microphones.pop(self, None)
         # Robot-side dead-man, fast path: a closed page drives nothing from now on.
         self.hub.station.page_left(time.monotonic())
         IOLoop.current().spawn_callback(self.hub.calls.page_left, self)

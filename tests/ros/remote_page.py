@@ -1,0 +1,145 @@
+"""The operator's side of test_operator_remote.py: run inside the operator's namespace.
+
+    ip netns exec station python tests/ros/remote_page.py URL --mic WAV [--talk-s 3]
+
+Opens URL in headless chromium (its fake camera, WAV as its microphone; a self-made
+certificate accepted as the operator accepts it once), waits for the call, and prints one
+JSON object: what the page saw (secure context, microphone status and the reason shown,
+the call's state and set-up time, video frames, the robot's tone), the robot's /api/state
+as this page fetched it, and the browser's console errors. With --relay it instead relays
+TCP from LISTEN to TARGET (the far end of an SSH tunnel) until killed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import hashlib
+import json
+import ssl
+import sys
+import time
+from urllib.parse import urlsplit
+
+SOUND_JS = """const a = window.operator.analyser;
+if (!a) return [0, 0];
+const bins = new Uint8Array(a.frequencyBinCount);
+a.getByteFrequencyData(bins);
+let best = 0;
+for (let i = 1; i < bins.length; i++) if (bins[i] > bins[best]) best = i;
+return [best * window.operator.audioRate / a.fftSize, bins[best]];"""
+
+STATE_JS = """const done = arguments[arguments.length - 1];
+const token = new URLSearchParams(location.hash.slice(1)).get("token");
+fetch("/api/state", {headers: {Authorization: "Bearer " + token}})
+  .then((r) => r.json()).then(done, (e) => done({error: String(e)}));"""
+
+
+def _wait(check, timeout_s: float, period_s: float = 0.1):  # noqa: ANN001, ANN202
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = check()
+        if value:
+            return value
+        time.sleep(period_s)
+    return None
+
+
+def served_fingerprint(url: str) -> str | None:
+    """SHA-256 of the certificate the server at ``url`` presents (None over http)."""
+    parts = urlsplit(url)
+    if parts.scheme != "https":
+        return None
+    pem = ssl.get_server_certificate((parts.hostname, parts.port or 443), timeout=10)
+    digest = hashlib.sha256(ssl.PEM_cert_to_DER_cert(pem)).digest()
+    return ":".join(f"{b:02X}" for b in digest)
+
+
+def probe(args: argparse.Namespace) -> dict:
+    from operator_station.browser import fake_media_args, headless_chromium
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    driver = headless_chromium(*fake_media_args(args.mic), "--ignore-certificate-errors")
+    driver.set_script_timeout(10)
+    js = driver.execute_script
+    out: dict = {"server_cert_sha256": served_fingerprint(args.url)}
+    try:
+        start = time.monotonic()
+        driver.get(args.url)
+        _wait(lambda: js("return window.operator.state"), 20)
+        in_call = _wait(lambda: js("return window.operator.transport") == "webrtc", args.call_s)
+        out["call_setup_s"] = round(time.monotonic() - start, 2) if in_call else None
+        out["transport"] = js("return window.operator.transport")
+        out["call"] = js("return window.operator.call")
+        out["secure"] = js("return window.isSecureContext")
+        _wait(lambda: js("return window.operator.mic") != "unknown", 5)
+        out["mic"] = js("return window.operator.mic")
+        out["talk_disabled"] = js("return document.getElementById('talk').disabled")
+        out["mic_reason_shown"] = js("return document.getElementById('micwhy').textContent")
+        frames = js("return window.operator.rtcFrames")
+        time.sleep(2.0)
+        out["rtc_frames_2s"] = js("return window.operator.rtcFrames") - frames
+        out["jpeg_frames"] = js("return window.operator.frames")
+        heard = _wait(lambda: (s := js(SOUND_JS))[1] >= args.loud and s, 10)
+        out["robot_sound"] = heard or js(SOUND_JS)
+        if args.talk_s > 0:
+            ActionChains(driver).click_and_hold(driver.find_element("id", "talk")).perform()
+            time.sleep(args.talk_s)
+            ActionChains(driver).release().perform()
+        out["api_state"] = driver.execute_async_script(STATE_JS)
+        out["console_errors"] = [
+            e["message"] for e in driver.get_log("browser") if e.get("level") == "SEVERE"
+        ]
+        driver.get("about:blank")  # hangs up: the robot closes its recording
+        time.sleep(1.0)
+    finally:
+        driver.quit()
+    return out
+
+
+async def relay(listen: str, target: str) -> None:
+    host, port = listen.rsplit(":", 1)
+    to_host, to_port = target.rsplit(":", 1)
+
+    async def pipe(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        try:
+            while data := await reader.read(65536):
+                writer.write(data)
+                await writer.drain()
+        except (ConnectionError, OSError):
+            pass
+        finally:
+            writer.close()
+
+    async def client(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        try:
+            up_reader, up_writer = await asyncio.open_connection(to_host, int(to_port))
+        except OSError:
+            writer.close()
+            return
+        await asyncio.gather(pipe(reader, up_writer), pipe(up_reader, writer))
+
+    server = await asyncio.start_server(client, host, int(port))
+    print("RELAYING", flush=True)
+    async with server:
+        await server.serve_forever()
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("url", nargs="?")
+    parser.add_argument("--mic", help="the page's microphone: a WAV file")
+    parser.add_argument("--talk-s", type=float, default=0.0, help="hold 'Hold to talk' this long")
+    parser.add_argument("--call-s", type=float, default=20.0, help="wait this long for the call")
+    parser.add_argument("--loud", type=int, default=100, help="analyser level of a heard tone")
+    parser.add_argument("--relay", nargs=2, metavar=("LISTEN", "TARGET"))
+    args = parser.parse_args()
+    if args.relay:
+        asyncio.run(relay(*args.relay))
+        return 0
+    print(json.dumps(probe(args)), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

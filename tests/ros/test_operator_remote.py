@@ -1,0 +1,171 @@
+"""The call from another machine: the robot and the operator's browser on two hosts.
+
+Network namespaces "robot" (10.77.0.1: roscore, people_and_distance on walk.bag,
+operator_station serving its address) and "station" (10.77.0.2: Debian's headless
+chromium, driven by tests/ros/remote_page.py run inside that namespace, which prints what
+the page saw as JSON). The test process only starts things and reads logs and files.
+
+- over https: the station's own certificate (made on first start, its SHA-256 printed
+  beside the URL, the one the browser is served), a secure context, the microphone, video,
+  the page hearing the robot's 440 Hz tone and the robot recording the page's 880 Hz while
+  "Hold to talk" is held;
+- over http from another host (a TCP relay to a loopback station, as an SSH tunnel's far
+  end): no secure context, so no microphone; the call still connects with video and the
+  robot's sound, the talk controls are disabled saying why, the robot's state says so, and
+  no error reaches the console.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import ROOT, wait_for
+from person_following.testing import twohosts
+from person_following.testing.twohosts import Host, TwoHosts
+
+pytestmark = pytest.mark.ros
+
+TOKEN = "remote-test-token-0123456789"
+PORT, TUNNEL_PORT, RELAY_PORT = 8443, 8080, 8081
+ROBOT_TONE_HZ, PAGE_TONE_HZ = 440.0, 880.0
+PROBE = Path(__file__).with_name("remote_page.py")
+BAG = ROOT / "bags" / "walk.bag"
+
+
+class Remote:
+    def __init__(self, tmp: Path) -> None:
+        from operator_station.tones import write_tone
+
+        uri = twohosts.master_uri()
+        self.tmp = tmp
+        self.robot = Host(twohosts.ROBOT_NS, twohosts.ROBOT_IP, uri, tmp / "robot")
+        self.station = Host(twohosts.STATION_NS, twohosts.STATION_IP, uri, tmp / "station")
+        self.robot_mic = write_tone(tmp / "robot_mic.wav", ROBOT_TONE_HZ, 10.0)
+        self.page_mic = write_tone(tmp / "page_mic.wav", PAGE_TONE_HZ, 10.0)
+        self.speaker = tmp / "speaker.wav"
+        self.robot.start_master()
+        self.robot.rosrun(
+            "people_and_distance", "person_following", "people_and_distance", "_threads:=1"
+        )
+        common = (
+            f"_token:={TOKEN}",
+            f"_audio_in:={self.robot_mic}",
+            f"_audio_out:={self.speaker}",
+        )
+        self.robot.rosrun(
+            "operator_station",
+            "operator_station",
+            "operator_station",
+            f"_host:={twohosts.ROBOT_IP}",
+            f"_port:={PORT}",
+            *common,
+        )
+        # The loopback station an SSH tunnel would reach, and the tunnel's far end.
+        self.robot.rosrun(
+            "tunnel_station",
+            "operator_station",
+            "operator_station",
+            "__name:=operator_station_tunnel",
+            f"_port:={TUNNEL_PORT}",
+            "_audio_out:=",
+            *common[:2],
+        )
+        self.robot.spawn(
+            "relay",
+            [
+                sys.executable,
+                str(PROBE),
+                "--relay",
+                f"{twohosts.ROBOT_IP}:{RELAY_PORT}",
+                f"127.0.0.1:{TUNNEL_PORT}",
+            ],
+        )
+        for name in ("operator_station", "tunnel_station"):
+            wait_for(lambda n=name: "serving on" in self.robot.log(n), 60)
+        wait_for(lambda: "RELAYING" in self.robot.log("relay"), 20)
+        self.robot.spawn("rosbag", ["rosbag", "play", "--quiet", "-l", str(BAG)])
+
+    def page(self, url: str, *args: str) -> dict:
+        """What remote_page.py, in the operator's namespace, saw at ``url``."""
+        argv = [sys.executable, str(PROBE), url, "--mic", str(self.page_mic), *args]
+        done = subprocess.run(
+            self.station.argv(argv),
+            env=self.station.env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert done.returncode == 0, done.stderr[-3000:]
+        return json.loads(done.stdout.strip().splitlines()[-1])
+
+    def close(self) -> None:
+        self.station.close()
+        self.robot.close()
+
+
+@pytest.fixture(scope="module")
+def remote(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Remote]:
+    tmp = tmp_path_factory.mktemp("remote")
+    with TwoHosts():
+        rig = Remote(tmp)
+        try:
+            yield rig
+        finally:
+            rig.close()
+
+
+def test_the_station_serves_its_network_address_over_https_with_its_printed_certificate(
+    remote: Remote,
+) -> None:
+    log = remote.robot.log("operator_station")
+    url = f"https://{twohosts.ROBOT_IP}:{PORT}/#token={TOKEN}"
+    assert f"open {url}" in log
+    printed = log.split("certificate SHA-256 ", 1)[1].split()[0]
+    cert_dir = remote.robot.tmp / "ros_home" / "operator_station"
+    assert (cert_dir / "operator_station.crt").is_file()
+    # The loopback station (the tunnel's) stays plain http, and makes no certificate.
+    assert f"open http://127.0.0.1:{TUNNEL_PORT}/" in remote.robot.log("tunnel_station")
+    seen = remote.page(url, "--talk-s", "3")
+    assert seen["server_cert_sha256"] == printed
+    assert seen["secure"] is True and seen["mic"] == "on" and not seen["talk_disabled"]
+    assert seen["transport"] == "webrtc" and seen["call"] == "connected", seen
+    assert seen["rtc_frames_2s"] >= 5
+    freq_hz, level = seen["robot_sound"]
+    assert level >= 100 and abs(freq_hz - ROBOT_TONE_HZ) <= 15, seen["robot_sound"]
+    assert seen["api_state"]["page_microphones"] == ["on"]
+    assert seen["console_errors"] == [], seen["console_errors"]
+    print("https across two hosts: call set up in", seen["call_setup_s"], "s")
+
+    from operator_station.tones import read_wav, tone_share
+
+    samples, rate_hz = wait_for(lambda: remote.speaker.exists() and read_wav(remote.speaker), 10)
+    window = rate_hz // 10
+    rms = np.sqrt(np.convolve(samples**2, np.ones(window) / window, "valid"))
+    loud = samples[: rms.size][rms > 0.05]
+    assert loud.size >= 1.5 * rate_hz, f"{loud.size / rate_hz:.1f} s of sound recorded"
+    assert tone_share(loud, rate_hz, PAGE_TONE_HZ) >= 0.5
+
+
+def test_over_http_from_another_host_the_call_goes_on_without_the_microphone_and_says_why(
+    remote: Remote,
+) -> None:
+    url = f"http://{twohosts.ROBOT_IP}:{RELAY_PORT}/#token={TOKEN}"
+    seen = remote.page(url)
+    assert seen["secure"] is False
+    assert seen["mic"] == "microphone needs https"
+    assert seen["talk_disabled"] is True
+    assert seen["mic_reason_shown"] == "microphone needs https"
+    # The call itself: video and the robot's sound, no microphone needed.
+    assert seen["transport"] == "webrtc" and seen["call"] == "connected", seen
+    assert seen["rtc_frames_2s"] >= 5
+    freq_hz, level = seen["robot_sound"]
+    assert level >= 100 and abs(freq_hz - ROBOT_TONE_HZ) <= 15, seen["robot_sound"]
+    assert seen["api_state"]["page_microphones"] == ["microphone needs https"]
+    assert seen["console_errors"] == [], seen["console_errors"]
+    print("http across two hosts (no microphone): call set up in", seen["call_setup_s"], "s")
