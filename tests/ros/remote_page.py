@@ -35,6 +35,31 @@ fetch("/api/state", {headers: {Authorization: "Bearer " + token}})
   .then((r) => r.json()).then(done, (e) => done({error: String(e)}));"""
 
 
+PAIR_JS = """const done = arguments[arguments.length - 1];
+const pc = window.operator.pc;
+if (!pc) { done(null); return; }
+pc.getStats().then((stats) => {
+  let pair = null;
+  stats.forEach((r) => {
+    if (r.type === "transport" && r.selectedCandidatePairId) {
+      pair = stats.get(r.selectedCandidatePairId);
+    }
+  });
+  if (!pair) stats.forEach((r) => { if (r.type === "candidate-pair" && r.nominated) pair = r; });
+  if (!pair) { done(null); return; }
+  const local = stats.get(pair.localCandidateId), remote = stats.get(pair.remoteCandidateId);
+  done({local: local.candidateType, local_protocol: local.relayProtocol || local.protocol,
+        remote: remote.candidateType, bytes_received: pair.bytesReceived,
+        rtt_s: pair.currentRoundTripTime});
+}, (e) => done({error: String(e)}));"""
+
+
+CANDIDATES_JS = """const pc = window.operator.pc;
+const lines = (d) => (d ? d.sdp.split("\\r\\n").filter((l) => l.startsWith("a=candidate")) : []);
+if (!pc || !pc.remoteDescription) return null;
+return {page: lines(pc.localDescription), robot: lines(pc.remoteDescription)};"""
+
+
 def _wait(check, timeout_s: float, period_s: float = 0.1):  # noqa: ANN001, ANN202
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -67,7 +92,14 @@ def probe(args: argparse.Namespace) -> dict:
         start = time.monotonic()
         driver.get(args.url)
         _wait(lambda: js("return window.operator.state"), 20)
-        in_call = _wait(lambda: js("return window.operator.transport") == "webrtc", args.call_s)
+        seen_candidates: dict = {}
+
+        def connected() -> bool:
+            # The offer's and the answer's candidates, while the call still exists.
+            seen_candidates.update(js(CANDIDATES_JS) or {})
+            return js("return window.operator.transport") == "webrtc"
+
+        in_call = _wait(connected, args.call_s)
         out["call_setup_s"] = round(time.monotonic() - start, 2) if in_call else None
         out["transport"] = js("return window.operator.transport")
         out["call"] = js("return window.operator.call")
@@ -77,15 +109,22 @@ def probe(args: argparse.Namespace) -> dict:
         out["talk_disabled"] = js("return document.getElementById('talk').disabled")
         out["mic_reason_shown"] = js("return document.getElementById('micwhy').textContent")
         frames = js("return window.operator.rtcFrames")
+        jpeg = js("return window.operator.frames")
+        pair = driver.execute_async_script(PAIR_JS) if in_call else None
         time.sleep(2.0)
         out["rtc_frames_2s"] = js("return window.operator.rtcFrames") - frames
-        out["jpeg_frames"] = js("return window.operator.frames")
+        later = driver.execute_async_script(PAIR_JS) if in_call else None
+        if pair and later and "bytes_received" in pair:
+            later["bytes_per_s"] = (later["bytes_received"] - pair["bytes_received"]) / 2.0
+        out["pair"] = later
+        out["jpeg_frames_2s"] = js("return window.operator.frames") - jpeg
         heard = _wait(lambda: (s := js(SOUND_JS))[1] >= args.loud and s, 10)
         out["robot_sound"] = heard or js(SOUND_JS)
         if args.talk_s > 0:
             ActionChains(driver).click_and_hold(driver.find_element("id", "talk")).perform()
             time.sleep(args.talk_s)
             ActionChains(driver).release().perform()
+        out["candidates"] = seen_candidates
         out["api_state"] = driver.execute_async_script(STATE_JS)
         out["console_errors"] = [
             e["message"] for e in driver.get_log("browser") if e.get("level") == "SEVERE"
