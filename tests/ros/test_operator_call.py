@@ -56,9 +56,15 @@ def chain(
 ) -> Iterator[Chain]:
     ros_master.tmp = tmp_path_factory.mktemp("operator-call")
     try:
-        yield Chain(
+        chain = Chain(
             ros_master, f"_audio_in:={media['robot_mic']}", f"_audio_out:={media['speaker']}"
         )
+        # A call's encoding, chromium's decoding and the simulated board share two cores
+        # here, and the board's braking is timed in wall time: on VM-E a frozen page's wheels
+        # stopped 0.98-1.17 s after the freeze during a call, 0.56 s without one. A page
+        # whose repeats stop and which the robot did not time out would never stop (3 s).
+        chain.board_lag_s = 0.7
+        yield chain
     finally:
         ros_master.stop_all()
 

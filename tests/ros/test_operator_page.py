@@ -55,6 +55,9 @@ class Chain:
         wait_for(lambda: "serving on" in ros.log("operator_station"), 20)
         ros.spawn("rosbag", ["rosbag", "play", "--quiet", "-l", str(BAG)])
         self.url = f"http://127.0.0.1:{self.port}/#token={TOKEN}"
+        # Added to the frozen page's bound (s): what the chain's own load adds to the
+        # simulated board's braking in wall time (a call: test_operator_call.py).
+        self.board_lag_s = 0.0
 
     def wheels(self) -> tuple[float, float]:
         s = self.sim.latest()
@@ -432,4 +435,5 @@ def test_a_frozen_page_stops_the_wheels_by_the_robot_side_timeout(chain: Chain, 
     browser.close()
     browser.switch_to.window(first)
     print(f"wheels stopped {stopped_after_s:.3f} s after the page froze")  # pytest -rP
-    assert stopped_after_s <= STOP_WITHIN_S + 0.3, f"stopped {stopped_after_s:.2f} s after"
+    bound_s = STOP_WITHIN_S + 0.3 + chain.board_lag_s
+    assert stopped_after_s <= bound_s, f"stopped {stopped_after_s:.2f} s after"
