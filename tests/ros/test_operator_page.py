@@ -269,9 +269,9 @@ def test_emergency_stop_holds_while_the_follower_wants_to_move(chain: Chain, pag
             time.sleep(0.05)
         want = wanted.since(t0)
         moving = [m for m in want if abs(m.twist.linear.x) + abs(m.twist.angular.z) > 0]
-        assert len(want) >= 5 and len(moving) >= 0.5 * len(want), (
-            "the follower did not want to move"
-        )
+        # It asked to move during the hold (how often depends on where in the looped bag the
+        # hold falls and on the node's frame rate: 3 of 11 frames at 2 frames/s on VM-E).
+        assert len(want) >= 5 and len(moving) >= 2, "the follower did not want to move"
         # Keys are refused while stopped, and do not move the wheels.
         _hold(page, Keys.ARROW_UP)
         time.sleep(0.8)
