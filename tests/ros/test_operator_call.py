@@ -176,17 +176,9 @@ def test_the_robot_hears_the_page_while_talk_is_held(
 
 def _robot_sound(page) -> tuple[float, int]:  # noqa: ANN001
     """(the loudest frequency Hz, its level 0..255) that the page's analyser sees now."""
-    return tuple(
-        page.execute_script(
-            """const a = window.operator.analyser;
-            if (!a) return [0, 0];
-            const bins = new Uint8Array(a.frequencyBinCount);
-            a.getByteFrequencyData(bins);
-            let best = 0;
-            for (let i = 1; i < bins.length; i++) if (bins[i] > bins[best]) best = i;
-            return [best * window.operator.audioRate / a.fftSize, bins[best]];"""
-        )
-    )
+    from remote_page import SOUND_JS
+
+    return tuple(page.execute_script(SOUND_JS))
 
 
 def test_the_page_hears_the_robot_and_mute_silences_it(page) -> None:  # noqa: ANN001

@@ -120,6 +120,14 @@ def remote(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Remote]:
             rig.close()
 
 
+def _call_has_video_and_the_robot_s_sound(seen: dict) -> None:
+    """The page is in a WebRTC call, plays its video and hears the robot's tone."""
+    assert seen["transport"] == "webrtc" and seen["call"] == "connected", seen
+    assert seen["rtc_frames_2s"] >= 5
+    freq_hz, level = seen["robot_sound"]
+    assert level >= 100 and abs(freq_hz - ROBOT_TONE_HZ) <= 15, seen["robot_sound"]
+
+
 def test_the_station_serves_its_network_address_over_https_with_its_printed_certificate(
     remote: Remote,
 ) -> None:
@@ -134,10 +142,7 @@ def test_the_station_serves_its_network_address_over_https_with_its_printed_cert
     seen = remote.page(url, "--talk-s", "3")
     assert seen["server_cert_sha256"] == printed
     assert seen["secure"] is True and seen["mic"] == "on" and not seen["talk_disabled"]
-    assert seen["transport"] == "webrtc" and seen["call"] == "connected", seen
-    assert seen["rtc_frames_2s"] >= 5
-    freq_hz, level = seen["robot_sound"]
-    assert level >= 100 and abs(freq_hz - ROBOT_TONE_HZ) <= 15, seen["robot_sound"]
+    _call_has_video_and_the_robot_s_sound(seen)
     assert seen["api_state"]["page_microphones"] == ["on"]
     assert seen["console_errors"] == [], seen["console_errors"]
     print("https across two hosts: call set up in", seen["call_setup_s"], "s")
@@ -162,10 +167,7 @@ def test_over_http_from_another_host_the_call_goes_on_without_the_microphone_and
     assert seen["talk_disabled"] is True
     assert seen["mic_reason_shown"] == "microphone needs https"
     # The call itself: video and the robot's sound, no microphone needed.
-    assert seen["transport"] == "webrtc" and seen["call"] == "connected", seen
-    assert seen["rtc_frames_2s"] >= 5
-    freq_hz, level = seen["robot_sound"]
-    assert level >= 100 and abs(freq_hz - ROBOT_TONE_HZ) <= 15, seen["robot_sound"]
+    _call_has_video_and_the_robot_s_sound(seen)
     assert seen["api_state"]["page_microphones"] == ["microphone needs https"]
     assert seen["console_errors"] == [], seen["console_errors"]
     print("http across two hosts (no microphone): call set up in", seen["call_setup_s"], "s")
