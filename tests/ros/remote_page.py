@@ -1,12 +1,16 @@
-"""The operator's side of test_operator_remote.py: run inside the operator's namespace.
+"""The operator's side of test_operator_remote.py and test_operator_nat.py: run inside the
+operator's namespace.
 
     ip netns exec station python tests/ros/remote_page.py URL --mic WAV [--talk-s 3]
+        [--mute] [--estop] [--drive-close]
 
 Opens URL in headless chromium (its fake camera, WAV as its microphone; a self-made
 certificate accepted as the operator accepts it once), waits for the call, and prints one
 JSON object: what the page saw (secure context, microphone status and the reason shown,
-the call's state and set-up time, video frames, the robot's tone), the robot's /api/state
-as this page fetched it, and the browser's console errors. With --relay it instead relays
+the call's state and set-up time, its candidate pair and bytes per second, video frames,
+the robot's tone, muted or not), the robot's /api/state as this page fetched it, how soon
+the robot's /cmd_vel was zero after the e-stop button and after the page went away while
+driving, and the browser's console errors. With --relay it instead relays
 TCP from LISTEN to TARGET (the far end of an SSH tunnel) until killed.
 """
 
@@ -19,7 +23,8 @@ import json
 import ssl
 import sys
 import time
-from urllib.parse import urlsplit
+from urllib.parse import parse_qs, urlsplit
+from urllib.request import Request, urlopen
 
 SOUND_JS = """const a = window.operator.analyser;
 if (!a) return [0, 0];
@@ -60,6 +65,40 @@ if (!pc || !pc.remoteDescription) return null;
 return {page: lines(pc.localDescription), robot: lines(pc.remoteDescription)};"""
 
 
+ROBOT_TONE_HZ, PAGE_TONE_HZ = 440.0, 880.0  # the robot's microphone's, the page's
+STOP_WITHIN_S = 0.5  # /cmd_vel zero after the e-stop, or after a driving page went away
+
+
+def call_has_video_and_the_robot_s_sound(seen: dict) -> None:
+    """The page was in a WebRTC call, played its video and heard the robot's tone."""
+    assert seen["transport"] == "webrtc" and seen["call"] == "connected", seen
+    assert seen["rtc_frames_2s"] >= 5
+    freq_hz, level = seen["robot_sound"]
+    assert level >= 100 and abs(freq_hz - ROBOT_TONE_HZ) <= 15, seen["robot_sound"]
+
+
+def robot_heard_the_page(speaker) -> None:  # noqa: ANN001 (a Path)
+    """The robot's speaker WAV holds at least 1.5 s of sound, mostly the page's tone."""
+    from operator_station.tones import loud_part, read_wav, tone_share
+
+    recorded = _wait(lambda: speaker.exists() and read_wav(speaker), 10)
+    assert recorded, f"{speaker}: nothing recorded"
+    samples, rate_hz = recorded
+    loud, _ = loud_part(samples, rate_hz)
+    assert loud.size >= 1.5 * rate_hz, f"{loud.size / rate_hz:.1f} s of sound recorded"
+    assert tone_share(loud, rate_hz, PAGE_TONE_HZ) >= 0.5
+
+
+def muted_stopped_and_closed_in_time(seen: dict) -> None:
+    """--mute silenced the robot; --estop and --drive-close zeroed /cmd_vel in time."""
+    assert seen["muted_sound"][1] == 0, seen["muted_sound"]
+    assert seen["moving_before_estop"], "the follower never drove, so the e-stop stopped nothing"
+    assert seen["estop_latched"] is True
+    assert seen["estop_stop_s"] is not None and seen["estop_stop_s"] <= STOP_WITHIN_S, seen
+    assert seen["driving"], "the arrow key did not drive"
+    assert seen["tab_close_stop_s"] is not None and seen["tab_close_stop_s"] <= STOP_WITHIN_S
+
+
 def _wait(check, timeout_s: float, period_s: float = 0.1):  # noqa: ANN001, ANN202
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -80,9 +119,34 @@ def served_fingerprint(url: str) -> str | None:
     return ":".join(f"{b:02X}" for b in digest)
 
 
+def robot_state(url: str) -> dict:
+    """The robot's /api/state, fetched the way the page fetches it (its token; the self-made
+    certificate accepted, as the operator accepted it once)."""
+    parts = urlsplit(url)
+    token = parse_qs(parts.fragment)["token"][0]
+    request = Request(
+        f"{parts.scheme}://{parts.netloc}/api/state", headers={"Authorization": f"Bearer {token}"}
+    )
+    context = ssl._create_unverified_context() if parts.scheme == "https" else None
+    with urlopen(request, timeout=5, context=context) as reply:  # noqa: S310 (the test's URL)
+        return json.loads(reply.read())
+
+
+def _still(state: dict) -> bool:
+    return state["cmd"]["linear_mps"] == 0.0 and state["cmd"]["angular_rps"] == 0.0
+
+
+def stopped_after_s(url: str, since_s: float, timeout_s: float = 5.0) -> float | None:
+    """How long after ``since_s`` (time.monotonic) the robot's /cmd_vel, as its station hears
+    it, was zero (None: not within ``timeout_s``)."""
+    stopped = _wait(lambda: _still(robot_state(url)), timeout_s, period_s=0.01)
+    return round(time.monotonic() - since_s, 3) if stopped else None
+
+
 def probe(args: argparse.Namespace) -> dict:
     from operator_station.browser import fake_media_args, headless_chromium
     from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.keys import Keys
 
     driver = headless_chromium(*fake_media_args(args.mic), "--ignore-certificate-errors")
     driver.set_script_timeout(10)
@@ -124,12 +188,34 @@ def probe(args: argparse.Namespace) -> dict:
             ActionChains(driver).click_and_hold(driver.find_element("id", "talk")).perform()
             time.sleep(args.talk_s)
             ActionChains(driver).release().perform()
+        if args.mute:
+            driver.find_element("id", "mute").click()
+            time.sleep(1.0)
+            out["muted_sound"] = js(SOUND_JS)
+            driver.find_element("id", "mute").click()
+        if args.estop:
+            # While the follower drives: the e-stop button, then how soon /cmd_vel is zero.
+            out["moving_before_estop"] = bool(_wait(lambda: not _still(robot_state(args.url)), 20))
+            driver.find_element("id", "estop").click()
+            out["estop_stop_s"] = stopped_after_s(args.url, time.monotonic())
+            out["estop_latched"] = robot_state(args.url)["estop"]
+            driver.find_element("id", "resume").click()
         out["candidates"] = seen_candidates
         out["api_state"] = driver.execute_async_script(STATE_JS)
         out["console_errors"] = [
             e["message"] for e in driver.get_log("browser") if e.get("level") == "SEVERE"
         ]
-        driver.get("about:blank")  # hangs up: the robot closes its recording
+        if args.drive_close:
+            # Driving (an arrow key held), the page goes away: how soon /cmd_vel is zero.
+            driver.find_element("id", "resume").click()
+            ActionChains(driver).key_down(Keys.ARROW_UP).perform()
+            out["driving"] = bool(
+                _wait(lambda: robot_state(args.url)["cmd"]["linear_mps"] > 0.0, 5)
+                and robot_state(args.url)["mode"] == "manual"
+            )
+        driver.get("about:blank")  # the tab goes: the call hangs up, the robot's recording ends
+        if args.drive_close:
+            out["tab_close_stop_s"] = stopped_after_s(args.url, time.monotonic())
         time.sleep(1.0)
     finally:
         driver.quit()
@@ -171,6 +257,11 @@ def main() -> int:
     parser.add_argument("--talk-s", type=float, default=0.0, help="hold 'Hold to talk' this long")
     parser.add_argument("--call-s", type=float, default=20.0, help="wait this long for the call")
     parser.add_argument("--loud", type=int, default=100, help="analyser level of a heard tone")
+    parser.add_argument("--mute", action="store_true", help="mute the robot for 1 s")
+    parser.add_argument("--estop", action="store_true", help="press the e-stop while following")
+    parser.add_argument(
+        "--drive-close", action="store_true", help="drive with an arrow key, then close the page"
+    )
     parser.add_argument("--relay", nargs=2, metavar=("LISTEN", "TARGET"))
     args = parser.parse_args()
     if args.relay:

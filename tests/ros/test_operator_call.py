@@ -149,7 +149,7 @@ def test_the_robot_hears_the_page_while_talk_is_held(
     page,  # noqa: ANN001
     media: dict[str, Path],
 ) -> None:
-    from operator_station.tones import read_wav, tone_share
+    from operator_station.tones import loud_part, read_wav, tone_share
     from selenium.webdriver.common.action_chains import ActionChains
 
     time.sleep(1.0)  # microphone closed: the robot hears silence
@@ -159,16 +159,13 @@ def test_the_robot_hears_the_page_while_talk_is_held(
     page.get("about:blank")  # hangs up: the robot closes its recording
     wait_for(lambda: _api_state(chain)["call"]["peers"] == 0, 10)
     samples, rate_hz = read_wav(media["speaker"])
-    window = rate_hz // 10
-    rms = np.sqrt(np.convolve(samples**2, np.ones(window) / window, "valid"))
-    loud = samples[: rms.size][rms > 0.05]
+    loud, first_loud = loud_part(samples, rate_hz)
     assert loud.size >= 1.5 * rate_hz, (
         f"{loud.size / rate_hz:.1f} s of sound in {samples.size / rate_hz:.1f} s recorded"
     )
     share = tone_share(loud, rate_hz, PAGE_TONE_HZ)
     assert share >= MIN_TONE_SHARE, f"{share:.2f} of the sound near {PAGE_TONE_HZ:g} Hz"
     # Before the button was held the microphone was closed: silence came first.
-    first_loud = int(np.argmax(rms > 0.05))
     assert first_loud >= rate_hz // 4 and float(np.abs(samples[:first_loud]).max()) < 0.05, (
         f"sound {first_loud / rate_hz:.2f} s into the recording, before the button was held"
     )

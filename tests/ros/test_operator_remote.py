@@ -8,7 +8,8 @@ the page saw as JSON). The test process only starts things and reads logs and fi
 - over https: the station's own certificate (made on first start, its SHA-256 printed
   beside the URL, the one the browser is served), a secure context, the microphone, video,
   the page hearing the robot's 440 Hz tone and the robot recording the page's 880 Hz while
-  "Hold to talk" is held;
+  "Hold to talk" is held, "mute the robot" silencing it, and /cmd_vel zero within 0.5 s of
+  the e-stop button and of the page going away while an arrow key drove;
 - over http from another host (a TCP relay to a loopback station, as an SSH tunnel's far
   end): no secure context, so no microphone; the call still connects with video and the
   robot's sound, the talk controls are disabled saying why, the robot's state says so, and
@@ -23,17 +24,22 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
 import pytest
 from conftest import ROOT, wait_for
 from person_following.testing import twohosts
 from person_following.testing.twohosts import Host, TwoHosts
+from remote_page import (
+    PAGE_TONE_HZ,
+    ROBOT_TONE_HZ,
+    call_has_video_and_the_robot_s_sound,
+    muted_stopped_and_closed_in_time,
+    robot_heard_the_page,
+)
 
 pytestmark = pytest.mark.ros
 
 TOKEN = "remote-test-token-0123456789"
 PORT, TUNNEL_PORT, RELAY_PORT = 8443, 8080, 8081
-ROBOT_TONE_HZ, PAGE_TONE_HZ = 440.0, 880.0
 PROBE = Path(__file__).with_name("remote_page.py")
 BAG = ROOT / "bags" / "walk.bag"
 
@@ -120,14 +126,6 @@ def remote(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Remote]:
             rig.close()
 
 
-def _call_has_video_and_the_robot_s_sound(seen: dict) -> None:
-    """The page is in a WebRTC call, plays its video and hears the robot's tone."""
-    assert seen["transport"] == "webrtc" and seen["call"] == "connected", seen
-    assert seen["rtc_frames_2s"] >= 5
-    freq_hz, level = seen["robot_sound"]
-    assert level >= 100 and abs(freq_hz - ROBOT_TONE_HZ) <= 15, seen["robot_sound"]
-
-
 def test_the_station_serves_its_network_address_over_https_with_its_printed_certificate(
     remote: Remote,
 ) -> None:
@@ -139,22 +137,21 @@ def test_the_station_serves_its_network_address_over_https_with_its_printed_cert
     assert (cert_dir / "operator_station.crt").is_file()
     # The loopback station (the tunnel's) stays plain http, and makes no certificate.
     assert f"open http://127.0.0.1:{TUNNEL_PORT}/" in remote.robot.log("tunnel_station")
-    seen = remote.page(url, "--talk-s", "3")
+    seen = remote.page(url, "--talk-s", "3", "--mute", "--estop", "--drive-close")
     assert seen["server_cert_sha256"] == printed
     assert seen["secure"] is True and seen["mic"] == "on" and not seen["talk_disabled"]
-    _call_has_video_and_the_robot_s_sound(seen)
+    call_has_video_and_the_robot_s_sound(seen)
     assert seen["api_state"]["page_microphones"] == ["on"]
     assert seen["console_errors"] == [], seen["console_errors"]
-    print("https across two hosts: call set up in", seen["call_setup_s"], "s")
+    muted_stopped_and_closed_in_time(seen)
+    print(
+        f"https across two hosts: call set up in {seen['call_setup_s']} s; /cmd_vel zero "
+        f"{seen['estop_stop_s']} s after the e-stop, {seen['tab_close_stop_s']} s after the "
+        "driving page went"
+    )
+    robot_heard_the_page(remote.speaker)
 
-    from operator_station.tones import read_wav, tone_share
-
-    samples, rate_hz = wait_for(lambda: remote.speaker.exists() and read_wav(remote.speaker), 10)
-    window = rate_hz // 10
-    rms = np.sqrt(np.convolve(samples**2, np.ones(window) / window, "valid"))
-    loud = samples[: rms.size][rms > 0.05]
-    assert loud.size >= 1.5 * rate_hz, f"{loud.size / rate_hz:.1f} s of sound recorded"
-    assert tone_share(loud, rate_hz, PAGE_TONE_HZ) >= 0.5
+    robot_heard_the_page(remote.speaker)
 
 
 def test_over_http_from_another_host_the_call_goes_on_without_the_microphone_and_says_why(
@@ -167,7 +164,7 @@ def test_over_http_from_another_host_the_call_goes_on_without_the_microphone_and
     assert seen["talk_disabled"] is True
     assert seen["mic_reason_shown"] == "microphone needs https"
     # The call itself: video and the robot's sound, no microphone needed.
-    _call_has_video_and_the_robot_s_sound(seen)
+    call_has_video_and_the_robot_s_sound(seen)
     assert seen["api_state"]["page_microphones"] == ["microphone needs https"]
     assert seen["console_errors"] == [], seen["console_errors"]
     print("http across two hosts (no microphone): call set up in", seen["call_setup_s"], "s")

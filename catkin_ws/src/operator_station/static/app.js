@@ -313,7 +313,8 @@ function connectVideo() {
       if (url) URL.revokeObjectURL(url);
       url = next;
       $("videostat").textContent = op.frames + " frames";
-      video.send("ack");
+      // A frame may finish loading after the call took the video over and closed this socket.
+      if (video.readyState === WebSocket.OPEN) video.send("ack");
     };
     img.src = next;
   };

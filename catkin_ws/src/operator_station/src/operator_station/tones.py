@@ -14,6 +14,8 @@ import numpy as np
 SAMPLE_RATE_HZ = 48_000
 AMPLITUDE = 0.5  # of full scale
 BAND_HZ = 20.0  # half-width of the band a tone's energy is summed over
+LOUD_RMS = 0.05  # of full scale: a recording's part this loud is sound, the rest silence
+LOUD_WINDOW_S = 0.1  # the RMS is taken over windows this long
 
 
 def write_tone(path: Path, freq_hz: float, seconds: float, rate_hz: int = SAMPLE_RATE_HZ) -> Path:
@@ -46,3 +48,16 @@ def tone_share(samples: np.ndarray, rate_hz: int, freq_hz: float) -> float:
     if total <= 0.0:
         return 0.0
     return float(power[np.abs(freqs - freq_hz) <= BAND_HZ].sum()) / total
+
+
+def loud_part(samples: np.ndarray, rate_hz: int) -> tuple[np.ndarray, int]:
+    """(the samples whose LOUD_WINDOW_S window's RMS is above LOUD_RMS, the index of the
+    first such window; the recording's length if none is): a recording's sound, and where
+    it starts."""
+    window = max(1, int(rate_hz * LOUD_WINDOW_S))
+    if samples.size < window:
+        return samples[:0], samples.size
+    rms = np.sqrt(np.convolve(samples**2, np.ones(window) / window, "valid"))
+    loud = rms > LOUD_RMS
+    first = int(np.argmax(loud)) if loud.any() else samples.size
+    return samples[: rms.size][loud], first
