@@ -2,12 +2,13 @@
 operator's namespace.
 
     ip netns exec station python tests/ros/remote_page.py URL --mic WAV [--talk-s 3]
-        [--mute] [--estop] [--drive-close]
+        [--mute] [--estop] [--drive-close] [--latency-s 5]
 
 Opens URL in headless chromium (its fake camera, WAV as its microphone; a self-made
 certificate accepted as the operator accepts it once), waits for the call, and prints one
 JSON object: what the page saw (secure context, microphone status and the reason shown,
-the call's state and set-up time, its candidate pair and bytes per second, video frames,
+the call's state and set-up time, its candidate pair and bytes per second, video frames and
+their stamp -> display latency (a camera that draws its stamps: scripts/stamped_camera.py),
 the robot's tone, muted or not), the robot's /api/state as this page fetched it, how soon
 the robot's /cmd_vel was zero after the e-stop button and after the page went away while
 driving, and the browser's console errors. With --relay it instead relays
@@ -21,10 +22,15 @@ import asyncio
 import hashlib
 import json
 import ssl
+import statistics
 import sys
 import time
+from pathlib import Path
 from urllib.parse import parse_qs, urlsplit
 from urllib.request import Request, urlopen
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
+from stamped_camera import READ_CODE_JS  # noqa: E402
 
 SOUND_JS = """const a = window.operator.analyser;
 if (!a) return [0, 0];
@@ -182,6 +188,17 @@ def probe(args: argparse.Namespace) -> dict:
             later["bytes_per_s"] = (later["bytes_received"] - pair["bytes_received"]) / 2.0
         out["pair"] = later
         out["jpeg_frames_2s"] = js("return window.operator.frames") - jpeg
+        if args.latency_s > 0 and in_call:
+            # The robot's camera draws each frame's stamp (scripts/stamped_camera.py), and
+            # the two namespaces share one clock: stamp -> displayed, ms.
+            js(READ_CODE_JS)
+            time.sleep(args.latency_s)
+            lat = js("return window.bench.lat")
+            out["latency_ms"] = {
+                "n": len(lat),
+                "p50": statistics.median(lat) if lat else None,
+                "p95": sorted(lat)[int(0.95 * (len(lat) - 1))] if lat else None,
+            }
         heard = _wait(lambda: (s := js(SOUND_JS))[1] >= args.loud and s, 10)
         out["robot_sound"] = heard or js(SOUND_JS)
         if args.talk_s > 0:
@@ -258,6 +275,9 @@ def main() -> int:
     parser.add_argument("--call-s", type=float, default=20.0, help="wait this long for the call")
     parser.add_argument("--loud", type=int, default=100, help="analyser level of a heard tone")
     parser.add_argument("--mute", action="store_true", help="mute the robot for 1 s")
+    parser.add_argument(
+        "--latency-s", type=float, default=0.0, help="read the video's stamp codes this long"
+    )
     parser.add_argument("--estop", action="store_true", help="press the e-stop while following")
     parser.add_argument(
         "--drive-close", action="store_true", help="drive with an arrow key, then close the page"

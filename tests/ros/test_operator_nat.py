@@ -43,6 +43,7 @@ TURN_USER, TURN_SECRET, REALM = "robot", "turn-secret-4b9d2c", "robot.test"
 TOKEN = "nat-test-token-0123456789ab"
 PROBE = Path(__file__).with_name("remote_page.py")
 BAG = ROOT / "bags" / "walk.bag"
+CAMERA = ROOT / "scripts" / "stamped_camera.py"
 CALL_TIMEOUT_S = 10.0  # the page's CALL_TIMEOUT_MS
 
 
@@ -179,7 +180,9 @@ class Rig:
         for name in ("operator_station", "station_no_turn"):
             wait_for(lambda n=name: "serving on" in self.robot.log(n), 60)
         wait_for(lambda: "Total General servers" in self.public.log("coturn"), 20)
-        self.robot.spawn("rosbag", ["rosbag", "play", "--quiet", "-l", str(BAG)])
+        # walk.bag's frames, each with its stamp drawn in (the call's latency is read from it)
+        self.robot.spawn("camera", [sys.executable, str(CAMERA), "--rate", "15", str(BAG)])
+        wait_for(lambda: "PUBLISHING" in self.robot.log("camera"), 30)
 
     def page(self, port: int, *args: str) -> dict:
         url = f"https://{ROUTER_A_WAN}:{port}/#token={TOKEN}"
@@ -226,7 +229,7 @@ def test_the_operator_reaches_the_robot_only_through_router_a_s_forwarded_port(r
 
 
 def test_a_call_through_two_nats_is_relayed_by_turn(rig: Rig) -> None:
-    seen = rig.page(PORT, "--talk-s", "3")
+    seen = rig.page(PORT, "--talk-s", "3", "--latency-s", "5")
     call_has_video_and_the_robot_s_sound(seen)
     pair = seen["pair"]
     assert "relay" in (pair["local"], pair["remote"]), pair
@@ -235,9 +238,12 @@ def test_a_call_through_two_nats_is_relayed_by_turn(rig: Rig) -> None:
     for name in ("operator_station", "station_no_turn"):
         assert TURN_SECRET not in rig.robot.log(name)
     assert TURN_SECRET not in rig.public.log("coturn")
+    lat = seen["latency_ms"]
+    assert lat["n"] >= 10, lat  # the stamps drawn in the frames were read back
     print(
         f"through TURN: call set up in {seen['call_setup_s']} s; pair {pair['local']} -> "
-        f"{pair['remote']}, {pair['bytes_per_s']:.0f} bytes/s received by the page"
+        f"{pair['remote']}, {pair['bytes_per_s']:.0f} bytes/s received by the page; stamp -> "
+        f"display {lat['p50']:.0f} ms median, {lat['p95']:.0f} ms p95 ({lat['n']} frames)"
     )
 
 

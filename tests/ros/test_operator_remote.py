@@ -42,6 +42,7 @@ TOKEN = "remote-test-token-0123456789"
 PORT, TUNNEL_PORT, RELAY_PORT = 8443, 8080, 8081
 PROBE = Path(__file__).with_name("remote_page.py")
 BAG = ROOT / "bags" / "walk.bag"
+CAMERA = ROOT / "scripts" / "stamped_camera.py"
 
 
 class Remote:
@@ -95,7 +96,9 @@ class Remote:
         for name in ("operator_station", "tunnel_station"):
             wait_for(lambda n=name: "serving on" in self.robot.log(n), 60)
         wait_for(lambda: "RELAYING" in self.robot.log("relay"), 20)
-        self.robot.spawn("rosbag", ["rosbag", "play", "--quiet", "-l", str(BAG)])
+        # walk.bag's frames, each with its stamp drawn in (the call's latency is read from it)
+        self.robot.spawn("camera", [sys.executable, str(CAMERA), "--rate", "15", str(BAG)])
+        wait_for(lambda: "PUBLISHING" in self.robot.log("camera"), 30)
 
     def page(self, url: str, *args: str) -> dict:
         """What remote_page.py, in the operator's namespace, saw at ``url``."""
@@ -137,15 +140,20 @@ def test_the_station_serves_its_network_address_over_https_with_its_printed_cert
     assert (cert_dir / "operator_station.crt").is_file()
     # The loopback station (the tunnel's) stays plain http, and makes no certificate.
     assert f"open http://127.0.0.1:{TUNNEL_PORT}/" in remote.robot.log("tunnel_station")
-    seen = remote.page(url, "--talk-s", "3", "--mute", "--estop", "--drive-close")
+    seen = remote.page(
+        url, "--talk-s", "3", "--mute", "--estop", "--drive-close", "--latency-s", "5"
+    )
     assert seen["server_cert_sha256"] == printed
     assert seen["secure"] is True and seen["mic"] == "on" and not seen["talk_disabled"]
     call_has_video_and_the_robot_s_sound(seen)
     assert seen["api_state"]["page_microphones"] == ["on"]
     assert seen["console_errors"] == [], seen["console_errors"]
     muted_stopped_and_closed_in_time(seen)
+    lat = seen["latency_ms"]
+    assert lat["n"] >= 10, lat  # the stamps drawn in the frames were read back
     print(
-        f"https across two hosts: call set up in {seen['call_setup_s']} s; /cmd_vel zero "
+        f"https across two hosts: call set up in {seen['call_setup_s']} s; stamp -> display "
+        f"{lat['p50']:.0f} ms median, {lat['p95']:.0f} ms p95 ({lat['n']} frames); /cmd_vel zero "
         f"{seen['estop_stop_s']} s after the e-stop, {seen['tab_close_stop_s']} s after the "
         "driving page went"
     )
