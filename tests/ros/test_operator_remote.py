@@ -9,7 +9,8 @@ the page saw as JSON). The test process only starts things and reads logs and fi
   beside the URL, the one the browser is served), a secure context, the microphone, video,
   the page hearing the robot's 440 Hz tone and the robot recording the page's 880 Hz while
   "Hold to talk" is held, "mute the robot" silencing it, and /cmd_vel zero within 0.5 s of
-  the e-stop button and of the page going away while an arrow key drove;
+  the e-stop button and of the page going away while an arrow key drove; the token in no
+  URL a log shows but the one printed for the operator (after its "#");
 - over http from another host (a TCP relay to a loopback station, as an SSH tunnel's far
   end): no secure context, so no microphone; the call still connects with video and the
   robot's sound, the talk controls are disabled saying why, the robot's state says so, and
@@ -158,8 +159,14 @@ def test_the_station_serves_its_network_address_over_https_with_its_printed_cert
         "driving page went"
     )
     robot_heard_the_page(remote.speaker)
-
-    robot_heard_the_page(remote.speaker)
+    # The token is in no URL a server logged: only in the one the station prints for the
+    # operator, after the "#", which a browser never sends.
+    logs = [remote.robot.log("operator_station")]
+    logs += [p.read_text() for p in (remote.robot.tmp / "ros_log").rglob("*.log")]
+    with_token = [line for text in logs for line in text.splitlines() if TOKEN in line]
+    assert with_token and all(
+        line.count(TOKEN) == 1 and f"/#token={TOKEN}" in line for line in with_token
+    ), with_token
 
 
 def test_over_http_from_another_host_the_call_goes_on_without_the_microphone_and_says_why(
