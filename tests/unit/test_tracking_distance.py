@@ -449,3 +449,30 @@ def test_her_first_range_by_her_own_feet_corrects_what_the_calibrations_width_sa
         d = f.update(widened(box_at(true_m), 1 / too_far), H, k / fps, range_fn=by_feet)
         assert d == pytest.approx(true_m, rel=0.02) and f.cue == GROUND
     assert f.speed_mps == pytest.approx(1.0, rel=0.1)  # her speed, not 1.18 m/s
+
+
+def test_the_rescale_starts_from_the_calibrated_width_as_it_was_given_at_its_near_end():
+    """With a ground plane the target's calibrated-width range comes at its near end (the
+    ranger's unlearned_scale): her first ground frame rescales the history by the ratio of
+    the ranges as given, not of Eq. 5's, or she would read that scale near for a while."""
+    from person_following.ranging.learned import CALIBRATION_WIDTH, GROUND, Range
+
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.3))
+    fps, too_far, scale = 15.0, 1.18, 0.8
+    for k in range(15):
+        true_m = 2.0 + k / fps
+
+        def by_calibration(width: float) -> Range:
+            d = CAL.distance_m(width) * scale
+            return Range(d, 0.25 * d, CALIBRATION_WIDTH)
+
+        f.update(widened(box_at(true_m), 1 / too_far), H, k / fps, range_fn=by_calibration)
+    assert f.distance_m == pytest.approx(true_m * too_far * scale, rel=0.03)
+    for k in range(15, 18):
+        true_m = 2.0 + k / fps
+
+        def by_feet(width: float, d: float = true_m) -> Range:
+            return Range(d, 0.02, GROUND)
+
+        d = f.update(widened(box_at(true_m), 1 / too_far), H, k / fps, range_fn=by_feet)
+        assert d == pytest.approx(true_m, rel=0.02) and f.cue == GROUND

@@ -23,6 +23,9 @@ CAL = Calibration(
 )
 
 
+SCALE = RangingConfig().unlearned_scale
+
+
 def box_at(d_m: float, width_m: float, height_m: float = 1.7) -> tuple[float, ...]:
     """A person's tlwh box on the bags' level camera (f 450 px, lens 1.4 m up)."""
     w, h = F_PX * width_m / d_m, F_PX * height_m / d_m
@@ -76,6 +79,28 @@ def test_a_wider_person_is_ranged_by_her_own_width_once_her_feet_were_seen():
     stranger = ranger.range(4, near, IMAGE)
     assert stranger.cue == CALIBRATION_WIDTH
     assert stranger.distance_m == pytest.approx(1.6 * 0.5 / width_m, rel=0.01)
+
+
+def test_a_narrower_stranger_whose_feet_are_not_in_view_is_not_read_farther_than_she_is():
+    """Nothing of her own ranges her (feet below the frame, no width learned): the calibrated
+    person's width at the near end of how adults differ; 0.85x as wide she read 18 % far by
+    Eq. 5. Without a ground plane (the paper's Eq. 5, its calibrated person followed) the
+    width is the calibration's as it is."""
+    narrow = box_at(1.8, 0.5 * 0.85)
+    assert narrow[1] + narrow[3] > IMAGE[1]  # her feet are below the image
+    r = Ranger(CAL).range(1, narrow, IMAGE, followed=True)
+    assert r.cue == CALIBRATION_WIDTH and r.distance_m <= 1.8
+    assert r.distance_m == pytest.approx(1.8 / 0.85 * SCALE, rel=1e-6)
+    paper = Calibration(focal_length_px=F_PX, person_width_m=0.5)
+    by_eq5 = Ranger(paper).range(1, narrow, IMAGE, followed=True)
+    assert by_eq5.distance_m == pytest.approx(1.8 / 0.85, rel=1e-6)
+    # Someone else keeps Eq. 5 as is (the safety check makes its own near-side guess).
+    assert Ranger(CAL).range(1, narrow, IMAGE).distance_m == pytest.approx(1.8 / 0.85)
+    # Where her feet are in view they range her, with the calibrated width fused as it is.
+    far = Ranger(CAL).range(2, box_at(4.0, 0.5 * 0.85), IMAGE, followed=True)
+    assert far.cue == GROUND and far.distance_m == pytest.approx(4.0, rel=0.03)
+    with pytest.raises(CalibrationError, match="unlearned_scale"):
+        RangingConfig(unlearned_scale=1.2)
 
 
 def test_hidden_feet_fall_back_to_the_width_and_never_raise():

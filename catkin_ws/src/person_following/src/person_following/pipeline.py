@@ -390,8 +390,9 @@ class Pipeline:
                 ) -> Range:
                     size = (width_px, height_px)
                     return self.ranger.range(
-                        key, box, size, width, others, feet, fresh, measured, stamp_s, kind
-                    )
+                        key, box, size, width, others, feet, fresh, measured, stamp_s, kind,
+                        followed=True,
+                    )  # fmt: skip
 
                 d = self.distance.update(
                     box,

@@ -267,6 +267,8 @@ class DistanceFilter:
         self.distance_m = math.nan
         self.width_used_px = math.nan
         self.cue = CALIBRATION_WIDTH  # which cue ranged the last frame (learned.RANGE_CUES)
+        # The last calibration-width range over Eq. 5's (the ranger's unlearned_scale).
+        self._unlearned_ratio = 1.0
         self._stamp_s = math.nan
         # The recent frames whose width and head row agreed: (stamp s, distance m, rise px).
         self._agreed: deque[tuple[float, float, float]] = deque(maxlen=POSE_AGREED_FRAMES)
@@ -453,11 +455,14 @@ class DistanceFilter:
         else:
             ranged = range_fn(width)
             by_width_m, self.cue = ranged.distance_m, ranged.cue
-        if earlier_cue == CALIBRATION_WIDTH and self.cue in (GROUND, LEARNED_WIDTH):
+        eq5_m = self.calibration.distance_m(width)
+        if self.cue == CALIBRATION_WIDTH and eq5_m > 0:
+            self._unlearned_ratio = by_width_m / eq5_m
+        elif earlier_cue == CALIBRATION_WIDTH and self.cue in (GROUND, LEARNED_WIDTH):
             # Her first range by her own feet or width after the calibrated person's width:
             # the distances before were off by the ratio of the two widths, not where she
             # was (the low-pass carried walk_far_narrow's 20 % into her first ground frames).
-            self.rescale(by_width_m / self.calibration.distance_m(width))
+            self.rescale(by_width_m / (eq5_m * self._unlearned_ratio))
         by_width_m = self.pose_guard_m(
             box_tlwh, by_width_m, (image_width_px, image_height_px), stamp_s, self.cue == GROUND
         )

@@ -63,6 +63,13 @@ class RangingConfig:
     learned_width_sigma, calibration_width_sigma: relative one-sigma error of a width range
         by the track's own learned width / by the calibrated person's (someone else's:
         adults differ by +-25 % in width).
+    unlearned_scale: with a ground plane, the target, where nothing of her own ranges her (no
+        feet row, no learned width), is ranged by the calibrated person's width times this:
+        the near end of how adults differ (calibration_width_sigma), so that a stranger
+        narrower than the calibrated person does not read farther than she is
+        (walk_far_narrow, 0.85x as wide, read 22-26 % far by it before her feet came into
+        view). Where her feet range her the calibrated width is fused as it is. Without a
+        ground plane (the paper's Eq. 5, the calibrated person followed) it is not applied.
     agree_sigmas: the two cues disagreeing by more than this many sigmas: the nearer one.
     max_ground_m: farther ground ranges are not used (a px of box there is decimetres).
     edge_margin_px: a box this near the image's left, right or top side is cut there, and a
@@ -85,6 +92,7 @@ class RangingConfig:
     max_row_off_box: float = 0.15
     learned_width_sigma: float = 0.05
     calibration_width_sigma: float = 0.25
+    unlearned_scale: float = 0.8
     agree_sigmas: float = 2.0
     max_ground_m: float = 8.0
     edge_margin_px: float = EDGE_MARGIN_PX
@@ -96,6 +104,10 @@ class RangingConfig:
     def __post_init__(self) -> None:
         if not 1 <= self.min_views <= self.window <= 1000:
             raise CalibrationError("ranging: need 1 <= min_views <= window <= 1000")
+        if not 0 < self.unlearned_scale <= 1:
+            raise CalibrationError(
+                f"ranging: unlearned_scale must be in (0, 1], got {self.unlearned_scale!r}"
+            )
         if not 1 <= self.max_tracks <= 10000:
             raise CalibrationError(
                 f"ranging: max_tracks must be in [1, 10000], got {self.max_tracks}"
@@ -397,6 +409,7 @@ class Ranger:
         measured_px: float = math.nan,
         stamp_s: float = math.nan,
         kind: str = "",
+        followed: bool = False,
     ) -> Range:
         """The range of the person ``key`` (a track) whose box is ``box_tlwh`` in an image of
         ``image_size_px`` (width, height), ranged by ``width_px`` (default: the box's);
@@ -406,11 +419,15 @@ class Ranger:
         ``stamp_s``: the frame's stamp (s), for the walk gate (WalkGate; NaN: no gate).
         ``kind``: what measured ``width_px`` where not the box (width_range); the box's
         width is learned beside it.
+        ``followed``: the target, the one the robot closes in on: where nothing of her own
+        ranges her, the calibrated width at its near end (RangingConfig.unlearned_scale).
+        The others keep Eq. 5 as is: the safety check makes its own near-side guess for them,
+        and backs away only from what is there.
         Learns the width where the feet give a trusted range (unless not ``learn``: a width
         held from an earlier frame); never raises for a hidden foot."""
         r, trusted_m = self._range(
             key, box_tlwh, image_size_px, width_px, others_tlwh, feet_row, learn, measured_px,
-            stamp_s, kind,
+            stamp_s, kind, followed,
         )  # fmt: skip
         if key is not None:
             self.walks.ranged(key, r.distance_m, stamp_s, trusted_m, r.sigma_m)
@@ -428,6 +445,7 @@ class Ranger:
         measured_px: float,
         stamp_s: float,
         kind: str,
+        followed: bool,
     ) -> tuple[Range, float]:
         """range's, and the trusted feet row's range (NaN: none)."""
         box_px = float(box_tlwh[2])
@@ -436,6 +454,13 @@ class Ranger:
         row = self.feet_row(box_tlwh, image_size_px[1], others_tlwh, feet_row)
         ground = self.ground_range(row)
         if ground is None:
+            own = key is not None and self.widths.width_m(key) is not None
+            stranger = by_width.cue == CALIBRATION_WIDTH and not own
+            if followed and stranger and self.calibration.ground is not None:
+                # Nothing of her own ranges her: the near end of how adults differ. (With her
+                # box's width learned, the nearer of it and the calibrated width is a bound.)
+                k = self.cfg.unlearned_scale
+                by_width = Range(by_width.distance_m * k, by_width.sigma_m * k, CALIBRATION_WIDTH)
             return by_width, math.nan
         if key is not None and not self.walks.trusted(key, ground, stamp_s):
             nearer = min(ground, by_width, key=lambda r: r.distance_m)
