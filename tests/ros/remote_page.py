@@ -23,6 +23,7 @@ import hashlib
 import json
 import ssl
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -95,6 +96,15 @@ def robot_heard_the_page(speaker) -> None:  # noqa: ANN001 (a Path)
     assert tone_share(loud, rate_hz, PAGE_TONE_HZ) >= 0.5
 
 
+def latency_read(seen: dict) -> str:
+    """--latency-s read the stamps drawn in the frames back; what it measured, as a line."""
+    lat = seen["latency_ms"]
+    assert lat["n"] >= 10, lat
+    return (
+        f"stamp -> display {lat['p50']:.0f} ms median, {lat['p95']:.0f} ms p95 ({lat['n']} frames)"
+    )
+
+
 def muted_stopped_and_closed_in_time(seen: dict) -> None:
     """--mute silenced the robot; --estop and --drive-close zeroed /cmd_vel in time."""
     assert seen["muted_sound"][1] == 0, seen["muted_sound"]
@@ -103,6 +113,27 @@ def muted_stopped_and_closed_in_time(seen: dict) -> None:
     assert seen["estop_stop_s"] is not None and seen["estop_stop_s"] <= STOP_WITHIN_S, seen
     assert seen["driving"], "the arrow key did not drive"
     assert seen["tab_close_stop_s"] is not None and seen["tab_close_stop_s"] <= STOP_WITHIN_S
+
+
+def page_in(host, url: str, mic, *args: str) -> dict:  # noqa: ANN001 (a twohosts.Host, a Path)
+    """What this probe, run inside ``host``'s namespace with ``mic`` as the page's
+    microphone, saw at ``url`` (the JSON it prints)."""
+    argv = [sys.executable, __file__, url, "--mic", str(mic), *args]
+    done = subprocess.run(
+        host.argv(argv), env=host.env, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def start_stamped_camera(host) -> None:  # noqa: ANN001 (a twohosts.Host)
+    """walk.bag's frames at 15 Hz in ``host``'s namespace, each with its stamp drawn in (the
+    call's stamp -> display latency is read from it: scripts/stamped_camera.py)."""
+    root = Path(__file__).resolve().parents[2]
+    camera, bag = root / "scripts" / "stamped_camera.py", root / "bags" / "walk.bag"
+    host.spawn("camera", [sys.executable, str(camera), "--rate", "15", str(bag)])
+    if not _wait(lambda: "PUBLISHING" in host.log("camera"), 30):
+        raise RuntimeError(f"the stamped camera did not start: {host.log('camera')[-2000:]}")
 
 
 def _wait(check, timeout_s: float, period_s: float = 0.1):  # noqa: ANN001, ANN202

@@ -24,13 +24,16 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, wait_for
+from conftest import wait_for
 from person_following.testing.twohosts import Host, NetnsError
 from remote_page import (
     PAGE_TONE_HZ,
     ROBOT_TONE_HZ,
     call_has_video_and_the_robot_s_sound,
+    latency_read,
+    page_in,
     robot_heard_the_page,
+    start_stamped_camera,
 )
 
 pytestmark = pytest.mark.ros
@@ -41,9 +44,6 @@ ROUTER_A_WAN, ROUTER_B_WAN, TURN_IP = "10.80.0.1", "10.80.0.2", "10.80.0.3"
 PORT, PORT_NO_TURN = 8443, 8444
 TURN_USER, TURN_SECRET, REALM = "robot", "turn-secret-4b9d2c", "robot.test"
 TOKEN = "nat-test-token-0123456789ab"
-PROBE = Path(__file__).with_name("remote_page.py")
-BAG = ROOT / "bags" / "walk.bag"
-CAMERA = ROOT / "scripts" / "stamped_camera.py"
 CALL_TIMEOUT_S = 10.0  # the page's CALL_TIMEOUT_MS
 
 
@@ -180,22 +180,11 @@ class Rig:
         for name in ("operator_station", "station_no_turn"):
             wait_for(lambda n=name: "serving on" in self.robot.log(n), 60)
         wait_for(lambda: "Total General servers" in self.public.log("coturn"), 20)
-        # walk.bag's frames, each with its stamp drawn in (the call's latency is read from it)
-        self.robot.spawn("camera", [sys.executable, str(CAMERA), "--rate", "15", str(BAG)])
-        wait_for(lambda: "PUBLISHING" in self.robot.log("camera"), 30)
+        start_stamped_camera(self.robot)
 
     def page(self, port: int, *args: str) -> dict:
         url = f"https://{ROUTER_A_WAN}:{port}/#token={TOKEN}"
-        argv = [sys.executable, str(PROBE), url, "--mic", str(self.page_mic), *args]
-        done = subprocess.run(
-            self.operator.argv(argv),
-            env=self.operator.env,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert done.returncode == 0, done.stderr[-3000:]
-        return json.loads(done.stdout.strip().splitlines()[-1])
+        return page_in(self.operator, url, self.page_mic, *args)
 
     def close(self) -> None:
         self.operator.close()
@@ -238,12 +227,10 @@ def test_a_call_through_two_nats_is_relayed_by_turn(rig: Rig) -> None:
     for name in ("operator_station", "station_no_turn"):
         assert TURN_SECRET not in rig.robot.log(name)
     assert TURN_SECRET not in rig.public.log("coturn")
-    lat = seen["latency_ms"]
-    assert lat["n"] >= 10, lat  # the stamps drawn in the frames were read back
     print(
         f"through TURN: call set up in {seen['call_setup_s']} s; pair {pair['local']} -> "
-        f"{pair['remote']}, {pair['bytes_per_s']:.0f} bytes/s received by the page; stamp -> "
-        f"display {lat['p50']:.0f} ms median, {lat['p95']:.0f} ms p95 ({lat['n']} frames)"
+        f"{pair['remote']}, {pair['bytes_per_s']:.0f} bytes/s received by the page; "
+        + latency_read(seen)
     )
 
 

@@ -19,22 +19,23 @@ the page saw as JSON). The test process only starts things and reads logs and fi
 
 from __future__ import annotations
 
-import json
-import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, wait_for
+from conftest import wait_for
 from person_following.testing import twohosts
 from person_following.testing.twohosts import Host, TwoHosts
 from remote_page import (
     PAGE_TONE_HZ,
     ROBOT_TONE_HZ,
     call_has_video_and_the_robot_s_sound,
+    latency_read,
     muted_stopped_and_closed_in_time,
+    page_in,
     robot_heard_the_page,
+    start_stamped_camera,
 )
 
 pytestmark = pytest.mark.ros
@@ -42,8 +43,6 @@ pytestmark = pytest.mark.ros
 TOKEN = "remote-test-token-0123456789"
 PORT, TUNNEL_PORT, RELAY_PORT = 8443, 8080, 8081
 PROBE = Path(__file__).with_name("remote_page.py")
-BAG = ROOT / "bags" / "walk.bag"
-CAMERA = ROOT / "scripts" / "stamped_camera.py"
 
 
 class Remote:
@@ -97,22 +96,11 @@ class Remote:
         for name in ("operator_station", "tunnel_station"):
             wait_for(lambda n=name: "serving on" in self.robot.log(n), 60)
         wait_for(lambda: "RELAYING" in self.robot.log("relay"), 20)
-        # walk.bag's frames, each with its stamp drawn in (the call's latency is read from it)
-        self.robot.spawn("camera", [sys.executable, str(CAMERA), "--rate", "15", str(BAG)])
-        wait_for(lambda: "PUBLISHING" in self.robot.log("camera"), 30)
+        start_stamped_camera(self.robot)
 
     def page(self, url: str, *args: str) -> dict:
         """What remote_page.py, in the operator's namespace, saw at ``url``."""
-        argv = [sys.executable, str(PROBE), url, "--mic", str(self.page_mic), *args]
-        done = subprocess.run(
-            self.station.argv(argv),
-            env=self.station.env,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert done.returncode == 0, done.stderr[-3000:]
-        return json.loads(done.stdout.strip().splitlines()[-1])
+        return page_in(self.station, url, self.page_mic, *args)
 
     def close(self) -> None:
         self.station.close()
@@ -150,13 +138,10 @@ def test_the_station_serves_its_network_address_over_https_with_its_printed_cert
     assert seen["api_state"]["page_microphones"] == ["on"]
     assert seen["console_errors"] == [], seen["console_errors"]
     muted_stopped_and_closed_in_time(seen)
-    lat = seen["latency_ms"]
-    assert lat["n"] >= 10, lat  # the stamps drawn in the frames were read back
     print(
-        f"https across two hosts: call set up in {seen['call_setup_s']} s; stamp -> display "
-        f"{lat['p50']:.0f} ms median, {lat['p95']:.0f} ms p95 ({lat['n']} frames); /cmd_vel zero "
-        f"{seen['estop_stop_s']} s after the e-stop, {seen['tab_close_stop_s']} s after the "
-        "driving page went"
+        f"https across two hosts: call set up in {seen['call_setup_s']} s; {latency_read(seen)}; "
+        f"/cmd_vel zero {seen['estop_stop_s']} s after the e-stop, {seen['tab_close_stop_s']} s "
+        "after the driving page went"
     )
     robot_heard_the_page(remote.speaker)
     # The token is in no URL a server logged: only in the one the station prints for the

@@ -426,20 +426,10 @@ def test_legs_her_mask_shows_cut_are_no_whole_body_whatever_the_box_says():
     assert f.update(short, H, 1.1, legs_cut=True) == pytest.approx(2.0)
 
 
-def test_her_first_range_by_her_own_feet_corrects_what_the_calibrations_width_said():
-    """walk_far_narrow: walking away from 1.5 m she was ranged by the calibrated person's
-    width (she is 0.85x as wide: 18 % too far) until her feet came into view. The low-pass
-    and its lag correction carried that into her first ground frames (13 % too far); the
-    history is rescaled by the ratio the first ground frame shows."""
-    from person_following.ranging.learned import CALIBRATION_WIDTH, GROUND, Range
+def _her_feet_range_her(f: DistanceFilter, fps: float, too_far: float) -> None:
+    """Frames 15-17 of a walk away at 1 m/s from 2 m, ranged by her feet: each within 2 %."""
+    from person_following.ranging.learned import GROUND, Range
 
-    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.3))
-    fps, too_far = 15.0, 1.18
-    for k in range(15):
-        true_m = 2.0 + k / fps  # walking away at 1 m/s
-        f.update(widened(box_at(true_m), 1 / too_far), H, k / fps)  # Eq. 5, the calibration
-    assert f.cue == CALIBRATION_WIDTH
-    assert f.distance_m == pytest.approx(true_m * too_far, rel=0.03)
     for k in range(15, 18):
         true_m = 2.0 + k / fps
 
@@ -448,6 +438,23 @@ def test_her_first_range_by_her_own_feet_corrects_what_the_calibrations_width_sa
 
         d = f.update(widened(box_at(true_m), 1 / too_far), H, k / fps, range_fn=by_feet)
         assert d == pytest.approx(true_m, rel=0.02) and f.cue == GROUND
+
+
+def test_her_first_range_by_her_own_feet_corrects_what_the_calibrations_width_said():
+    """walk_far_narrow: walking away from 1.5 m she was ranged by the calibrated person's
+    width (she is 0.85x as wide: 18 % too far) until her feet came into view. The low-pass
+    and its lag correction carried that into her first ground frames (13 % too far); the
+    history is rescaled by the ratio the first ground frame shows."""
+    from person_following.ranging.learned import CALIBRATION_WIDTH
+
+    f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.3))
+    fps, too_far = 15.0, 1.18
+    for k in range(15):
+        true_m = 2.0 + k / fps  # walking away at 1 m/s
+        f.update(widened(box_at(true_m), 1 / too_far), H, k / fps)  # Eq. 5, the calibration
+    assert f.cue == CALIBRATION_WIDTH
+    assert f.distance_m == pytest.approx(true_m * too_far, rel=0.03)
+    _her_feet_range_her(f, fps, too_far)
     assert f.speed_mps == pytest.approx(1.0, rel=0.1)  # her speed, not 1.18 m/s
 
 
@@ -455,7 +462,7 @@ def test_the_rescale_starts_from_the_calibrated_width_as_it_was_given_at_its_nea
     """With a ground plane the target's calibrated-width range comes at its near end (the
     ranger's unlearned_scale): her first ground frame rescales the history by the ratio of
     the ranges as given, not of Eq. 5's, or she would read that scale near for a while."""
-    from person_following.ranging.learned import CALIBRATION_WIDTH, GROUND, Range
+    from person_following.ranging.learned import CALIBRATION_WIDTH, Range
 
     f = DistanceFilter(CAL, DistanceFilterConfig(time_constant_s=0.3))
     fps, too_far, scale = 15.0, 1.18, 0.8
@@ -468,11 +475,4 @@ def test_the_rescale_starts_from_the_calibrated_width_as_it_was_given_at_its_nea
 
         f.update(widened(box_at(true_m), 1 / too_far), H, k / fps, range_fn=by_calibration)
     assert f.distance_m == pytest.approx(true_m * too_far * scale, rel=0.03)
-    for k in range(15, 18):
-        true_m = 2.0 + k / fps
-
-        def by_feet(width: float, d: float = true_m) -> Range:
-            return Range(d, 0.02, GROUND)
-
-        d = f.update(widened(box_at(true_m), 1 / too_far), H, k / fps, range_fn=by_feet)
-        assert d == pytest.approx(true_m, rel=0.02) and f.cue == GROUND
+    _her_feet_range_her(f, fps, too_far)
