@@ -21,6 +21,8 @@ import argparse
 import asyncio
 import hashlib
 import json
+import os
+import signal
 import ssl
 import statistics
 import subprocess
@@ -74,6 +76,7 @@ return {page: lines(pc.localDescription), robot: lines(pc.remoteDescription)};""
 
 ROBOT_TONE_HZ, PAGE_TONE_HZ = 440.0, 880.0  # the robot's microphone's, the page's
 STOP_WITHIN_S = 0.5  # /cmd_vel zero after the e-stop, or after a driving page went away
+PROBE_TIMEOUT_S = 180.0  # one page's whole probe, chromium's start to its quit
 
 
 def call_has_video_and_the_robot_s_sound(seen: dict) -> None:
@@ -119,11 +122,24 @@ def page_in(host, url: str, mic, *args: str) -> dict:  # noqa: ANN001 (a twohost
     """What this probe, run inside ``host``'s namespace with ``mic`` as the page's
     microphone, saw at ``url`` (the JSON it prints)."""
     argv = [sys.executable, __file__, url, "--mic", str(mic), *args]
-    done = subprocess.run(
-        host.argv(argv), env=host.env, capture_output=True, text=True, timeout=120
+    # A session of its own: on a timeout its chromium goes too, not only the probe.
+    proc = subprocess.Popen(
+        host.argv(argv),
+        env=host.env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
     )
-    assert done.returncode == 0, done.stderr[-3000:]
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    try:
+        out, err = proc.communicate(timeout=PROBE_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+        over = f"the page probe ran over {PROBE_TIMEOUT_S:g} s"
+        raise AssertionError(f"{over}: {err[-3000:]}") from None
+    assert proc.returncode == 0, err[-3000:]
+    return json.loads(out.strip().splitlines()[-1])
 
 
 def start_stamped_camera(host) -> None:  # noqa: ANN001 (a twohosts.Host)
