@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pytest
 from conftest import wait_for
-from person_following.testing.twohosts import Host, NetnsError
+from person_following.testing.twohosts import Host, claim, run
 from remote_page import (
     PAGE_TONE_HZ,
     ROBOT_TONE_HZ,
@@ -47,22 +47,13 @@ TOKEN = "nat-test-token-0123456789ab"
 CALL_TIMEOUT_S = 10.0  # the page's CALL_TIMEOUT_MS
 
 
-def _run(*argv: str) -> None:
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=20)
-    if done.returncode != 0:
-        raise NetnsError(f"{' '.join(argv)}: {done.stderr.strip() or done.returncode}")
-
-
 class Nats:
     """The five namespaces and their links; close() deletes them (and so every link)."""
 
     def __init__(self) -> None:
         self.made: list[str] = []
-        existing = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True)
-        taken = {line.split()[0] for line in existing.stdout.splitlines() if line.strip()}
         names = (ROBOT, ROUTER_A, OPERATOR, ROUTER_B, PUBLIC)
-        if taken & set(names):
-            raise NetnsError(f"namespaces {sorted(taken & set(names))} exist (another run?)")
+        claim(names)
         try:
             self._make(names)
         except BaseException:
@@ -72,40 +63,40 @@ class Nats:
     def _make(self, names: tuple[str, ...]) -> None:
         ip = ("ip", "-n")
         for ns in names:
-            _run("ip", "netns", "add", ns)
+            run("ip", "netns", "add", ns)
             self.made.append(ns)
-            _run(*ip, ns, "link", "set", "lo", "up")
-        _run(*ip, PUBLIC, "link", "add", "br0", "type", "bridge")
-        _run(*ip, PUBLIC, "addr", "add", f"{TURN_IP}/24", "dev", "br0")
-        _run(*ip, PUBLIC, "link", "set", "br0", "up")
+            run(*ip, ns, "link", "set", "lo", "up")
+        run(*ip, PUBLIC, "link", "add", "br0", "type", "bridge")
+        run(*ip, PUBLIC, "addr", "add", f"{TURN_IP}/24", "dev", "br0")
+        run(*ip, PUBLIC, "link", "set", "br0", "up")
         # The public side drops what is sent to a private address (the hosts' own), as the
         # internet does: a route into a link that goes nowhere. Without one a send fails at
         # once (ENETUNREACH), and coturn closes the allocation that tried it.
-        _run(*ip, PUBLIC, "link", "add", "void0", "type", "veth", "peer", "void1")
+        run(*ip, PUBLIC, "link", "add", "void0", "type", "veth", "peer", "void1")
         for end in ("void0", "void1"):
-            _run(*ip, PUBLIC, "link", "set", end, "up")
-        _run(*ip, PUBLIC, "route", "add", "default", "dev", "void0")
+            run(*ip, PUBLIC, "link", "set", end, "up")
+        run(*ip, PUBLIC, "route", "add", "default", "dev", "void0")
         for host, router, lan, wan, port in (
             (ROBOT, ROUTER_A, "10.80.1", ROUTER_A_WAN, "pa"),
             (OPERATOR, ROUTER_B, "10.80.2", ROUTER_B_WAN, "pb"),
         ):
-            _run(*ip, host, "link", "add", "eth0", "type", "veth", "peer", "lan0", "netns", router)
-            _run(*ip, host, "addr", "add", f"{lan}.2/24", "dev", "eth0")
-            _run(*ip, host, "link", "set", "eth0", "up")
-            _run(*ip, host, "route", "add", "default", "via", f"{lan}.1")
-            _run(*ip, router, "addr", "add", f"{lan}.1/24", "dev", "lan0")
-            _run(*ip, router, "link", "set", "lan0", "up")
-            _run(*ip, router, "link", "add", "wan0", "type", "veth", "peer", port, "netns", PUBLIC)
-            _run(*ip, router, "addr", "add", f"{wan}/24", "dev", "wan0")
-            _run(*ip, router, "link", "set", "wan0", "up")
-            _run(*ip, PUBLIC, "link", "set", port, "master", "br0")
-            _run(*ip, PUBLIC, "link", "set", port, "up")
+            run(*ip, host, "link", "add", "eth0", "type", "veth", "peer", "lan0", "netns", router)
+            run(*ip, host, "addr", "add", f"{lan}.2/24", "dev", "eth0")
+            run(*ip, host, "link", "set", "eth0", "up")
+            run(*ip, host, "route", "add", "default", "via", f"{lan}.1")
+            run(*ip, router, "addr", "add", f"{lan}.1/24", "dev", "lan0")
+            run(*ip, router, "link", "set", "lan0", "up")
+            run(*ip, router, "link", "add", "wan0", "type", "veth", "peer", port, "netns", PUBLIC)
+            run(*ip, router, "addr", "add", f"{wan}/24", "dev", "wan0")
+            run(*ip, router, "link", "set", "wan0", "up")
+            run(*ip, PUBLIC, "link", "set", port, "master", "br0")
+            run(*ip, PUBLIC, "link", "set", port, "up")
             ns = ("ip", "netns", "exec", router)
-            _run(*ns, "sysctl", "-qw", "net.ipv4.ip_forward=1")
+            run(*ns, "sysctl", "-qw", "net.ipv4.ip_forward=1")
             masquerade = ("-t", "nat", "-A", "POSTROUTING", "-o", "wan0", "-j", "MASQUERADE")
-            _run(*ns, "iptables", *masquerade)
+            run(*ns, "iptables", *masquerade)
         for port in (PORT, PORT_NO_TURN):  # router A forwards the station's ports, TCP only
-            _run(
+            run(
                 "ip", "netns", "exec", ROUTER_A,
                 "iptables", "-t", "nat", "-A", "PREROUTING", "-i", "wan0", "-p", "tcp",
                 "--dport", str(port), "-j", "DNAT", "--to-destination", f"{ROBOT_IP}:{port}",

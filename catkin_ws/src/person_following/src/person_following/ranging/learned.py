@@ -454,9 +454,12 @@ class Ranger:
         row = self.feet_row(box_tlwh, image_size_px[1], others_tlwh, feet_row)
         ground = self.ground_range(row)
         if ground is None:
-            own = key is not None and self.widths.width_m(key) is not None
-            stranger = by_width.cue == CALIBRATION_WIDTH and not own
-            if followed and stranger and self.calibration.ground is not None:
+            if (
+                followed
+                and self.calibration.ground is not None
+                and by_width.cue == CALIBRATION_WIDTH
+                and (key is None or self.widths.width_m(key) is None)
+            ):
                 # Nothing of her own ranges her: the near end of how adults differ. (With her
                 # box's width learned, the nearer of it and the calibrated width is a bound.)
                 k = self.cfg.unlearned_scale

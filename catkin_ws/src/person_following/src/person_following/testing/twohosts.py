@@ -31,10 +31,28 @@ class NetnsError(RuntimeError):
     """The namespaces or the link cannot be made or changed; the message says why."""
 
 
-def _ip(*args: str) -> None:
-    done = subprocess.run(["ip", *args], capture_output=True, text=True, timeout=10)
+def run(*argv: str, timeout_s: float = 20.0) -> None:
+    """Runs a set-up command (ip, iptables, sysctl); NetnsError with its stderr if it fails."""
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=timeout_s)
     if done.returncode != 0:
-        raise NetnsError(f"ip {' '.join(args)}: {done.stderr.strip() or done.returncode}")
+        raise NetnsError(f"{' '.join(argv)}: {done.stderr.strip() or done.returncode}")
+
+
+def _ip(*args: str) -> None:
+    run("ip", *args, timeout_s=10.0)
+
+
+def claim(names: tuple[str, ...]) -> None:
+    """NetnsError unless this is root and none of ``names`` exists: a run never takes over
+    (or later deletes) a namespace it did not make."""
+    if os.geteuid() != 0:
+        raise NetnsError("network namespaces need root (ip netns add)")
+    existing = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True)
+    if existing.returncode != 0:
+        raise NetnsError(f"ip netns list: {existing.stderr.strip()}")
+    taken = {line.split()[0] for line in existing.stdout.splitlines() if line.strip()}
+    if taken & set(names):
+        raise NetnsError(f"network namespaces {sorted(taken & set(names))} exist (another run?)")
 
 
 class TwoHosts:
@@ -44,15 +62,7 @@ class TwoHosts:
         self.made: list[str] = []
 
     def create(self) -> TwoHosts:
-        if os.geteuid() != 0:
-            raise NetnsError("network namespaces need root (ip netns add)")
-        existing = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True)
-        if existing.returncode != 0:
-            raise NetnsError(f"ip netns list: {existing.stderr.strip()}")
-        taken = {line.split()[0] for line in existing.stdout.splitlines() if line.strip()}
-        for ns in (ROBOT_NS, STATION_NS):
-            if ns in taken:  # never take over (or later delete) one this run did not make
-                raise NetnsError(f"network namespace {ns!r} already exists (another run?)")
+        claim((ROBOT_NS, STATION_NS))
         try:
             for ns in (ROBOT_NS, STATION_NS):
                 _ip("netns", "add", ns)
