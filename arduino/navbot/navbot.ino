@@ -23,6 +23,7 @@
 //  - commands are clamped to MAX_LINEAR_MPS / MAX_ANGULAR_RADPS and then
 //    scaled so no wheel exceeds MAX_WHEEL_SPEED_MPS (keeps the curvature).
 #include <Arduino.h>
+#include <avr/sleep.h>
 
 #include "config.h"
 #include "encoder.h"
@@ -228,6 +229,12 @@ static void on_frame(void*, uint16_t topic, const uint8_t* payload, uint16_t len
 // ---- Arduino entry points --------------------------------------------------
 
 void setup() {
+  // The core's init() starts every timer for analogWrite; only timer 0 (millis), 2 (D9) and
+  // 3 (D3) have a use here. Stopped, timers 1, 4 and 5 cost the simulated Mega most of its
+  // host CPU (simavr steps each compare match) and change nothing on the board.
+  TCCR1B = 0;
+  TCCR4B = 0;
+  TCCR5B = 0;
   motor_init();
   encoder_init();
   stop_motors();
@@ -266,5 +273,13 @@ void loop() {
   if (link_state == kSynced && (uint32_t)(now_ms - last_publish_ms) >= PUBLISH_PERIOD_MS) {
     last_publish_ms = now_ms;
     publish_speed(now_ms);
+  }
+
+  // Idle until the next interrupt: a serial byte, an encoder edge or timer 0's millis tick
+  // (1.024 ms), so a pass runs at least that often. Timers, UART and external interrupts run
+  // on in idle mode.
+  if (Serial.available() == 0) {
+    set_sleep_mode(SLEEP_MODE_IDLE);
+    sleep_mode();
   }
 }

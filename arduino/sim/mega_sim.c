@@ -243,6 +243,11 @@ static avr_cycle_count_t poll_timer(avr_t* a, avr_cycle_count_t when, void* para
   return when + avr_usec_to_cycles(avr, POLL_PERIOD_US);
 }
 
+static void skip_sleep(avr_t* a, avr_cycle_count_t how_long) {
+  (void)a;
+  (void)how_long;
+}
+
 /* ---- Motor + encoder model ---------------------------------------------- */
 static int read_bit(const mega_pin* p, uint16_t reg_offset) {
   return (avr->data[p->pin_reg + reg_offset] >> p->bit) & 1;
@@ -460,6 +465,9 @@ int main(int argc, char** argv) {
   }
   avr_init(avr);
   avr->frequency = CPU_HZ;
+  /* simavr's own sleep callback usleeps through each idle spell of the firmware: poll_timer
+   * throttles to the wall clock already, and --fast must not be throttled at all. */
+  avr->sleep = skip_sleep;
   fw.frequency = CPU_HZ;
   avr_load_firmware(avr, &fw);
   fflush(stdout);
