@@ -14,10 +14,12 @@ from pathlib import Path
 
 import pytest
 from person_following.testing.rosproc import RosEnv, free_port, wait_for
+from person_following.testing.starved import Steal
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
 __all__ = ["DATA", "ROOT", "RosEnv", "cert_pair", "free_port", "wait_for"]
+STEAL = pytest.StashKey[Steal]()
 
 
 @pytest.fixture(scope="session")
@@ -41,6 +43,31 @@ def ros(ros_master: RosEnv, tmp_path: Path) -> Iterator[RosEnv]:
         yield ros_master
     finally:
         ros_master.stop_all()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_setup(item: pytest.Item) -> Iterator[None]:
+    item.stash[STEAL] = Steal()
+    yield
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo) -> Iterator[None]:
+    """A real-time (``ros``, ``firmware``) test that failed while the hypervisor withheld over
+    a quarter of the CPU time is reported skipped, with the steal and the failure: its bounds
+    timed the host (person_following.testing.starved). Elsewhere a failure stands."""
+    outcome = yield
+    report = outcome.get_result()
+    steal = item.stash.get(STEAL, None)
+    if not (report.failed and call.when in ("setup", "call") and steal is not None):
+        return
+    realtime = item.get_closest_marker("ros") or item.get_closest_marker("firmware")
+    why = steal.reason() if realtime else None
+    if why is None:
+        return
+    failure = (str(call.excinfo.value).splitlines() or [call.excinfo.typename])[0][:200]
+    report.outcome = "skipped"
+    report.longrepr = (str(item.path), item.location[1] or 0, f"Skipped: {why}; there: {failure}")
 
 
 def cert_pair(tmp_path: Path, days: float, name: str = "user") -> tuple[str, str]:

@@ -37,8 +37,7 @@ def test_a_wider_person_walking_in_is_ranged_near_by_her_learned_width(ros, tmp_
     sub = rospy.Subscriber(
         "/people_and_distance/target_state", TargetState, on_state, queue_size=200
     )
-    # Slower than test_replay: every frame of her walk-in counts for the learned width.
-    answers = replay(ros, "walk_in_wide.bag", f"_calibration:={cal_path}", rate=0.15)
+    answers = replay(ros, "walk_in_wide.bag", f"_calibration:={cal_path}")
     sub.unregister()
     near = [
         100.0 * abs(t.point.x / truth[s]["people"][0]["distance_m"] - 1.0)
@@ -65,7 +64,7 @@ def test_a_stranger_locked_only_at_3_5_m_is_never_read_farther_than_he_is(ros, t
     cal_path = tmp_path / "calibration_ground.yaml"
     floor_mark_calibration(params.calibration(params.resolve({}))).save(cal_path)
     truth = truth_by_stamp(BAGS / "walk_in_locked.bag")
-    answers = replay(ros, "walk_in_locked.bag", f"_calibration:={cal_path}", rate=0.15)
+    answers = replay(ros, "walk_in_locked.bag", f"_calibration:={cal_path}")
     signed = sorted(
         100.0 * (t.point.x / truth[s]["people"][0]["distance_m"] - 1.0)
         for s, t in answers.targets.items()

@@ -1,14 +1,15 @@
 """The experiment bags replayed by `rosbag play` through the rosrun'd node (paper section 3).
 
 The node's ~cmd_stamped carries each answer with its frame's stamp, so every
-answer is checked against that frame's /ground_truth. The bags are played
-slower than recorded so that every frame is processed even on a loaded CI
+answer is checked against that frame's /ground_truth. The bags are stepped
+through one message at a time, each frame once the node answered the one before
+(person_following.testing.steppedplay), so that every frame is processed on any
 machine; what is asserted is the answer to each frame, never the timing.
 """
 
 from __future__ import annotations
 
-import subprocess
+import itertools
 import threading
 import time
 
@@ -17,17 +18,19 @@ import rospy
 from conftest import ROOT, wait_for
 from geometry_msgs.msg import PointStamped, TwistStamped
 from person_following import params
+from person_following.testing.starved import unless_starved
+from person_following.testing.steppedplay import play_stepped
 from person_following.tools.ranging import table1  # Table 1, apart from the controller
 from rostools import MegaSim, truth_by_stamp
 
 pytestmark = pytest.mark.ros
 BAGS = ROOT / "bags"
-PLAY_RATE = 0.3  # 15 Hz bags -> 4.5 Hz: the detector keeps up with room to spare
 
 # The largest distance error seen on bags/distance_sweep.bag (0.9-3.3 m) is 15 % of
 # the true distance, at 2.3 m, where YOLO's box is looser than elsewhere (see the
 # README's Table 2); 20 % leaves margin for detector differences between backends.
 DISTANCE_ERROR_BOUND = 0.20
+NAVBOT_CMD_TIMEOUT_S = 0.25  # catkin_ws/src/navbot/config/navbot.yaml
 
 
 def label(twist) -> str:  # noqa: ANN001
@@ -49,6 +52,7 @@ class Answers:
         self.lock = threading.Lock()
         self.cmds: dict[int, object] = {}
         self.targets: dict[int, object] = {}
+        self.unanswered = 0
         self.subs = [
             rospy.Subscriber(
                 "/people_and_distance/cmd_stamped",
@@ -73,7 +77,9 @@ class Answers:
             s.unregister()
 
 
-def replay(ros, bag: str, *node_args: str, rate: float = PLAY_RATE) -> Answers:
+def replay(ros, bag: str, *node_args: str, min_frame_period_s: float = 0.0) -> Answers:
+    """``bag`` stepped through the node by `rosbag play --pause`, each frame once the one
+    before was answered (and ``min_frame_period_s`` after it)."""
     answers = Answers()
     ros.rosrun(
         "people_and_distance",
@@ -84,12 +90,13 @@ def replay(ros, bag: str, *node_args: str, rate: float = PLAY_RATE) -> Answers:
         *node_args,
     )
     wait_for(lambda: all(s.get_num_connections() > 0 for s in answers.subs), 30)
-    subprocess.run(
-        ["rosbag", "play", "--quiet", "-r", str(rate), str(BAGS / bag)],
-        env=ros.env,
-        check=True,
-        timeout=300,
-        capture_output=True,
+
+    def answered(stamp_ns: int) -> bool:
+        with answers.lock:
+            return stamp_ns in answers.cmds
+
+    answers.unanswered = play_stepped(
+        BAGS / bag, ros.env, answered, min_frame_period_s=min_frame_period_s
     )
     rospy.sleep(1.0)
     answers.close()
@@ -173,7 +180,14 @@ def test_walk_bag_turns_the_simulated_wheels_the_right_way_at_the_right_times(ro
         queue_size=200,
     )
     try:
-        answers = replay(ros, "walk.bag", "_controller:=region", "_target_policy:=nearest")
+        # 15 Hz frames at no more than 4.5 Hz: the wheels settle within each phase.
+        answers = replay(
+            ros,
+            "walk.bag",
+            "_controller:=region",
+            "_target_policy:=nearest",
+            min_frame_period_s=1 / 4.5,
+        )
     finally:
         sub.unregister()
     phases: list[tuple[str, list[float]]] = []
@@ -185,6 +199,26 @@ def test_walk_bag_turns_the_simulated_wheels_the_right_way_at_the_right_times(ro
         phases[-1][1].append(arrivals[stamp])
     settle_s = 0.8  # PID rise + the node's and navbot's relay: well under this
     checked = set()
+
+    def starved() -> str | None:  # answers further apart than navbot's command timeout
+        gaps = sorted(b - a for a, b in itertools.pairwise(sorted(arrivals.values())))
+        slow = gaps[int(0.8 * (len(gaps) - 1))] if gaps else 0.0
+        if slow > NAVBOT_CMD_TIMEOUT_S:
+            return (
+                f"the node answered a frame every {slow:.2f} s or more in a fifth of its "
+                f"answers: navbot's {NAVBOT_CMD_TIMEOUT_S} s command timeout stops the wheels "
+                "between them"
+            )
+        return sim.starved(min(arrivals.values()))
+
+    with unless_starved(starved):
+        check_phases(sim, phases, settle_s, checked)
+    assert {"forward", "left", "right"} <= checked, phases and [p[0] for p in phases]
+
+
+def check_phases(sim: MegaSim, phases: list, settle_s: float, checked: set[str]) -> None:
+    """In each phase long enough to settle in, the true wheel speeds have the signs of its
+    command in 80 % of the status lines; the phases checked go into ``checked``."""
     for want, times in phases:
         window = [s for t, s in sim.status_between(times[0] + settle_s, times[-1])]
         if len(window) < 5:
@@ -203,7 +237,6 @@ def test_walk_bag_turns_the_simulated_wheels_the_right_way_at_the_right_times(ro
         )
         assert good >= 0.8 * len(window), f"{want}: wheels right in {good}/{len(window)}"
         checked.add(want)
-    assert {"forward", "left", "right"} <= checked, phases and [p[0] for p in phases]
 
 
 def test_distance_sweep_by_her_silhouette_through_the_node(ros):

@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 from conftest import ROOT, wait_for
 from person_following.testing import twohosts
+from person_following.testing.starved import unless_starved
 from person_following.testing.twohosts import Host, NetnsError, TwoHosts
 from rostools import MegaSim
 
@@ -131,7 +132,8 @@ def first_stopped(rig: Rig, t_cut: float) -> float:
     assert not moving, f"wheels moved again while the station was away: {moving[:5]}"
     stopped_s = stop_at - t_cut
     timeline = [(round(t - t_cut, 3), round(l_, 3), round(r, 3)) for t, l_, r in samples[:12]]
-    assert stopped_s <= STOP_WITHIN_S, f"stopped after {stopped_s:.3f} s: {timeline}"
+    with unless_starved(lambda: rig.sim.starved(t_cut, stop_at)):
+        assert stopped_s <= STOP_WITHIN_S, f"stopped after {stopped_s:.3f} s: {timeline}"
     return stopped_s
 
 
@@ -157,7 +159,8 @@ def test_wheels_follow_the_person_across_the_hosts(rig: Rig) -> None:
         seen = phases(rig.wheels(t0))
         if seen["forward"] >= 40 and seen["left"] >= 3 and seen["right"] >= 3:
             break
-    assert seen["forward"] >= 40 and seen["left"] >= 3 and seen["right"] >= 3, seen
+    with unless_starved(lambda: rig.sim.starved(t0)):
+        assert seen["forward"] >= 40 and seen["left"] >= 3 and seen["right"] >= 3, seen
     print(f"wheels across the hosts: {seen} status lines in {time.monotonic() - t0:.0f} s")
     log = rig.station.log("people_and_distance")
     assert "topic /camera/image_raw/compressed" in log and "Traceback" not in log

@@ -75,6 +75,23 @@ class MegaSim:
         """(arrival time, status) with t0 <= arrival <= t1 (time.monotonic())."""
         return [(t, s) for t, s in list(self.status) if t0 <= t <= t1]
 
+    def pace(self, t0: float, t1: float = float("inf")) -> float:
+        """Its own seconds per wall-clock second over the status lines that arrived from ``t0``
+        to ``t1``: 1.0 in real time, less where the host starved it (nan: too few lines)."""
+        lines = self.status_between(t0, t1)
+        if len(lines) < 2 or lines[-1][0] <= lines[0][0]:
+            return float("nan")
+        return (lines[-1][1]["t_s"] - lines[0][1]["t_s"]) / (lines[-1][0] - lines[0][0])
+
+    def starved(self, t0: float, t1: float = float("inf"), least: float = 0.8) -> str | None:
+        """Why wall-clock bounds from ``t0`` to ``t1`` would time the host rather than the
+        firmware (it ran at under ``least`` of real time: its wheels brake and drive by its own
+        clock; a CPU-throttled host ran it at 0.3x), or None."""
+        pace = self.pace(t0, t1)
+        if pace < least:
+            return f"the host ran the simulated Mega at {pace:.2f}x real time (< {least}x)"
+        return None
+
     def latest(self) -> dict | None:
         return self.status[-1][1] if self.status else None
 
