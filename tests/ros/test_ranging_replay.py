@@ -1,5 +1,5 @@
 """A person wider than the calibration walks in from afar (bags/walk_in_wide.bag: 1.2x
-woman_red's width, 6 m to 1.5 m), replayed by `rosbag play` through the rosrun'd node with
+woman_red's width, 6 m to 1.5 m), stepped by `rosbag play` through the rosrun'd node with
 a calibration that carries the camera's height: her feet range her while in view, her
 width is learned from them, and near, feet out of view, that width ranges her."""
 
@@ -8,6 +8,7 @@ from __future__ import annotations
 import statistics
 import threading
 
+import pytest
 import rospy
 from conftest import ROOT
 from person_following import params
@@ -16,9 +17,10 @@ from person_following.tools.ranging import floor_mark_calibration
 from rostools import truth_by_stamp
 from test_replay import replay
 
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(900)]  # 105 frames stepped a bag
 BAGS = ROOT / "bags"
 # Measured offline on this bag (make ranging): 1.5-2 m median 1.4 %, p95 2.6 %; by the
-# shipped calibration's width alone 17.0 % near. A replay may drop frames: some margin.
+# shipped calibration's width alone 17.0 % near. Some margin over the offline figures.
 NEAR_MEDIAN_PCT = 3.0
 NEAR_P95_PCT = 5.0
 

@@ -5,7 +5,9 @@ processed frame (stamped with the frame's stamp), the target's id and state on
 ~target_state, the tracks in view with their boxes on ~people, and the command on
 ~cmd_stamped; the test joins them by stamp with the ground truth and checks every
 processed frame: the followed box is the target's, and the turn points toward her.
-Bags play at half speed so the node, on a slow test machine, still sees most frames.
+The bags are stepped through the node (person_following.testing.steppedplay), each frame
+once it answered the one before, so it sees every frame on any machine; the one test that
+selects while a bag plays plays it at half speed.
 """
 
 from __future__ import annotations
@@ -21,14 +23,16 @@ from conftest import ROOT, wait_for
 from geometry_msgs.msg import TwistStamped
 from person_following.msg import People, TargetState
 from person_following.sim.metrics import people_dict, state_dict
+from person_following.testing.steppedplay import play_stepped
 from person_following.tools.evaluate import best_match
 from rostools import truth_by_stamp
 from std_msgs.msg import Int32
 
-pytestmark = pytest.mark.ros
+# 105-165 frames stepped a bag: 0.5-1 s each on a CPU-throttled VM.
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(900)]
 BAGS = ROOT / "bags"
 NODE = "/people_and_distance"
-RATE = 0.5  # bag playback speed
+RATE = 0.5  # bag playback speed where the operator selects while it plays
 MATCH_IOU = 0.3  # the followed box is this person's if it overlaps their box this much
 STEER_MIN_OFFSET_PX = 60.0  # nearer the centre than this, either turn direction is fine
 
@@ -82,10 +86,16 @@ def start_node(ros, *args: str) -> None:
     wait_for(subscribed, 40)
 
 
-def play(ros, bag: Path) -> None:
-    proc = ros.spawn("rosbag_play", ["rosbag", "play", "--quiet", "-r", str(RATE), str(bag)])
-    assert proc.wait(120) == 0, ros.log("rosbag_play")
-    time.sleep(1.0)  # the last frames are still being processed
+def play(ros, bag: Path, recs: dict) -> None:
+    """``bag`` stepped through the node, each frame once it answered the one before."""
+    cmds = recs["cmd"]
+
+    def answered(stamp_ns: int) -> bool:
+        with cmds.lock:
+            return stamp_ns in cmds.by_stamp
+
+    play_stepped(bag, ros.env, answered)
+    time.sleep(1.0)  # its last messages on the other topics
 
 
 def person_of(box: list, truth: dict) -> dict | None:
@@ -141,10 +151,10 @@ def test_crossing_in_front_follows_the_target_throughout(ros, recorders):
     bag = BAGS / "crossing_front.bag"
     truths = truth_by_stamp(bag)
     start_node(ros)
-    play(ros, bag)
+    play(ros, bag, recorders)
     counts = check_frames(truths, recorders)
-    # The node saw a fair share of the frames and followed her in most of them.
-    assert counts["processed"] > 0.3 * len(truths), counts
+    # The node answered the frames and followed her in most of them.
+    assert counts["processed"] > 0.9 * len(truths), counts
     assert counts["on_target"] > 0.5 * counts["processed"], counts
 
 
@@ -152,7 +162,7 @@ def test_auto_lock_keeps_the_target_when_a_distractor_takes_the_middle(ros, reco
     bag = BAGS / "distractor_middle.bag"
     truths = truth_by_stamp(bag)
     start_node(ros)
-    play(ros, bag)
+    play(ros, bag, recorders)
     counts = check_frames(truths, recorders)
     assert counts["on_target"] > 0.5 * counts["processed"], counts
     # From 3 s on she is in the left region and the distractor in the middle: the robot
@@ -208,7 +218,7 @@ def test_a_look_alike_crossing_in_front_and_behind_is_never_followed(ros, record
     bag = BAGS / "lookalike.bag"
     truths = truth_by_stamp(bag)
     start_node(ros)
-    play(ros, bag)
+    play(ros, bag, recorders)
     counts = check_frames(truths, recorders)
     assert counts["on_target"] > 0.5 * counts["processed"], counts
     clear_at = []
