@@ -17,16 +17,24 @@ recovery (20.8 s, twice in a row). `make soak` runs both controllers, half the r
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import pytest
 from person_following.sim import soak, soakrig
+from person_following.testing.starved import Steal, unless_starved
 
 pytestmark = pytest.mark.ros
 
 MINUTES = 2.0
 SHORT_SCHEDULE = {"first_s": 12.0, "gap_s": (0.5, 1.5), "fault_s": (2.0, 3.0)}
 MIN_FAULTS = 7
+TIMED = {"stop", "estop", "recovery"}
+"""The invariants bounded in wall-clock seconds: on a starved host (the simulated Mega under
+0.8x real time, or more than STOLEN of the CPU time stolen over the run) they time the host,
+and a violation of theirs skips the test, saying so. Every other invariant (nobody nearer than
+personal space, no wrong person, no leak) holds at any speed and fails it."""
+STOLEN = 0.15
 SEED = 10
 """The CI soak's schedule: one seed, so that a red run is replayed as it was (SOAK_SEED=N
 tries another). Seed 10's first eight faults are roscore_restart, follower_stall, estop,
@@ -53,6 +61,7 @@ def test_two_minutes_of_faults_break_no_invariant(tmp_path: Path) -> None:
         out=say,
         schedule_kw=SHORT_SCHEDULE,
     )
+    steal, t0 = Steal(), time.monotonic()
     monitor = run.run()
     print(monitor.table())
     injected = [r for r in monitor.results if r.start_s < MINUTES * 60]
@@ -61,5 +70,13 @@ def test_two_minutes_of_faults_break_no_invariant(tmp_path: Path) -> None:
     # Every invariant was watched, not just left at its start value.
     assert monitor.worst["nearest"] < float("inf"), f"seed {seed}: no scenario finished"
     assert monitor.processes, f"seed {seed}: no process sizes"
-    violations = "\n".join(v.line() for v in monitor.violations)
-    assert not monitor.violations, f"seed {seed} (SOAK_SEED={seed} reproduces it):\n{violations}"
+    held = [v for v in monitor.violations if v.invariant not in TIMED]
+    timed = [v for v in monitor.violations if v.invariant in TIMED]
+
+    def listed(violations: list) -> str:
+        lines = "\n".join(v.line() for v in violations)
+        return f"seed {seed} (SOAK_SEED={seed} reproduces it):\n{lines}"
+
+    assert not held, listed(held)
+    with unless_starved(lambda: run.sim.starved(t0) or steal.reason(STOLEN)):
+        assert not timed, listed(timed)
