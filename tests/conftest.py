@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 from person_following.testing.rosproc import RosEnv, free_port, wait_for
-from person_following.testing.starved import Steal
+from person_following.testing.starved import Steal, skip_message
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -65,9 +65,9 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo) -> Itera
     why = steal.reason() if realtime else None
     if why is None:
         return
-    failure = (str(call.excinfo.value).splitlines() or [call.excinfo.typename])[0][:200]
     report.outcome = "skipped"
-    report.longrepr = (str(item.path), item.location[1] or 0, f"Skipped: {why}; there: {failure}")
+    message = skip_message(why, call.excinfo.value)
+    report.longrepr = (str(item.path), item.location[1] or 0, f"Skipped: {message}")
 
 
 def cert_pair(tmp_path: Path, days: float, name: str = "user") -> tuple[str, str]:

@@ -52,7 +52,6 @@ class Answers:
         self.lock = threading.Lock()
         self.cmds: dict[int, object] = {}
         self.targets: dict[int, object] = {}
-        self.unanswered = 0
         self.subs = [
             rospy.Subscriber(
                 "/people_and_distance/cmd_stamped",
@@ -95,9 +94,7 @@ def replay(ros, bag: str, *node_args: str, min_frame_period_s: float = 0.0) -> A
         with answers.lock:
             return stamp_ns in answers.cmds
 
-    answers.unanswered = play_stepped(
-        BAGS / bag, ros.env, answered, min_frame_period_s=min_frame_period_s
-    )
+    play_stepped(BAGS / bag, ros.env, answered, min_frame_period_s=min_frame_period_s)
     rospy.sleep(1.0)
     answers.close()
     return answers
@@ -213,7 +210,6 @@ def test_walk_bag_turns_the_simulated_wheels_the_right_way_at_the_right_times(ro
     print(f"walk: {agree} of {len(answers.cmds)} answers are Table 1's for their frame")
     assert agree >= 0.8 * len(answers.cmds)
     settle_s = 0.8  # PID rise + the node's and navbot's relay: well under this
-    checked = set()
 
     def starved() -> str | None:  # answers further apart than navbot's command timeout
         gaps = sorted(b - a for a, b in itertools.pairwise(sorted(arrivals.values())))
@@ -227,13 +223,14 @@ def test_walk_bag_turns_the_simulated_wheels_the_right_way_at_the_right_times(ro
         return sim.starved(min(arrivals.values()))
 
     with unless_starved(starved):
-        check_phases(sim, phases, settle_s, checked)
+        checked = check_phases(sim, phases, settle_s)
     assert {"forward", "left", "right"} <= checked, phases and [p[0] for p in phases]
 
 
-def check_phases(sim: MegaSim, phases: list, settle_s: float, checked: set[str]) -> None:
+def check_phases(sim: MegaSim, phases: list, settle_s: float) -> set[str]:
     """In each phase long enough to settle in, the true wheel speeds have the signs of its
-    command in 80 % of the status lines; the phases checked go into ``checked``."""
+    command in 80 % of the status lines; returns the commands of the phases checked."""
+    checked = set()
     for want, times in phases:
         window = [s for t, s in sim.status_between(times[0] + settle_s, times[-1])]
         if len(window) < 5:
@@ -252,6 +249,7 @@ def check_phases(sim: MegaSim, phases: list, settle_s: float, checked: set[str])
         )
         assert good >= 0.8 * len(window), f"{want}: wheels right in {good}/{len(window)}"
         checked.add(want)
+    return checked
 
 
 def test_distance_sweep_by_her_silhouette_through_the_node(ros):

@@ -16,6 +16,13 @@ from contextlib import contextmanager
 import pytest
 
 
+def skip_message(why: str, failure: BaseException) -> str:
+    """A starved test's skip line: the starvation, then the failure it excuses (its first
+    line)."""
+    first_line = (str(failure).splitlines() or [type(failure).__name__])[0][:200]
+    return f"{why}; there: {first_line}"
+
+
 @contextmanager
 def unless_starved(reason: Callable[[], str | None]) -> Iterator[None]:
     """Run the block; if an assertion in it fails and ``reason()`` names a starvation, skip
@@ -26,8 +33,7 @@ def unless_starved(reason: Callable[[], str | None]) -> Iterator[None]:
         why = reason()
         if why is None:
             raise
-        first_line = (str(failure).splitlines() or ["?"])[0][:200]
-        pytest.skip(f"{why}; there: {first_line}")
+        pytest.skip(skip_message(why, failure))
 
 
 def _cpu_times() -> tuple[int, int]:

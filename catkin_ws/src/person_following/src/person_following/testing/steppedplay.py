@@ -4,13 +4,14 @@ the machine's speed.
 Playing a bag at a fixed rate asks the node to keep up, and a loaded (or CPU-throttled) CI
 machine drops frames at any rate chosen in advance. Here the real `rosbag play --pause` runs with
 a pty on its stdin and is sent its own step key ('s': one message) until each camera frame is
-out; then it waits until the node under test has answered that frame (or a timeout, the node's
+out; then it waits until the node under test has answered that frame (or a timeout: the node's
 failure to answer, which the caller's own counts then show). The stamps and the
 order of the messages are the bag's; only the wall-clock gaps between them change.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import pty
 import subprocess
@@ -21,7 +22,8 @@ from pathlib import Path
 
 from rosbags.highlevel import AnyReader
 
-from person_following.io.bagio import CAMERA_TOPIC
+from person_following.io.bagio import CAMERA_TOPIC, read_images
+from person_following.testing.rosproc import wait_for
 
 CONNECT_S = 2.0
 """After rosbag play advertised its topics: time for the subscriptions to connect."""
@@ -34,12 +36,8 @@ PROMPT = b"to step"
 def frame_stamps(bag: Path, camera_topic: str = CAMERA_TOPIC) -> tuple[list[int], list[str]]:
     """The header stamps (ns) of ``bag``'s frames on ``camera_topic`` in play order, and the
     bag's other topics."""
+    stamps = [image.stamp_ns for image in read_images(bag, camera_topic)]
     with AnyReader([Path(bag)]) as reader:
-        cams = [c for c in reader.connections if c.topic == camera_topic]
-        stamps = []
-        for conn, _, raw in reader.messages(connections=cams):
-            stamp = reader.deserialize(raw, conn.msgtype).header.stamp
-            stamps.append(stamp.sec * 1_000_000_000 + stamp.nanosec)
         others = sorted({c.topic for c in reader.connections} - {camera_topic})
     return stamps, others
 
@@ -51,12 +49,13 @@ def play_stepped(
     camera_topic: str = CAMERA_TOPIC,
     frame_timeout_s: float = 30.0,
     min_frame_period_s: float = 0.0,
-) -> int:
+) -> None:
     """Play ``bag`` through, stepping until each frame of ``camera_topic`` is out (as this
     process's own subscriber sees it), then waiting until ``answered(stamp_ns)`` or
-    ``frame_timeout_s``. Returns how many frames went unanswered. ``min_frame_period_s``: the
-    least wall time from one frame to the next (a fast node must not run the frames through
-    faster than wheels can follow them). Needs rospy initialised in this process."""
+    ``frame_timeout_s`` (an unanswered frame shows in the caller's own counts).
+    ``min_frame_period_s``: the least wall time from one frame to the next (a fast node must
+    not run the frames through faster than wheels can follow them). Needs rospy initialised
+    in this process."""
     import rospy
     from sensor_msgs.msg import CompressedImage, Image
 
@@ -112,7 +111,6 @@ def play_stepped(
 
     reader = threading.Thread(target=drain, daemon=True)
     reader.start()
-    unanswered = 0
     try:
         if not prompted.wait(60.0):
             raise AssertionError(f"rosbag play {bag} never got to its prompt: {bytes(tail)!r}")
@@ -124,12 +122,8 @@ def play_stepped(
             next_frame_s = time.monotonic() + min_frame_period_s
             if not step_until(lambda s=stamp: s in out, 60.0):
                 raise AssertionError(f"rosbag play {bag} never sent frame {stamp}: {bytes(tail)!r}")
-            deadline = time.monotonic() + frame_timeout_s
-            while not answered(stamp):
-                if time.monotonic() > deadline:
-                    unanswered += 1
-                    break
-                time.sleep(0.005)
+            with contextlib.suppress(AssertionError):
+                wait_for(lambda s=stamp: answered(s), frame_timeout_s, period_s=0.005)
         step_until(lambda: proc.poll() is not None, 60.0)  # the messages after the last frame
         if proc.poll() != 0:
             raise AssertionError(f"rosbag play {bag} exited {proc.poll()}: {bytes(tail)!r}")
@@ -141,4 +135,3 @@ def play_stepped(
             proc.wait()
         os.close(master)
         reader.join(timeout=5.0)
-    return unanswered
